@@ -1,0 +1,166 @@
+"""Configuration of the dual-arm environment.
+
+:class:`EnvConfig` maps one-to-one onto ``configs/env.yaml``; :meth:`EnvConfig.from_dict` rejects unknown keys, wrong
+types and out-of-range values with an error naming the key, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+TASKS = ("reach", "track")
+ACTION_MODES = ("delta", "absolute")
+
+
+def default_rewards() -> dict[str, dict[str, float]]:
+    """Default reward terms: name -> ``{"weight": w, **params}`` (see :mod:`marl_arms.rewards`)."""
+    return {
+        "position_error_l2": {"weight": -1.0},
+        "position_error_tanh": {"weight": 1.0, "std": 0.02},
+        "position_error_fine_tanh": {"term": "position_error_tanh", "weight": 1.0, "std": 0.002},
+        "motion_l1": {"weight": -0.02},
+        "collision": {"weight": -10.0},
+        "clearance_hinge": {"weight": -20.0, "margin": 0.05},
+        "self_collision": {"weight": -5.0},
+    }
+
+
+@dataclass
+class EnvConfig:
+    """Every setting of the dual-arm environment (SI units: metres, radians, seconds)."""
+
+    task: str = "reach"
+    """``reach`` (one static target per arm) or ``track`` (a target trajectory l(t) per arm)."""
+    max_steps: int = 100
+    """Episode length; the episode is truncated after this many steps."""
+    dt: float = 0.05
+    """Control period (s)."""
+    action_mode: str = "delta"
+    """``delta``: q += a * max_joint_speed * dt; ``absolute``: a in [-1, 1] maps linearly onto the joint range."""
+    max_joint_speed: float = 2.0
+    """Largest joint speed of the ``delta`` action (rad/s)."""
+    collision_threshold: float = 0.02
+    """The paper's D: a collision is a link-surface distance below it (m)."""
+    link_radii: tuple[float, float, float] = (0.04, 0.035, 0.03)
+    """Capsule radius of the upper arm, forearm and hand (m)."""
+    shoulder_separation: float = 0.30
+    """Distance between the shoulders of the default torso layout (m)."""
+    shoulder_yaw_deg: float = 70.0
+    """Inward turn of each shoulder of the default layout about the vertical (deg)."""
+    shoulder_height: float = 0.0
+    """Height of the shoulders above the world origin in the default layout (m)."""
+    base_poses: list | None = None
+    """Two 4x4 base poses ``[arm_0, arm_1]`` overriding the default layout (rotation must be proper)."""
+    success_threshold: float = 0.01
+    """Position error counted as a success in ``infos`` (m)."""
+    track_max_amplitude: float = 0.6
+    """Largest joint amplitude of a tracking trajectory, as a share of the room to the nearer joint limit."""
+    track_speed_fraction: float = 0.25
+    """Peak joint speed of a trajectory as a share of ``max_joint_speed``."""
+    max_sampling_tries: int = 1000
+    """Rejection-sampling budget for collision-free targets and starts."""
+    rewards: dict[str, dict[str, float]] = field(default_factory=default_rewards)
+    """Reward terms: name -> ``{"weight": w, **params}``; the sign lives in the weight."""
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any] | None) -> EnvConfig:
+        """Builds a validated config; unknown keys are errors."""
+        values = dict(values or {})
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown env config key(s) {unknown}; allowed keys: {sorted(known)}")
+        config = cls(**values)
+        config.validate()
+        return config
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-dict form (YAML-serialisable)."""
+        out = dataclasses.asdict(self)
+        out["link_radii"] = list(self.link_radii)
+        return out
+
+    def validate(self) -> None:
+        """Raises ``ValueError`` naming the first bad value."""
+        _choice("task", self.task, TASKS)
+        _choice("action_mode", self.action_mode, ACTION_MODES)
+        _integer("max_steps", self.max_steps, 1)
+        _integer("max_sampling_tries", self.max_sampling_tries, 1)
+        for name in ("dt", "max_joint_speed", "success_threshold", "track_speed_fraction", "shoulder_separation"):
+            _number(name, getattr(self, name), low=0.0, strict=True)
+        _number("collision_threshold", self.collision_threshold, low=0.0)
+        _number("shoulder_yaw_deg", self.shoulder_yaw_deg)
+        _number("shoulder_height", self.shoulder_height)
+        _number("track_max_amplitude", self.track_max_amplitude, low=0.0, strict=True)
+        if self.track_max_amplitude > 1.0:
+            raise ValueError(f"track_max_amplitude must be in (0, 1], got {self.track_max_amplitude!r}")
+        radii = _sequence("link_radii", self.link_radii, 3)
+        for r in radii:
+            _number("link_radii", r, low=0.0, strict=True)
+        self.link_radii = tuple(float(r) for r in radii)
+        if self.base_poses is not None:
+            self.base_poses = validate_base_poses(self.base_poses).tolist()
+        from marl_arms.rewards import validate_reward_terms
+
+        validate_reward_terms(self.rewards)
+
+    def resolved_base_poses(self) -> np.ndarray:
+        """The two base poses in use. Shape: (2, 4, 4)."""
+        from marl_arms.layout import torso_base_poses
+
+        if self.base_poses is not None:
+            return np.asarray(self.base_poses, dtype=np.float64)
+        return torso_base_poses(self.shoulder_separation, self.shoulder_yaw_deg, self.shoulder_height)
+
+
+def validate_base_poses(poses: Any) -> np.ndarray:
+    """Checks two homogeneous 4x4 poses with proper rotations. Returns them as shape (2, 4, 4)."""
+    try:
+        arr = np.asarray(poses, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"base_poses must be two 4x4 numeric matrices, got {poses!r}") from exc
+    if arr.shape != (2, 4, 4):
+        raise ValueError(f"base_poses must have shape (2, 4, 4) (one 4x4 pose per arm), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("base_poses must be finite, got a NaN or inf entry")
+    for k, pose in enumerate(arr):
+        rot = pose[:3, :3]
+        if not np.allclose(pose[3], [0, 0, 0, 1]):
+            raise ValueError(f"base_poses[{k}] last row must be [0, 0, 0, 1], got {pose[3].tolist()}")
+        if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6) or np.linalg.det(rot) < 0:
+            raise ValueError(
+                f"base_poses[{k}] rotation must be proper (orthonormal, det +1), got det {np.linalg.det(rot):.4f}"
+            )
+    return arr
+
+
+def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
+
+
+def _integer(name: str, value: Any, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+
+def _number(name: str, value: Any, low: float | None = None, strict: bool = False) -> None:
+    """Checks a finite real number, optionally ``> low`` (strict) or ``>= low``."""
+    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
+    ok = ok and math.isfinite(value)
+    if ok and low is not None:
+        ok = value > low if strict else value >= low
+    if not ok:
+        bound = "" if low is None else f" {'>' if strict else '>='} {low}"
+        raise ValueError(f"{name} must be a finite number{bound}, got {value!r}")
+
+
+def _sequence(name: str, value: Any, length: int) -> list:
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != length:
+        raise ValueError(f"{name} must be a sequence of {length} numbers, got {value!r}")
+    return list(value)

@@ -1,0 +1,257 @@
+"""Dual-arm cooperative reaching and tracking: a PettingZoo ParallelEnv, one agent per 7-DOF arm.
+
+=================  ==========================================================================================
+Import             ``from marl_arms import parallel_env, env, raw_env``
+Agents             ``arm_0`` (right shoulder), ``arm_1`` (left shoulder)
+Action (each)      ``Box(-1, 1, (7,), float32)``
+Observation        ``Box((31,), float64)``
+State              ``Box((34,), float64)``
+=================  ==========================================================================================
+
+Two arms with Table 1's kinematics sit on a torso whose shoulders are 0.30 m apart and turned 70° inward, so their
+work areas intersect. Each agent steers its arm towards its target (``reach``: a static point; ``track``: a point of
+the trajectory l(t), the paper's ``s_t = <q_t, l_{t+1}>``), and both share a penalty when the arms come closer than
+D, measured with coal on link capsules.
+
+**Action.** ``delta`` mode (default): ``q_{t+1} = q_t + a · max_joint_speed · dt``; ``absolute`` mode (the paper's
+``a_t ≡ q_{t+1}``): ``a ∈ [-1, 1]`` maps linearly onto Table 1's range. Finite actions outside [-1, 1] are clipped
+to it; the result is clipped to the joint limits and ``infos[agent]["joints_clipped"]`` counts the clipped joints.
+NaN/inf, a wrong shape or a non-float dtype raise ``ValueError`` and leave the env unchanged.
+
+**Observation of agent i** (j is the other arm; world frame: x forward, y left, z up; metres, radians):
+
+=======  ==================================  =====  ===================
+index    meaning                             unit   range
+=======  ==================================  =====  ===================
+0-6      own joint angles q_i                rad    Table 1's ranges
+7-13     other arm's joint angles q_j        rad    Table 1's ranges
+14-16    own target l_i(t+1) position        m      [-2, 2]
+17-19    other arm's target position         m      [-2, 2]
+20-22    own end-effector position           m      [-2, 2]
+23-25    own error: target - end effector    m      [-2, 2]
+26-28    other arm's end-effector position   m      [-2, 2]
+29       clearance (signed, inter-arm)       m      [-1, 3]
+30       share of the episode left           1      [0, 1]
+=======  ==================================  =====  ===================
+
+**State** (``state()``, for a centralised critic): ``q_0, q_1`` (0-13), targets of arm 0 and 1 (14-19), end
+effectors (20-25), errors target - end effector (26-31), clearance (32), share of the episode left (33).
+
+**Reward of agent i**: the weighted terms of ``config.rewards`` (:mod:`marl_arms.rewards`): its own position error
+(``position_error_l2``, ``position_error_tanh``), its own motion cost ``sum |Δq|`` (``motion_l1``), the *shared*
+collision penalty (``collision``, ``clearance_hinge``: both agents get the same value) and its own self-collision.
+``infos[agent]["reward_terms"]`` holds each weighted term.
+
+**Episode.** Targets and starts are collision-free (inter-arm and self), drawn as in the paper's step 2
+(:mod:`marl_arms.tasks`). No termination; truncation after ``max_steps``.
+
+**infos[agent]**: ``q`` (rad), ``ee_pos``, ``target_pos`` (world, m), ``target_euler`` (Z-Y-X, rad), ``pos_error``
+(m), ``clearance`` (m), ``collision`` (clearance < D), ``self_distance`` (m), ``self_collision``,
+``joints_clipped``, ``success`` (pos_error < success_threshold), ``reward_terms``, ``step``.
+
+**Arguments**: ``parallel_env(config=None, render_mode=None, **overrides)``; ``config`` is an
+:class:`~marl_arms.config.EnvConfig` or a dict of its fields, and keyword overrides win.
+
+Version history: v0 — first release.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from marl_arms.config import EnvConfig
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
+from marl_arms.simulator import OBS_DIM, STATE_DIM, DualArmSim, Episode
+
+AGENTS = ("arm_0", "arm_1")
+POS_BOUND = 2.0
+
+
+def make_config(config: EnvConfig | dict | None, overrides: dict[str, Any]) -> EnvConfig:
+    """Merges a config (object or dict) with keyword overrides and validates the result."""
+    base = config.to_dict() if isinstance(config, EnvConfig) else dict(config or {})
+    return EnvConfig.from_dict({**base, **overrides})
+
+
+def _observation_bounds() -> tuple[np.ndarray, np.ndarray]:
+    low, high = np.full(OBS_DIM, -POS_BOUND), np.full(OBS_DIM, POS_BOUND)
+    low[0:7], high[0:7] = JOINT_LOWER, JOINT_UPPER
+    low[7:14], high[7:14] = JOINT_LOWER, JOINT_UPPER
+    low[29], high[29] = -1.0, 3.0
+    low[30], high[30] = 0.0, 1.0
+    return low, high
+
+
+def _state_bounds() -> tuple[np.ndarray, np.ndarray]:
+    low, high = np.full(STATE_DIM, -POS_BOUND), np.full(STATE_DIM, POS_BOUND)
+    low[0:14], high[0:14] = np.tile(JOINT_LOWER, 2), np.tile(JOINT_UPPER, 2)
+    low[32], high[32] = -1.0, 3.0
+    low[33], high[33] = 0.0, 1.0
+    return low, high
+
+
+def validate_actions(actions: Any, agents: list[str]) -> np.ndarray:
+    """Checks an action dict and stacks it.
+
+    Args:
+        actions: ``{agent: array of shape (7,)}`` for exactly the live agents.
+        agents: The live agents.
+
+    Returns:
+        The actions in agent order, float64. Shape: (2, 7).
+
+    Raises:
+        ValueError: naming the agent, the bad value and what is allowed.
+    """
+    if not isinstance(actions, dict):
+        raise ValueError(f"actions must be a dict {{agent: array of shape (7,)}}, got {type(actions).__name__}")
+    if len(actions) != len(agents) or any(a not in actions for a in agents):
+        missing, unknown = sorted(set(agents) - set(actions)), sorted(set(actions) - set(agents), key=str)
+        raise ValueError(f"actions must have exactly the keys {agents}; missing {missing}, unknown {unknown}")
+    arrays = [np.asarray(actions[agent]) for agent in agents]
+    for agent, a in zip(agents, arrays):
+        if a.dtype.kind != "f":
+            raise ValueError(f"action of {agent!r} must be a float array, got dtype {a.dtype} ({actions[agent]!r})")
+        if a.shape != (NUM_JOINTS,):
+            raise ValueError(f"action of {agent!r} must have shape ({NUM_JOINTS},), got shape {a.shape}")
+    out = np.array(arrays, dtype=np.float64)
+    finite = np.isfinite(out).all(-1)
+    if not finite.all():
+        agent = agents[int(np.argmin(finite))]
+        raise ValueError(f"action of {agent!r} must be finite (allowed range [-1, 1]), got {out[agents.index(agent)].tolist()}")
+    return out
+
+
+class DualArmParallelEnv(ParallelEnv):
+    """The dual-arm environment (see the module docstring for the full card)."""
+
+    metadata = {"name": "dual_arm_v0", "render_modes": ["human", "rgb_array"], "render_fps": 20,
+                "is_parallelizable": True}
+
+    def __init__(self, config: EnvConfig | dict | None = None, render_mode: str | None = None, **overrides: Any):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.config = make_config(config, overrides)
+        self.render_mode = render_mode
+        self.possible_agents = list(AGENTS)
+        self.agents: list[str] = []
+        self.sim = DualArmSim(self.config)
+        self.base_poses = {a: self.sim.base_poses[i].copy() for i, a in enumerate(AGENTS)}
+        self._rng = np.random.default_rng()
+        self._renderer = None
+        low, high = _state_bounds()
+        self.state_space = spaces.Box(low, high, dtype=np.float64)
+
+    # PettingZoo checks that these return the same object every call
+    @functools.lru_cache(maxsize=None)  # noqa: B019 - two agents, lives as long as the env
+    def observation_space(self, agent: str) -> spaces.Box:
+        """Observation space of ``agent`` (shape (31,))."""
+        self._check_agent(agent)
+        low, high = _observation_bounds()
+        return spaces.Box(low, high, dtype=np.float64)
+
+    @functools.lru_cache(maxsize=None)  # noqa: B019
+    def action_space(self, agent: str) -> spaces.Box:
+        """Action space of ``agent``: ``Box(-1, 1, (7,))``."""
+        self._check_agent(agent)
+        return spaces.Box(-1.0, 1.0, (NUM_JOINTS,), dtype=np.float32)
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in AGENTS:
+            raise ValueError(f"unknown agent {agent!r}; agents are {list(AGENTS)}")
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        """Starts an episode; ``options={"episode": Episode}`` starts a given one instead of sampling."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        episode = (options or {}).get("episode")
+        if episode is None:
+            episode = self.sim.sample_episode(self._rng)
+        else:
+            episode = self._check_episode(episode)
+        self.sim.reset(episode)
+        self.agents = self.possible_agents[:]
+        obs = self.sim.observations()
+        zero = np.zeros(2, dtype=np.int64)
+        return {a: obs[i] for i, a in enumerate(self.agents)}, self._infos(None, zero)
+
+    def _check_episode(self, episode: Episode) -> Episode:
+        shape = (self.config.max_steps + 1, 2, NUM_JOINTS)
+        q0, target_q = np.asarray(episode.q0, dtype=np.float64), np.asarray(episode.target_q, dtype=np.float64)
+        if q0.shape != (2, NUM_JOINTS) or target_q.shape != shape:
+            raise ValueError(f"episode needs q0 of shape (2, 7) and target_q of shape {shape}, "
+                             f"got {q0.shape} and {target_q.shape}")
+        return Episode(q0, target_q)
+
+    def step(self, actions: dict[str, np.ndarray]):
+        """Steps both arms; see the module docstring for the returned dicts."""
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        result = self.sim.step(validate_actions(actions, self.agents))
+        obs = self.sim.observations()
+        truncated = self.sim.t >= self.config.max_steps
+        agents = self.agents
+        observations = {a: obs[i] for i, a in enumerate(agents)}
+        reward = result.reward.tolist()
+        rewards = {a: reward[i] for i, a in enumerate(agents)}
+        terminations = {a: False for a in agents}
+        truncations = {a: truncated for a in agents}
+        infos = self._infos(result, result.clipped)
+        if truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _infos(self, result, clipped: np.ndarray) -> dict[str, dict]:
+        sim, d = self.sim, self.config.collision_threshold
+        target = sim.target_pos[sim.t].copy()
+        euler = sim.target_euler[sim.t].copy()
+        q, ee = sim.q.copy(), sim.ee_pos.copy()
+        diff = target - ee
+        error = np.sqrt((diff * diff).sum(-1)).tolist()
+        self_d = sim.self_distance.tolist()
+        clearance, clipped = float(sim.clearance), clipped.tolist()
+        names = sim.rewards.names
+        terms = np.array(result.terms).T.tolist() if result is not None else [[0.0] * len(names)] * 2
+        success = self.config.success_threshold
+        return {
+            agent: {
+                "q": q[i], "ee_pos": ee[i], "target_pos": target[i], "target_euler": euler[i],
+                "pos_error": error[i], "clearance": clearance, "collision": clearance < d,
+                "self_distance": self_d[i], "self_collision": self_d[i] < d, "joints_clipped": clipped[i],
+                "success": error[i] < success, "reward_terms": dict(zip(names, terms[i])), "step": sim.t,
+            }
+            for i, agent in enumerate(self.possible_agents)
+        }
+
+    def state(self) -> np.ndarray:
+        """The global state (shape (34,))."""
+        return self.sim.state()
+
+    def render(self) -> np.ndarray | None:
+        """Draws both arms, the targets and the clearance (``rgb_array``: returns an image)."""
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            from marl_arms.rendering import ArmRenderer
+
+            self._renderer = ArmRenderer(self.config, human=self.render_mode == "human")
+        image = self._renderer.draw(self.sim)
+        return image if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        """Releases the renderer's figure."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state

@@ -1,0 +1,194 @@
+"""The dual-arm simulation of one environment in numpy: state, transition, episode sampling (ρ0).
+
+This is the physics part behind :class:`marl_arms.parallel_env.DualArmParallelEnv`, kept free of the PettingZoo API.
+An episode is fully described by an :class:`Episode`: the start configuration and the joint configuration that
+generates the target at every step (constant for ``reach``), so the batched env can be started from the same one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from marl_arms.collision import CoalCollisionChecker
+from marl_arms.config import EnvConfig
+from marl_arms.fast_fk import DualArmFK
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
+from marl_arms.rewards import RewardTerms, StepQuantities
+from marl_arms.tasks import trajectory_from_uniform, trajectory_q, uniform_configs
+
+OBS_DIM = 31
+STATE_DIM = 34
+
+
+def _observation_index() -> np.ndarray:
+    """Where each observation slot of each agent is read from the state vector. Shape: (2, 31)."""
+    index = np.zeros((2, OBS_DIM), dtype=np.int64)
+    for i, j in ((0, 1), (1, 0)):
+        index[i] = np.concatenate([
+            np.arange(7) + 7 * i, np.arange(7) + 7 * j,  # joints
+            np.arange(3) + 14 + 3 * i, np.arange(3) + 14 + 3 * j,  # targets
+            np.arange(3) + 20 + 3 * i, np.arange(3) + 26 + 3 * i,  # own end effector, own error
+            np.arange(3) + 20 + 3 * j, [32, 33],  # other end effector, clearance, time left
+        ])
+    return index
+
+
+OBSERVATION_INDEX = _observation_index()
+"""Agent observations as a gather from the global state: ``obs[i] = state[OBSERVATION_INDEX[i]]``."""
+
+
+@dataclass
+class Episode:
+    """Initial state and targets of one episode.
+
+    Attributes:
+        q0: Start joint angles of both arms (rad). Shape: (2, 7).
+        target_q: Joint angles generating the target of each step ``t = 0..max_steps``; the target to reach at step
+            ``t`` is ``FK(target_q[t])``. Shape: (max_steps + 1, 2, 7).
+    """
+
+    q0: np.ndarray
+    target_q: np.ndarray
+
+
+@dataclass
+class StepResult:
+    """Quantities of one transition (numpy, per arm on the leading axis of size 2)."""
+
+    reward: np.ndarray
+    terms: list[np.ndarray]
+    pos_error: np.ndarray
+    clearance: float
+    self_distance: np.ndarray
+    clipped: np.ndarray
+
+
+class DualArmSim:
+    """Two 7-DOF arms, their targets and the coal distance model.
+
+    Args:
+        config: A validated environment config.
+    """
+
+    def __init__(self, config: EnvConfig) -> None:
+        self.config = config
+        self.base_poses = config.resolved_base_poses()
+        self.fk = DualArmFK(self.base_poses)
+        self.checker = CoalCollisionChecker(config.link_radii)
+        self.q = np.zeros((2, NUM_JOINTS))
+        self.t = 0
+        self.episode: Episode | None = None
+        self.target_pos = np.zeros((config.max_steps + 1, 2, 3))
+        self.ee_pos = np.zeros((2, 3))
+        self.clearance = 0.0
+        self.self_distance = np.zeros(2)
+        self.rewards = RewardTerms(config.rewards)
+        self._clearance2 = np.zeros(2)
+        self._scale = config.max_joint_speed * config.dt
+        self._half_range = 0.5 * (JOINT_UPPER - JOINT_LOWER)
+        self._mid = 0.5 * (JOINT_UPPER + JOINT_LOWER)
+
+    # ------------------------------------------------------------------ distances
+    def _update_geometry(self, q: np.ndarray) -> tuple[float, float, float]:
+        self.fk.update(q)
+        self.checker.set_poses(self.fk.rotations, self.fk.centres)
+        return self.checker.clearance_and_self()
+
+    def configuration_is_free(self, q: np.ndarray) -> bool:
+        """True when ``q`` (shape (2, 7)) has clearance and both self distances >= D."""
+        d = self.config.collision_threshold
+        clearance, s0, s1 = self._update_geometry(q)
+        return clearance >= d and s0 >= d and s1 >= d
+
+    # ------------------------------------------------------------------ episodes
+    def _sample_free(self, rng: np.random.Generator, draw) -> np.ndarray:
+        for _ in range(self.config.max_sampling_tries):
+            candidate = draw()
+            if all(self.configuration_is_free(q) for q in candidate.reshape(-1, 2, NUM_JOINTS)):
+                return candidate
+        raise RuntimeError(
+            f"no collision-free sample in max_sampling_tries={self.config.max_sampling_tries} tries; "
+            "the layout, link_radii or collision_threshold leave too little free space"
+        )
+
+    def sample_episode(self, rng: np.random.Generator) -> Episode:
+        """Draws a collision-free episode for the configured task."""
+        c = self.config
+        if c.task == "reach":
+            target = self._sample_free(rng, lambda: uniform_configs(rng.random((2, NUM_JOINTS))))
+            q0 = self._sample_free(rng, lambda: uniform_configs(rng.random((2, NUM_JOINTS))))
+            return Episode(q0, np.repeat(target[None], c.max_steps + 1, axis=0))
+        times = np.arange(c.max_steps + 1) * c.dt
+        peak = c.track_speed_fraction * c.max_joint_speed
+
+        def draw() -> np.ndarray:
+            params = trajectory_from_uniform(rng.random((4, 2, NUM_JOINTS)), c.track_max_amplitude, peak)
+            return trajectory_q(params, times)
+
+        target_q = self._sample_free(rng, draw)
+        return Episode(target_q[0].copy(), target_q)
+
+    def reset(self, episode: Episode) -> None:
+        """Starts ``episode``."""
+        self.episode = episode
+        self.t = 0
+        self.q = np.array(episode.q0, dtype=np.float64)
+        unique = episode.target_q[:1] if self.config.task == "reach" else episode.target_q
+        tips = forward_kinematics(unique, self.base_poses)[..., -1, :, :]
+        tips = np.broadcast_to(tips, (len(episode.target_q), *tips.shape[1:]))
+        self.target_pos = tips[..., :3, 3]
+        self.target_euler = euler_zyx(tips[..., :3, :3])
+        self.clearance, s0, s1 = self._update_geometry(self.q)
+        self.self_distance = np.array([s0, s1])
+        self.ee_pos = self.fk.frames[:, -1, :3, 3].copy()
+
+    # ------------------------------------------------------------------ transition
+    def next_q(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint angles after ``action`` (shape (2, 7), in [-1, 1]), clipped to the limits, and the clip count."""
+        a = np.clip(action, -1.0, 1.0)
+        if self.config.action_mode == "delta":
+            raw = self.q + a * self._scale
+        else:
+            raw = self._mid + a * self._half_range
+        q = np.minimum(np.maximum(raw, JOINT_LOWER), JOINT_UPPER)
+        return q, (q != raw).sum(-1)
+
+    def step(self, action: np.ndarray) -> StepResult:
+        """Applies ``action`` (shape (2, 7)) and returns the transition's quantities."""
+        q, clipped = self.next_q(action)
+        dq = q - self.q
+        self.q = q
+        self.t += 1
+        clearance, s0, s1 = self._update_geometry(q)
+        self.clearance = clearance
+        self.self_distance = np.array([s0, s1])
+        self.ee_pos = self.fk.frames[:, -1, :3, 3].copy()
+        diff = self.target_pos[self.t] - self.ee_pos
+        pos_error = np.sqrt((diff * diff).sum(-1))
+        self._clearance2.fill(clearance)
+        quantities = StepQuantities(pos_error, dq, self._clearance2, self.self_distance,
+                                    self.config.collision_threshold)
+        reward, terms = self.rewards(quantities)
+        return StepResult(reward, terms, pos_error, clearance, self.self_distance, clipped)
+
+    # ------------------------------------------------------------------ views
+    def current_target(self) -> np.ndarray:
+        """The target l_{t+1} the arms must reach at the next step (world, m). Shape: (2, 3)."""
+        return self.target_pos[min(self.t + 1, self.config.max_steps)]
+
+    def observations(self) -> np.ndarray:
+        """Per-agent observations (see the env card), gathered from :meth:`state`. Shape: (2, 31)."""
+        return self.state()[OBSERVATION_INDEX]
+
+    def state(self) -> np.ndarray:
+        """The global state for a centralised critic (see the env card). Shape: (34,)."""
+        target = self.current_target()
+        s = np.empty(STATE_DIM)
+        s[0:14] = self.q.reshape(-1)
+        s[14:20] = target.reshape(-1)
+        s[20:26] = self.ee_pos.reshape(-1)
+        s[26:32] = (target - self.ee_pos).reshape(-1)
+        s[32], s[33] = self.clearance, 1.0 - self.t / self.config.max_steps
+        return s
