@@ -5,3 +5,7 @@ from marl_arms.pettingzoo_api import env, parallel_env, raw_env
 
 __all__ = ["EnvConfig", "env", "parallel_env", "raw_env"]
 __version__ = "0.1.0"
+
+from marl_arms.gym_env import register as _register_gym
+
+_register_gym()

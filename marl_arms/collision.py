@@ -98,6 +98,7 @@ class CoalCollisionChecker:
         self._build()
 
     def _build(self) -> None:
+        self._bound = None
         self._shapes = shapes = [coal.Capsule(r, length) for r, length in zip(self.link_radii, LINK_LENGTHS)]
         self._inter = [coal.ComputeDistance(shapes[i], shapes[j]) for i, j in INTER_PAIRS]
         self._self = [coal.ComputeDistance(shapes[i], shapes[j]) for i, j in SELF_PAIRS]
@@ -105,6 +106,7 @@ class CoalCollisionChecker:
         self._request = coal.DistanceRequest()
         self._result = coal.DistanceResult()
         self._pairs = np.zeros(len(INTER_PAIRS))
+        self._bound: tuple | None = None
 
     def __getstate__(self) -> dict:
         return {"link_radii": self.link_radii}
@@ -120,9 +122,12 @@ class CoalCollisionChecker:
             rotations: Capsule rotations (arm, link), capsule axis = third column. Shape: (2, 3, 3, 3).
             centres: Capsule centres (arm, link, xyz). Shape: (2, 3, 3).
         """
-        for arm in range(2):
-            for link in range(NUM_LINKS):
-                self._transforms[arm][link].setTransform(rotations[arm, link], centres[arm, link])
+        if self._bound is None or self._bound[0] is not rotations or self._bound[1] is not centres:
+            views = [(self._transforms[a][k].setTransform, rotations[a, k], centres[a, k])
+                     for a in range(2) for k in range(NUM_LINKS)]
+            self._bound = (rotations, centres, views)
+        for set_transform, rotation, centre in self._bound[2]:
+            set_transform(rotation, centre)
 
     def distances(self, frames: np.ndarray) -> Distances:
         """Signed distances for one configuration.

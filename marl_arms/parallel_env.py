@@ -123,7 +123,8 @@ def validate_actions(actions: Any, agents: list[str]) -> np.ndarray:
     finite = np.isfinite(out).all(-1)
     if not finite.all():
         agent = agents[int(np.argmin(finite))]
-        raise ValueError(f"action of {agent!r} must be finite (allowed range [-1, 1]), got {out[agents.index(agent)].tolist()}")
+        values = out[agents.index(agent)].tolist()
+        raise ValueError(f"action of {agent!r} must be finite (allowed range [-1, 1]), got {values}")
     return out
 
 
@@ -148,14 +149,14 @@ class DualArmParallelEnv(ParallelEnv):
         self.state_space = spaces.Box(low, high, dtype=np.float64)
 
     # PettingZoo checks that these return the same object every call
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - two agents, lives as long as the env
+    @functools.cache  # noqa: B019 - two agents, lives as long as the env
     def observation_space(self, agent: str) -> spaces.Box:
         """Observation space of ``agent`` (shape (31,))."""
         self._check_agent(agent)
         low, high = _observation_bounds()
         return spaces.Box(low, high, dtype=np.float64)
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
+    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
         """Action space of ``agent``: ``Box(-1, 1, (7,))``."""
         self._check_agent(agent)

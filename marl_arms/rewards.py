@@ -49,7 +49,7 @@ def position_error_tanh(s: StepQuantities, std: float) -> Array:
 
 def motion_l1(s: StepQuantities) -> Array:
     """The paper's motion cost: ``sum_i |Δq_i|`` of the own arm (rad). Shape: (..., 2)."""
-    return namespace(s.dq).abs(s.dq).sum(-1)
+    return abs(s.dq).sum(-1)
 
 
 def collision(s: StepQuantities) -> Array:
@@ -59,9 +59,8 @@ def collision(s: StepQuantities) -> Array:
 
 def clearance_hinge(s: StepQuantities, margin: float) -> Array:
     """Shared: ``max(0, D + margin - clearance)`` (m), a smooth warning before a collision. Shape: (..., 2)."""
-    xp = namespace(s.clearance)
-    gap = s.threshold + margin - s.clearance
-    return xp.maximum(gap, gap * 0.0)
+    gap = (s.threshold + margin) - s.clearance
+    return gap * (gap > 0)
 
 
 def self_collision(s: StepQuantities) -> Array:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from marl_arms.collision import CoalCollisionChecker
@@ -37,6 +38,21 @@ def _observation_index() -> np.ndarray:
 
 OBSERVATION_INDEX = _observation_index()
 """Agent observations as a gather from the global state: ``obs[i] = state[OBSERVATION_INDEX[i]]``."""
+
+
+@numba.njit(cache=True)
+def _advance(q, action, delta_mode, scale, mid, half_range, lo, hi, out_q, out_dq, out_clipped):  # pragma: no cover
+    """Compiled :meth:`DualArmSim.next_q`: writes the new q, Δq and per-arm clip counts."""
+    for arm in range(q.shape[0]):
+        count = 0
+        for j in range(q.shape[1]):
+            a = min(max(action[arm, j], -1.0), 1.0)
+            raw = q[arm, j] + a * scale if delta_mode else mid[j] + a * half_range[j]
+            new = min(max(raw, lo[j]), hi[j])
+            count += new != raw
+            out_q[arm, j] = new
+            out_dq[arm, j] = new - q[arm, j]
+        out_clipped[arm] = count
 
 
 @dataclass
@@ -86,6 +102,7 @@ class DualArmSim:
         self.self_distance = np.zeros(2)
         self.rewards = RewardTerms(config.rewards)
         self._clearance2 = np.zeros(2)
+        self._delta = config.action_mode == "delta"
         self._scale = config.max_joint_speed * config.dt
         self._half_range = 0.5 * (JOINT_UPPER - JOINT_LOWER)
         self._mid = 0.5 * (JOINT_UPPER + JOINT_LOWER)
@@ -145,20 +162,26 @@ class DualArmSim:
         self.ee_pos = self.fk.frames[:, -1, :3, 3].copy()
 
     # ------------------------------------------------------------------ transition
-    def next_q(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Joint angles after ``action`` (shape (2, 7), in [-1, 1]), clipped to the limits, and the clip count."""
-        a = np.clip(action, -1.0, 1.0)
-        if self.config.action_mode == "delta":
-            raw = self.q + a * self._scale
-        else:
-            raw = self._mid + a * self._half_range
-        q = np.minimum(np.maximum(raw, JOINT_LOWER), JOINT_UPPER)
-        return q, (q != raw).sum(-1)
+    def next_q(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The transition's joint update.
+
+        ``a`` is clipped to [-1, 1]; ``delta``: ``q + a · max_joint_speed · dt``, ``absolute``:
+        ``mid + a · half_range``; then clipped to the joint limits.
+
+        Args:
+            action: Actions of both arms. Shape: (2, 7).
+
+        Returns:
+            ``(new q, Δq, number of joints clipped per arm)``, shapes (2, 7), (2, 7), (2,).
+        """
+        q, dq, clipped = np.empty((2, NUM_JOINTS)), np.empty((2, NUM_JOINTS)), np.empty(2, dtype=np.int64)
+        _advance(self.q, action, self._delta, self._scale, self._mid, self._half_range, JOINT_LOWER, JOINT_UPPER,
+                 q, dq, clipped)
+        return q, dq, clipped
 
     def step(self, action: np.ndarray) -> StepResult:
         """Applies ``action`` (shape (2, 7)) and returns the transition's quantities."""
-        q, clipped = self.next_q(action)
-        dq = q - self.q
+        q, dq, clipped = self.next_q(action)
         self.q = q
         self.t += 1
         clearance, s0, s1 = self._update_geometry(q)

@@ -15,8 +15,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from marl_arms.backend import Array, namespace
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
 

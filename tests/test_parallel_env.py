@@ -1,0 +1,212 @@
+"""PettingZoo acceptance tests, the env card's contract, determinism and bad input."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
+
+from marl_arms import env, parallel_env
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
+from marl_arms.simulator import OBSERVATION_INDEX
+
+TASKS = ["reach", "track"]
+
+
+@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("action_mode", ["delta", "absolute"])
+def test_parallel_api(task, action_mode):
+    parallel_api_test(parallel_env(task=task, action_mode=action_mode, max_steps=30), num_cycles=80)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_parallel_seed(task):
+    parallel_seed_test(lambda: parallel_env(task=task, max_steps=30), num_cycles=60)
+
+
+def test_aec_api():
+    api_test(env(max_steps=30), num_cycles=60)
+
+
+def test_render():
+    render_test(lambda render_mode=None: env(render_mode=render_mode, max_steps=3))
+
+
+def test_rgb_array_shows_something():
+    e = parallel_env(render_mode="rgb_array", max_steps=5)
+    e.reset(seed=0)
+    image = e.render()
+    assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
+    assert image.std() > 5  # not a blank canvas
+    e.close()
+
+
+def test_metadata_and_spaces():
+    e = parallel_env()
+    assert {"name", "render_modes", "render_fps"} <= set(e.metadata)
+    assert e.possible_agents == ["arm_0", "arm_1"]
+    assert e.observation_space("arm_0") is e.observation_space("arm_0")
+    assert e.action_space("arm_1").shape == (7,)
+    assert e.state_space.shape == (34,)
+    assert set(e.base_poses) == {"arm_0", "arm_1"} and e.base_poses["arm_0"].shape == (4, 4)
+
+
+def test_infos_have_the_documented_keys(small_env):
+    _, infos = small_env.reset(seed=0)
+    obs, _, _, _, infos = small_env.step({a: np.zeros(7, np.float32) for a in small_env.agents})
+    for agent in ("arm_0", "arm_1"):
+        info = infos[agent]
+        assert {"q", "ee_pos", "target_pos", "pos_error", "clearance", "collision", "joints_clipped",
+                "reward_terms", "self_distance", "success"} <= set(info)
+        assert np.isclose(info["pos_error"], np.linalg.norm(info["target_pos"] - info["ee_pos"]))
+    assert infos["arm_0"]["clearance"] == infos["arm_1"]["clearance"]
+    shared = infos["arm_0"]["reward_terms"]["collision"], infos["arm_1"]["reward_terms"]["collision"]
+    assert shared[0] == shared[1]
+
+
+def test_observation_matches_state_layout(small_env):
+    small_env.reset(seed=3)
+    obs, *_ = small_env.step({a: np.full(7, 0.3, np.float32) for a in small_env.agents})
+    state = small_env.state()
+    for i, agent in enumerate(small_env.possible_agents):
+        np.testing.assert_array_equal(obs[agent], state[OBSERVATION_INDEX[i]])
+    np.testing.assert_allclose(obs["arm_0"][23:26], obs["arm_0"][14:17] - obs["arm_0"][20:23])
+    np.testing.assert_array_equal(obs["arm_0"][0:7], obs["arm_1"][7:14])
+
+
+def test_reward_is_sum_of_reported_terms(small_env):
+    small_env.reset(seed=1)
+    _, rewards, _, _, infos = small_env.step({a: np.ones(7, np.float32) for a in small_env.agents})
+    for agent in small_env.possible_agents:
+        assert np.isclose(rewards[agent], sum(infos[agent]["reward_terms"].values()))
+
+
+def test_start_and_targets_are_collision_free():
+    e = parallel_env(max_steps=10)
+    d = e.config.collision_threshold
+    for seed in range(20):
+        _, infos = e.reset(seed=seed)
+        assert infos["arm_0"]["clearance"] >= d
+        assert all(infos[a]["self_distance"] >= d for a in e.agents)
+        target_q = e.sim.episode.target_q
+        for q in target_q[:: max(1, len(target_q) // 5)]:
+            assert e.sim.configuration_is_free(q)
+
+
+def test_track_targets_move_and_state_holds_next_point():
+    e = parallel_env(task="track", max_steps=40)
+    obs, _ = e.reset(seed=0)
+    np.testing.assert_allclose(obs["arm_0"][14:17], e.sim.target_pos[1][0])  # l_{t+1} at t = 0
+    assert np.linalg.norm(e.sim.target_pos[-1] - e.sim.target_pos[0]) > 1e-3
+    step_sizes = np.linalg.norm(np.diff(e.sim.target_pos, axis=0), axis=-1)
+    assert step_sizes.max() < 0.05  # smooth: below 5 cm per step
+
+
+def test_truncation_at_max_steps(small_env):
+    small_env.reset(seed=0)
+    for t in range(small_env.config.max_steps):
+        _, _, terms, truncs, _ = small_env.step({a: np.zeros(7, np.float32) for a in small_env.possible_agents})
+        assert not any(terms.values())
+        assert all(truncs.values()) == (t == small_env.config.max_steps - 1)
+    assert small_env.agents == []
+    with pytest.raises(RuntimeError, match="reset"):
+        small_env.step({a: np.zeros(7, np.float32) for a in small_env.possible_agents})
+
+
+def test_delta_action_moves_by_max_speed_and_clips_at_limits():
+    e = parallel_env(max_steps=200)
+    e.reset(seed=0)
+    q0 = e.sim.q.copy()
+    e.step({a: np.full(7, 0.5, np.float32) for a in e.agents})
+    expected = np.minimum(q0 + 0.5 * e.config.max_joint_speed * e.config.dt, JOINT_UPPER)
+    np.testing.assert_allclose(e.sim.q, expected)
+    for _ in range(100):
+        _, _, _, _, infos = e.step({a: np.full(7, 5.0, np.float32) for a in e.agents})  # clipped to 1
+    np.testing.assert_allclose(e.sim.q, np.tile(JOINT_UPPER, (2, 1)))
+    assert infos["arm_0"]["joints_clipped"] == 7
+
+
+def test_absolute_action_is_the_paper_form():
+    e = parallel_env(action_mode="absolute")
+    e.reset(seed=0)
+    e.step({"arm_0": -np.ones(7, np.float32), "arm_1": np.ones(7, np.float32)})
+    np.testing.assert_allclose(e.sim.q[0], JOINT_LOWER)
+    np.testing.assert_allclose(e.sim.q[1], JOINT_UPPER)
+
+
+BAD_ACTIONS = [
+    ({"arm_0": np.zeros(7, np.float32)}, "missing \\['arm_1'\\]"),
+    ({"arm_0": np.zeros(7), "arm_1": np.zeros(7), "arm_9": np.zeros(7)}, "unknown \\['arm_9'\\]"),
+    ({"arm_0": np.zeros(6), "arm_1": np.zeros(7)}, "'arm_0'.*shape \\(7,\\).*\\(6,\\)"),
+    ({"arm_0": np.zeros(7), "arm_1": np.zeros(7, dtype=np.int64)}, "'arm_1'.*float.*int64"),
+    ({"arm_0": np.array([np.nan] + [0.0] * 6), "arm_1": np.zeros(7)}, "'arm_0'.*finite.*nan"),
+    ({"arm_0": np.zeros(7), "arm_1": np.array([np.inf] * 7)}, "'arm_1'.*finite.*inf"),
+    ([np.zeros(7), np.zeros(7)], "dict"),
+]
+
+
+@pytest.mark.parametrize("actions,message", BAD_ACTIONS)
+def test_bad_action_is_rejected_and_changes_nothing(actions, message):
+    good = {a: np.full(7, 0.2, np.float32) for a in ("arm_0", "arm_1")}
+    reference, probe = parallel_env(max_steps=20), parallel_env(max_steps=20)
+    reference.reset(seed=5)
+    probe.reset(seed=5)
+    reference.step(good)
+    probe.step(good)
+    with pytest.raises(ValueError, match=message):
+        probe.step(actions)
+    expected, got = reference.step(good), probe.step(good)
+    for a, b in zip(expected, got):
+        assert a.keys() == b.keys()
+        for k in a:
+            if isinstance(a[k], dict):
+                assert a[k].keys() == b[k].keys()
+                assert all(np.array_equal(a[k][x], b[k][x]) for x in a[k])
+            else:
+                np.testing.assert_array_equal(a[k], b[k])
+
+
+@pytest.mark.parametrize("overrides,message", [
+    ({"bogus": 1}, "unknown env config key.*bogus"),
+    ({"collision_threshold": -0.1}, "collision_threshold.*>= 0.*-0.1"),
+    ({"task": "juggle"}, "task.*reach.*track.*juggle"),
+    ({"max_steps": 0}, "max_steps.*>= 1"),
+    ({"link_radii": [0.1, 0.1]}, "link_radii.*3"),
+    ({"base_poses": np.eye(4).tolist()}, "base_poses.*\\(2, 4, 4\\)"),
+    ({"base_poses": [np.diag([1.0, 1.0, -1.0, 1.0]).tolist()] * 2}, "proper"),
+    ({"rewards": {"nope": {"weight": 1.0}}}, "unknown reward term 'nope'"),
+    ({"rewards": {"position_error_tanh": {"weight": 1.0}}}, "position_error_tanh.*std"),
+    ({"rewards": {"collision": {"weight": float("nan")}}}, "collision.weight.*finite"),
+])
+def test_bad_config_is_rejected(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        parallel_env(**overrides)
+
+
+def test_bad_render_mode():
+    with pytest.raises(ValueError, match="render_mode.*'ascii'"):
+        parallel_env(render_mode="ascii")
+
+
+def test_env_pickles_and_copies():
+    import pickle
+
+    e = parallel_env(max_steps=10)
+    e.reset(seed=0)
+    clone = pickle.loads(pickle.dumps(e))
+    twin = copy.deepcopy(e)
+    acts = {a: np.full(7, 0.1, np.float32) for a in e.agents}
+    r1, r2, r3 = e.step(acts)[1], clone.step(acts)[1], twin.step(acts)[1]
+    assert r1 == r2 == r3
+
+
+def test_given_episode_reproduces_itself():
+    e = parallel_env(max_steps=15)
+    e.reset(seed=2)
+    episode = e.sim.episode
+    acts = [{a: np.random.default_rng(k).uniform(-1, 1, 7) for a in e.agents} for k in range(15)]
+    first = [e.step(a)[1] for a in acts]
+    e.reset(seed=99, options={"episode": episode})
+    assert [e.step(a)[1] for a in acts] == first

@@ -1,0 +1,59 @@
+"""Reward terms on hand-built states (numpy and torch give the same)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from marl_arms import rewards as R
+
+
+def hand_built(to_torch: bool = False) -> R.StepQuantities:
+    """Arm 0 is 1 cm off its target and moved joint 0 by +0.1 and joint 3 by -0.2; arm 1 sits on its target.
+
+    The arms are 1 cm apart (below D = 2 cm); arm 1's own links are 5 cm apart.
+    """
+    dq = np.zeros((2, 7))
+    dq[0, 0], dq[0, 3] = 0.1, -0.2
+    values = dict(pos_error=np.array([0.01, 0.0]), dq=dq, clearance=np.array([0.01, 0.01]),
+                  self_distance=np.array([0.3, 0.05]))
+    if to_torch:
+        values = {k: torch.tensor(v) for k, v in values.items()}
+    return R.StepQuantities(threshold=0.02, **values)
+
+
+@pytest.mark.parametrize("to_torch", [False, True])
+def test_terms_on_hand_built_state(to_torch):
+    s = hand_built(to_torch)
+    as_list = lambda x: np.asarray(x).tolist()  # noqa: E731
+    assert as_list(R.position_error_l2(s)) == [0.01, 0.0]
+    np.testing.assert_allclose(as_list(R.position_error_tanh(s, std=0.01)), [1 - math.tanh(1.0), 1.0])
+    np.testing.assert_allclose(as_list(R.motion_l1(s)), [0.3, 0.0])
+    assert as_list(R.collision(s)) == [1.0, 1.0]  # shared: both agents pay
+    np.testing.assert_allclose(as_list(R.clearance_hinge(s, margin=0.05)), [0.06, 0.06])
+    assert as_list(R.self_collision(s)) == [0.0, 0.0]
+
+
+def test_hinge_is_zero_beyond_margin_and_collision_off_when_clear():
+    s = hand_built()
+    s.clearance = np.array([0.2, 0.2])
+    assert R.clearance_hinge(s, margin=0.05).tolist() == [0.0, 0.0]
+    assert R.collision(s).tolist() == [0.0, 0.0]
+
+
+def test_weighted_sum_and_names():
+    terms = R.RewardTerms({"position_error_l2": {"weight": -2.0}, "collision": {"weight": -10.0},
+                           "fine": {"term": "position_error_tanh", "weight": 0.5, "std": 0.01}})
+    total, values = terms(hand_built())
+    assert terms.names == ["position_error_l2", "collision", "fine"]
+    expected = -2.0 * np.array([0.01, 0.0]) - 10.0 + 0.5 * np.array([1 - math.tanh(1.0), 1.0])
+    np.testing.assert_allclose(total, expected)
+    np.testing.assert_allclose(sum(values), total)
+
+
+def test_empty_terms_give_zero_reward():
+    total, values = R.RewardTerms({})(hand_built())
+    assert total.tolist() == [0.0, 0.0] and values == []
