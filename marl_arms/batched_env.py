@@ -1,0 +1,401 @@
+"""N dual-arm environments stepped at once as torch tensors (CPU or CUDA): the fast path for RL training.
+
+This is the same environment as :class:`marl_arms.parallel_env.DualArmParallelEnv` (``tests/test_batched_env.py``
+proves the transitions equal, float64 to 1e-9, float32 to 1e-4): same kinematics (Table 1), tasks and reset
+distribution (:mod:`marl_arms.tasks`), action semantics, reward terms (:class:`marl_arms.rewards.RewardTerms`),
+observation and state layouts (see the ParallelEnv's module docstring) and truncation after ``max_steps``. Finished
+environments reset automatically; :meth:`BatchedDualArmEnv.step` then returns the reset observations and the last
+ones in ``info["final_observation"]``.
+
+=====================  ==================================================================
+``step(actions)``      actions ``(N, 2, 7)`` in [-1, 1] (finite values outside are clipped)
+observations           ``(N, 2, 31)``: per agent, the ParallelEnv's observation layout
+state                  ``(N, 34)``: the global state
+reward                 ``(N, 2)``: per agent, shared collision penalty included
+terminated/truncated   ``(N,)`` bool; no terminations, truncation at ``max_steps``
+=====================  ==================================================================
+
+Collision backends: ``torch`` (closed-form capsule distances of :mod:`marl_arms.segment_distance`, the accelerator)
+and ``coal`` (coal's per-pair functors in a loop over environments after vectorised FK, the reference).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from marl_arms.collision import CoalCollisionChecker, capsule_poses
+from marl_arms.config import EnvConfig
+from marl_arms.kinematics import (
+    DH_A,
+    DH_ALPHA,
+    DH_D,
+    DH_THETA_OFFSET,
+    JOINT_LOWER,
+    JOINT_UPPER,
+    NUM_JOINTS,
+    forward_kinematics,
+)
+from marl_arms.rewards import RewardTerms, StepQuantities
+from marl_arms.segment_distance import pair_distances_xyz_first, pair_radii
+from marl_arms.simulator import OBS_DIM, OBSERVATION_INDEX, Episode
+from marl_arms.tasks import TrajectoryParams, is_collision_free, trajectory_from_uniform, trajectory_q, uniform_configs
+
+COLLISION_BACKENDS = ("torch", "coal")
+
+
+def _exact(value: float) -> float:
+    """Rounds cos/sin of Table 1's right angles (e.g. ``cos(pi/2) = 6e-17``) to exact 0 so their terms drop out."""
+    return 0.0 if abs(value) < 1e-12 else float(value)
+
+
+class TorchDualArmFK:
+    """Fused forward kinematics of both arms, xyz first and the batch last (elementwise torch ops only).
+
+    With ``P_k = P_{k-1} R_z(θ_k) T_z(d_k) T_x(a_k) R_x(α_k)`` only two columns rotate by ``θ_k`` and the origin moves
+    by ``a_k x + d_k z``, so a joint costs a few elementwise operations instead of a 4x4 product. Equal to
+    :func:`marl_arms.kinematics.forward_kinematics` (tested).
+
+    Args:
+        base_poses: Base pose of each arm in the world. Shape: (2, 4, 4).
+        dtype: Floating dtype of the results.
+        device: Torch device.
+    """
+
+    def __init__(self, base_poses: np.ndarray, dtype: torch.dtype, device: torch.device) -> None:
+        base = torch.as_tensor(base_poses, dtype=dtype, device=device)
+        self._base_cols = [base[:, :3, k].T[:, :, None].contiguous() for k in range(4)]  # x, y, z, origin: (3, 2, 1)
+        self._offset = torch.as_tensor(DH_THETA_OFFSET, dtype=dtype, device=device)
+        self._joints = [(_exact(DH_D[i]), _exact(DH_A[i]), _exact(math.cos(DH_ALPHA[i])), _exact(math.sin(DH_ALPHA[i])))
+                        for i in range(NUM_JOINTS)]
+
+    def origins(self, q: torch.Tensor) -> list[torch.Tensor]:
+        """World origins of frames 0..7.
+
+        Args:
+            q: Joint angles of both arms (rad). Shape: (B, 2, 7).
+
+        Returns:
+            Eight tensors of shape (3, 2, B) (xyz, arm, batch); frame 0's broadcasts as (3, 2, 1).
+        """
+        theta = (q + self._offset).permute(2, 1, 0).contiguous()  # (7, 2, B)
+        cos, sin = theta.cos(), theta.sin()
+        x, y, z, p = self._base_cols
+        out = [p]
+        for i, (d, a, ca, sa) in enumerate(self._joints):
+            c, s = cos[i], sin[i]
+            xr, yr = x * c + y * s, y * c - x * s  # columns after R_z(θ)
+            if a:
+                p = p + a * xr
+            if d:
+                p = p + d * z
+            x, y, z = xr, _combine(ca, yr, sa, z), _combine(ca, z, -sa, yr)  # columns after R_x(α)
+            out.append(p)
+        return [v.expand(3, 2, q.shape[0]) for v in out]
+
+
+def _combine(wa: float, a: torch.Tensor, wb: float, b: torch.Tensor) -> torch.Tensor:
+    """``wa a + wb b``, skipping zero weights and unit multiplications."""
+    terms = [v if w == 1.0 else -v if w == -1.0 else w * v for w, v in ((wa, a), (wb, b)) if w]
+    return terms[0] if len(terms) == 1 else terms[0] + terms[1]
+
+
+@dataclass
+class BatchedStep:
+    """What :meth:`BatchedDualArmEnv.step` returns (all on the env's device).
+
+    Attributes:
+        observations: Per-agent observations after the step (reset ones for finished envs). Shape: (N, 2, 31).
+        reward: Per-agent reward. Shape: (N, 2).
+        terminated: Always False. Shape: (N,).
+        truncated: True where the episode reached ``max_steps`` (and was reset). Shape: (N,).
+        info: ``pos_error`` (N, 2), ``clearance`` (N,), ``collision`` (N,), ``self_distance`` (N, 2),
+            ``joints_clipped`` (N, 2), ``reward_terms`` (name -> (N, 2) weighted), ``state`` (N, 34); when an env
+            finished, also ``final_observation`` (N, 2, 31) and ``final_state`` (N, 34) from before the reset.
+    """
+
+    observations: torch.Tensor
+    reward: torch.Tensor
+    terminated: torch.Tensor
+    truncated: torch.Tensor
+    info: dict
+
+
+class BatchedDualArmEnv:
+    """N copies of the dual-arm environment as torch tensors, auto-resetting.
+
+    Args:
+        config: Environment config (object, dict of its fields, or None for the defaults).
+        num_envs: Number of environments N.
+        device: Torch device (``cpu``, ``cuda``, ...).
+        dtype: ``torch.float32`` (default) or ``torch.float64``.
+        collision_backend: ``torch`` (closed-form capsule distances) or ``coal`` (reference, loop over envs).
+        seed: Seed of the env's torch generator (reset distribution).
+    """
+
+    def __init__(self, config: EnvConfig | dict | None, num_envs: int, device: str | torch.device = "cpu",
+                 dtype: torch.dtype = torch.float32, collision_backend: str = "torch", seed: int = 0) -> None:
+        self.config = config if isinstance(config, EnvConfig) else EnvConfig.from_dict(config)
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if dtype not in (torch.float32, torch.float64):
+            raise ValueError(f"dtype must be torch.float32 or torch.float64, got {dtype!r}")
+        if collision_backend not in COLLISION_BACKENDS:
+            raise ValueError(f"collision_backend must be one of {list(COLLISION_BACKENDS)}, got {collision_backend!r}")
+        self.num_envs, self.device, self.dtype = num_envs, torch.device(device), dtype
+        self.collision_backend = collision_backend
+        self.max_steps = self.config.max_steps
+        self._setup_constants()
+        self._generator = torch.Generator(device=self.device)
+        self.reset(seed)
+
+    # ------------------------------------------------------------------ setup
+    def _setup_constants(self) -> None:
+        c, kw = self.config, {"dtype": self.dtype, "device": self.device}
+        self.base_poses = c.resolved_base_poses()
+        self.fk = TorchDualArmFK(self.base_poses, self.dtype, self.device)
+        self.rewards = RewardTerms(c.rewards)
+        self._lo, self._hi = torch.as_tensor(JOINT_LOWER, **kw), torch.as_tensor(JOINT_UPPER, **kw)
+        self._mid, self._half = 0.5 * (self._hi + self._lo), 0.5 * (self._hi - self._lo)
+        self._scale = c.max_joint_speed * c.dt
+        self._radii = pair_radii(c.link_radii, torch.zeros((), **kw))
+        self._checker = CoalCollisionChecker(c.link_radii) if self.collision_backend == "coal" else None
+        self._obs_index = torch.as_tensor(OBSERVATION_INDEX.reshape(-1), device=self.device)
+        self._rows = torch.arange(self.num_envs, device=self.device)
+        self._times = torch.arange(c.max_steps + 1, **kw) * c.dt
+        n, steps = self.num_envs, 1 if c.task == "reach" else c.max_steps + 1
+        self.q = torch.zeros(n, 2, NUM_JOINTS, **kw)
+        """Joint angles of both arms (rad). Shape: (N, 2, 7)."""
+        self.t = torch.zeros(n, dtype=torch.long, device=self.device)
+        """Steps taken in the current episode. Shape: (N,)."""
+        self.target_pos = torch.zeros(n, steps, 2, 3, **kw)
+        """Target positions (world, m) of each step (track) or the one static target (reach). Shape: (N, S, 2, 3)."""
+        self.ee_pos = torch.zeros(n, 2, 3, **kw)
+        self.clearance = torch.zeros(n, **kw)
+        self.self_distance = torch.zeros(n, 2, **kw)
+
+    # ------------------------------------------------------------------ geometry
+    def geometry(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """End effectors and distances of configurations with the configured backend.
+
+        Args:
+            q: Joint angles (rad). Shape: (B, 2, 7).
+
+        Returns:
+            ``(ee_pos (B, 2, 3), clearance (B,), self_distance (B, 2))``.
+        """
+        if self._checker is not None:
+            return self._coal_geometry(q)
+        o = self.fk.origins(q)
+        starts = torch.stack([o[2], o[4], o[6]], 2).reshape(3, 6, -1)  # (3, arm * 3 + link, B)
+        ends = torch.stack([o[3], o[5], o[7]], 2).reshape(3, 6, -1)
+        d = pair_distances_xyz_first(starts, ends, self._radii)  # (11, B)
+        return o[7].permute(2, 1, 0), d[:9].amin(0), d[9:].T
+
+    def _coal_geometry(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        frames = forward_kinematics(q.detach().to("cpu", torch.float64), torch.as_tensor(self.base_poses)).numpy()
+        rotations, centres = capsule_poses(frames)  # vectorised over all links: (B, 2, 3, 3, 3), (B, 2, 3, 3)
+        out = np.empty((len(q), 3))
+        for k in range(len(q)):
+            self._checker.set_poses(rotations[k], centres[k])
+            out[k] = self._checker.clearance_and_self()
+        out_t = torch.as_tensor(out, dtype=self.dtype, device=self.device)
+        ee = torch.as_tensor(frames[:, :, -1, :3, 3], dtype=self.dtype, device=self.device)
+        return ee, out_t[:, 0], out_t[:, 1:]
+
+    # ------------------------------------------------------------------ episodes
+    def reset(self, seed: int | None = None) -> torch.Tensor:
+        """Samples new episodes for all envs (reseeding first when ``seed`` is given).
+
+        Returns:
+            The observations. Shape: (N, 2, 31).
+        """
+        if seed is not None:
+            self._generator.manual_seed(int(seed))
+        self.reset_envs(self._rows)
+        return self.observations()
+
+    def reset_envs(self, env_ids: torch.Tensor) -> None:
+        """Samples new collision-free episodes for the envs ``env_ids`` (shape (k,), long)."""
+        if len(env_ids) == 0:
+            return
+        k, c = len(env_ids), self.config
+        if c.task == "reach":
+            target_q, target_pos = self._sample_free(k, lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS)))
+            q0, _ = self._sample_free(k, lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS)))
+            q0 = q0[:, 0]
+        else:
+            target_q, target_pos = self._sample_free(k, self._draw_trajectories)
+            q0 = target_q[:, 0]
+        self._start(env_ids, q0, target_pos)
+
+    def _rand(self, *shape: int) -> torch.Tensor:
+        return torch.rand(shape, generator=self._generator, dtype=self.dtype, device=self.device)
+
+    def _draw_trajectories(self, m: int) -> torch.Tensor:
+        """Joint trajectories of ``m`` new tracking episodes. Shape: (m, max_steps + 1, 2, 7)."""
+        c = self.config
+        p = trajectory_from_uniform(self._rand(m, 4, 2, NUM_JOINTS), c.track_max_amplitude,
+                                    c.track_speed_fraction * c.max_joint_speed)
+        p = TrajectoryParams(p.centre[:, None], p.amplitude[:, None], p.omega[:, None], p.phase[:, None])
+        return trajectory_q(p, self._times)
+
+    def _sample_free(self, k: int, draw: Callable[[int], torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Vectorised rejection sampling: redraws only the rejected rows, at most ``max_sampling_tries`` times.
+
+        Args:
+            k: Number of samples.
+            draw: ``m -> candidate configurations`` of shape (m, S, 2, 7); a row is kept when all S are free.
+
+        Returns:
+            ``(configurations (k, S, 2, 7), end-effector positions (k, S, 2, 3))``.
+        """
+        pending = torch.arange(k, device=self.device)
+        out_q = out_ee = None
+        for _ in range(self.config.max_sampling_tries):
+            cand = draw(len(pending))
+            m, steps = cand.shape[:2]
+            ee, clearance, self_d = self.geometry(cand.reshape(m * steps, 2, NUM_JOINTS))
+            free = is_collision_free(clearance, self_d, self.config.collision_threshold).reshape(m, steps).all(1)
+            if out_q is None:
+                out_q, out_ee = cand.new_zeros(k, *cand.shape[1:]), cand.new_zeros(k, steps, 2, 3)
+            out_q[pending[free]] = cand[free]
+            out_ee[pending[free]] = ee.reshape(m, steps, 2, 3)[free]
+            pending = pending[~free]
+            if len(pending) == 0:
+                return out_q, out_ee
+        raise RuntimeError(
+            f"no collision-free sample in max_sampling_tries={self.config.max_sampling_tries} tries for "
+            f"{len(pending)} env(s); the layout, link_radii or collision_threshold leave too little free space"
+        )
+
+    def reset_to(self, episodes: Sequence[Episode], env_ids: torch.Tensor | Sequence[int] | None = None) -> None:
+        """Starts given episodes (as the ParallelEnv's ``reset(options={"episode": ...})``).
+
+        Args:
+            episodes: One :class:`~marl_arms.simulator.Episode` per env in ``env_ids``.
+            env_ids: The envs to start (default: all, in order).
+        """
+        ids = self._rows if env_ids is None else torch.as_tensor(env_ids, dtype=torch.long, device=self.device)
+        if len(episodes) != len(ids):
+            raise ValueError(f"need one episode per env id: got {len(episodes)} episodes for {len(ids)} env ids")
+        q0 = np.stack([np.asarray(e.q0, dtype=np.float64) for e in episodes])
+        target_q = np.stack([np.asarray(e.target_q, dtype=np.float64) for e in episodes])
+        self.set_episodes(ids, torch.as_tensor(q0), torch.as_tensor(target_q))
+
+    def set_episodes(self, env_ids: torch.Tensor, q0: torch.Tensor, target_q: torch.Tensor) -> None:
+        """Starts episodes from start configurations and target-generating joint trajectories.
+
+        Args:
+            env_ids: The envs to start. Shape: (k,).
+            q0: Start joint angles (rad). Shape: (k, 2, 7).
+            target_q: Joint angles generating the target of each step. Shape: (k, max_steps + 1, 2, 7).
+        """
+        k, steps = len(env_ids), self.config.max_steps + 1
+        if tuple(q0.shape) != (k, 2, NUM_JOINTS) or tuple(target_q.shape) != (k, steps, 2, NUM_JOINTS):
+            raise ValueError(f"need q0 of shape {(k, 2, NUM_JOINTS)} and target_q of shape "
+                             f"{(k, steps, 2, NUM_JOINTS)}, got {tuple(q0.shape)} and {tuple(target_q.shape)}")
+        target_q = target_q.to(self.device, self.dtype)[:, : self.target_pos.shape[1]]
+        ee, _, _ = self.geometry(target_q.reshape(-1, 2, NUM_JOINTS))
+        self._start(env_ids.to(self.device), q0.to(self.device, self.dtype), ee.reshape(k, -1, 2, 3))
+
+    def _start(self, env_ids: torch.Tensor, q0: torch.Tensor, target_pos: torch.Tensor) -> None:
+        self.q[env_ids] = q0
+        self.t[env_ids] = 0
+        self.target_pos[env_ids] = target_pos
+        ee, clearance, self_d = self.geometry(q0)
+        self.ee_pos[env_ids], self.clearance[env_ids], self.self_distance[env_ids] = ee, clearance, self_d
+
+    # ------------------------------------------------------------------ transition
+    def check_actions(self, actions: torch.Tensor | np.ndarray) -> torch.Tensor:
+        """Validates actions and returns them on the env's device and dtype.
+
+        Args:
+            actions: Float actions in [-1, 1]. Shape: (N, 2, 7).
+
+        Raises:
+            ValueError: naming the bad value and what is allowed; the env is left unchanged.
+        """
+        if not isinstance(actions, (torch.Tensor, np.ndarray)):
+            raise ValueError(f"actions must be a torch.Tensor of shape {(self.num_envs, 2, NUM_JOINTS)}, "
+                             f"got {type(actions).__name__}")
+        a = torch.as_tensor(actions)
+        if tuple(a.shape) != (self.num_envs, 2, NUM_JOINTS):
+            raise ValueError(f"actions must have shape {(self.num_envs, 2, NUM_JOINTS)} (envs, arms, joints), "
+                             f"got shape {tuple(a.shape)}")
+        if not a.is_floating_point():
+            raise ValueError(f"actions must be a float tensor (values in [-1, 1]), got dtype {a.dtype}")
+        a = a.to(self.device, self.dtype)
+        finite = torch.isfinite(a).all(-1)
+        if not bool(finite.all()):
+            env, arm = (int(v) for v in torch.nonzero(~finite)[0])
+            raise ValueError(f"actions must be finite (allowed range [-1, 1]); env {env}, arm {arm} got "
+                             f"{a[env, arm].tolist()}")
+        return a
+
+    def next_q(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Joint angles after validated ``actions`` (N, 2, 7), clipped to the limits, and the clip count (N, 2)."""
+        a = actions.clamp(-1.0, 1.0)
+        if self.config.action_mode == "delta":
+            raw = self.q + a * self._scale
+        else:
+            raw = self._mid + a * self._half
+        q = torch.minimum(torch.maximum(raw, self._lo), self._hi)
+        return q, (q != raw).sum(-1)
+
+    def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
+        """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""
+        q, clipped = self.next_q(self.check_actions(actions))
+        dq, self.q = q - self.q, q
+        self.t += 1
+        self.ee_pos, self.clearance, self.self_distance = self.geometry(q)
+        pos_error = (self._target_at(self.t) - self.ee_pos).square().sum(-1).sqrt()
+        d = self.config.collision_threshold
+        quantities = StepQuantities(pos_error, dq, self.clearance[:, None].expand(-1, 2), self.self_distance, d)
+        reward, terms = self.rewards(quantities)
+        truncated = self.t >= self.max_steps
+        info = {"pos_error": pos_error, "clearance": self.clearance, "collision": self.clearance < d,
+                "self_distance": self.self_distance, "joints_clipped": clipped,
+                "reward_terms": dict(zip(self.rewards.names, terms))}
+        done_ids = torch.nonzero(truncated).flatten()
+        if len(done_ids):
+            info["final_observation"], info["final_state"] = self.observe()
+            # the reset writes rows in place: keep the step's tensors in ``info`` intact
+            self.ee_pos, self.clearance, self.self_distance = (v.clone() for v in self.geometry_view())
+            self.reset_envs(done_ids)
+        obs, info["state"] = self.observe()
+        return BatchedStep(obs, reward, torch.zeros_like(truncated), truncated, info)
+
+    # ------------------------------------------------------------------ views
+    def geometry_view(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(ee_pos (N, 2, 3), clearance (N,), self_distance (N, 2))`` at the current configurations."""
+        return self.ee_pos, self.clearance, self.self_distance
+
+    def _target_at(self, t: torch.Tensor) -> torch.Tensor:
+        """Targets of step ``t`` per env (world, m). Shape: (N, 2, 3)."""
+        if self.target_pos.shape[1] == 1:
+            return self.target_pos[:, 0]
+        return self.target_pos[self._rows, t.clamp(0, self.max_steps)]
+
+    def state(self) -> torch.Tensor:
+        """The global state of each env (the ParallelEnv's layout). Shape: (N, 34)."""
+        n = self.num_envs
+        target = self._target_at(self.t + 1)
+        time_left = 1.0 - self.t.to(self.dtype) / self.max_steps
+        parts = [self.q.reshape(n, 14), target.reshape(n, 6), self.ee_pos.reshape(n, 6),
+                 (target - self.ee_pos).reshape(n, 6), self.clearance[:, None], time_left[:, None]]
+        return torch.cat(parts, 1)
+
+    def observe(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(observations (N, 2, 31), state (N, 34))``; observations are gathered from the state."""
+        s = self.state()
+        return s[:, self._obs_index].reshape(self.num_envs, 2, OBS_DIM), s
+
+    def observations(self) -> torch.Tensor:
+        """Per-agent observations. Shape: (N, 2, 31)."""
+        return self.observe()[0]
+
