@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from marl_arms.collision import CoalCollisionChecker, capsule_poses
+from marl_arms.collision import SELF_PAIRS, CoalCollisionChecker, capsule_poses
 from marl_arms.config import EnvConfig
 from marl_arms.kinematics import (
     DH_A,
@@ -41,7 +41,7 @@ from marl_arms.kinematics import (
     forward_kinematics,
 )
 from marl_arms.rewards import RewardTerms, StepQuantities
-from marl_arms.segment_distance import pair_distances_xyz_first, pair_radii
+from marl_arms.segment_distance import segment_distance_xyz_first
 from marl_arms.simulator import OBS_DIM, OBSERVATION_INDEX, Episode
 from marl_arms.tasks import TrajectoryParams, is_collision_free, trajectory_from_uniform, trajectory_q, uniform_configs
 
@@ -162,7 +162,10 @@ class BatchedDualArmEnv:
         self._lo, self._hi = torch.as_tensor(JOINT_LOWER, **kw), torch.as_tensor(JOINT_UPPER, **kw)
         self._mid, self._half = 0.5 * (self._hi + self._lo), 0.5 * (self._hi - self._lo)
         self._scale = c.max_joint_speed * c.dt
-        self._radii = pair_radii(c.link_radii, torch.zeros((), **kw))
+        radii = torch.as_tensor(c.link_radii, **kw)
+        self._inter_radii = (radii[:, None] + radii[None, :])[..., None]  # (3, 3, 1)
+        (i, j), = SELF_PAIRS
+        self._self_radii = radii[i] + radii[j]
         self._checker = CoalCollisionChecker(c.link_radii) if self.collision_backend == "coal" else None
         self._obs_index = torch.as_tensor(OBSERVATION_INDEX.reshape(-1), device=self.device)
         self._rows = torch.arange(self.num_envs, device=self.device)
@@ -191,10 +194,14 @@ class BatchedDualArmEnv:
         if self._checker is not None:
             return self._coal_geometry(q)
         o = self.fk.origins(q)
-        starts = torch.stack([o[2], o[4], o[6]], 2).reshape(3, 6, -1)  # (3, arm * 3 + link, B)
-        ends = torch.stack([o[3], o[5], o[7]], 2).reshape(3, 6, -1)
-        d = pair_distances_xyz_first(starts, ends, self._radii)  # (11, B)
-        return o[7].permute(2, 1, 0), d[:9].amin(0), d[9:].T
+        starts, ends = torch.stack([o[2], o[4], o[6]], 2), torch.stack([o[3], o[5], o[7]], 2)  # (3, arm, link, B)
+        # arm-0 link i against arm-1 link j by broadcasting: (3, 3, 1, B) with (3, 1, 3, B) -> (3, 3, B)
+        inter = segment_distance_xyz_first(starts[:, 0, :, None], ends[:, 0, :, None],
+                                           starts[:, 1, None], ends[:, 1, None])
+        (i, j), = SELF_PAIRS
+        own = segment_distance_xyz_first(starts[:, :, i], ends[:, :, i], starts[:, :, j], ends[:, :, j])  # (2, B)
+        clearance = (inter - self._inter_radii).flatten(0, 1).amin(0)
+        return o[7].permute(2, 1, 0), clearance, (own - self._self_radii).T
 
     def _coal_geometry(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         frames = forward_kinematics(q.detach().to("cpu", torch.float64), torch.as_tensor(self.base_poses)).numpy()
@@ -330,9 +337,8 @@ class BatchedDualArmEnv:
         if not a.is_floating_point():
             raise ValueError(f"actions must be a float tensor (values in [-1, 1]), got dtype {a.dtype}")
         a = a.to(self.device, self.dtype)
-        finite = torch.isfinite(a).all(-1)
-        if not bool(finite.all()):
-            env, arm = (int(v) for v in torch.nonzero(~finite)[0])
+        if not bool(torch.isfinite(a).all()):
+            env, arm = (int(v) for v in torch.nonzero(~torch.isfinite(a).all(-1))[0])
             raise ValueError(f"actions must be finite (allowed range [-1, 1]); env {env}, arm {arm} got "
                              f"{a[env, arm].tolist()}")
         return a
@@ -393,7 +399,7 @@ class BatchedDualArmEnv:
     def observe(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(observations (N, 2, 31), state (N, 34))``; observations are gathered from the state."""
         s = self.state()
-        return s[:, self._obs_index].reshape(self.num_envs, 2, OBS_DIM), s
+        return torch.index_select(s, 1, self._obs_index).reshape(self.num_envs, 2, OBS_DIM), s
 
     def observations(self) -> torch.Tensor:
         """Per-agent observations. Shape: (N, 2, 31)."""
