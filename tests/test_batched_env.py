@@ -1,0 +1,145 @@
+"""The batched torch env is the ParallelEnv: equal transitions, same reset distribution, both collision backends."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from marl_arms.batched_env import BatchedDualArmEnv
+from marl_arms.collision import CoalCollisionChecker
+from marl_arms.config import EnvConfig
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
+from marl_arms.parallel_env import DualArmParallelEnv
+from marl_arms.tasks import is_collision_free
+
+MAX_STEPS, NUM_ENVS, EPISODES = 20, 3, 2
+
+
+def _reference(env: DualArmParallelEnv, episode, actions: np.ndarray) -> dict[str, np.ndarray]:
+    """One ParallelEnv episode: observations (T+1, 2, 31), rewards (T, 2), clearance (T,), done flags (T,)."""
+    agents = env.possible_agents
+    obs, _ = env.reset(options={"episode": episode})
+    out = {"obs": [np.stack([obs[a] for a in agents])], "reward": [], "clearance": [], "done": [], "state": []}
+    for a in actions:
+        obs, rewards, terms, truncs, infos = env.step({agent: a[i] for i, agent in enumerate(agents)})
+        out["obs"].append(np.stack([obs[agent] for agent in agents]))
+        out["state"].append(env.state())
+        out["reward"].append([rewards[agent] for agent in agents])
+        out["clearance"].append(infos["arm_0"]["clearance"])
+        out["done"].append(truncs["arm_0"] or terms["arm_0"])
+    return {k: np.array(v) for k, v in out.items()}
+
+
+@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
+@pytest.mark.parametrize("task", ["reach", "track"])
+@pytest.mark.parametrize("action_mode", ["delta", "absolute"])
+def test_equal_to_parallel_env(task: str, action_mode: str, dtype: torch.dtype, tol: float) -> None:
+    config = EnvConfig(task=task, action_mode=action_mode, max_steps=MAX_STEPS)
+    reference_env = DualArmParallelEnv(config)
+    rng = np.random.default_rng(7)
+    env = BatchedDualArmEnv(config, NUM_ENVS, dtype=dtype, seed=3)
+    for _ in range(EPISODES):  # consecutive whole episodes, each started from the same Episode on both sides
+        episodes = [reference_env.sim.sample_episode(rng) for _ in range(NUM_ENVS)]
+        actions = rng.uniform(-1.3, 1.3, (MAX_STEPS, NUM_ENVS, 2, 7)).astype(np.float32)
+        ref = [_reference(reference_env, e, actions[:, k]) for k, e in enumerate(episodes)]
+        env.reset_to(episodes)
+        close = lambda ours, key, k, ref=ref: np.testing.assert_allclose(  # noqa: E731
+            ours.double().cpu().numpy(), np.stack([r[key][k] for r in ref]), atol=tol, rtol=0, err_msg=key)
+        close(env.observations(), "obs", 0)
+        for k in range(MAX_STEPS):
+            step = env.step(torch.as_tensor(actions[k]))
+            done = k == MAX_STEPS - 1
+            close(step.info["final_observation"] if done else step.observations, "obs", k + 1)
+            close(step.info["final_state"] if done else step.info["state"], "state", k)
+            close(step.reward, "reward", k)
+            close(step.info["clearance"], "clearance", k)
+            assert step.truncated.tolist() == [r["done"][k] for r in ref]
+            assert not step.terminated.any()
+        assert (env.t == 0).all()  # auto-reset
+
+
+def test_torch_fk_equals_forward_kinematics() -> None:
+    env = BatchedDualArmEnv(None, 4, dtype=torch.float64)
+    q = torch.as_tensor(JOINT_LOWER + np.random.default_rng(0).random((500, 2, 7)) * (JOINT_UPPER - JOINT_LOWER))
+    frames = forward_kinematics(q, torch.as_tensor(env.base_poses))
+    origins = env.fk.origins(q)
+    for k, o in enumerate(origins):
+        torch.testing.assert_close(o.permute(2, 1, 0), frames[:, :, k, :3, 3], atol=1e-12, rtol=0)
+
+
+def test_torch_and_coal_backends_agree_on_10000_configurations() -> None:
+    torch_env = BatchedDualArmEnv(None, 2, dtype=torch.float64, collision_backend="torch")
+    coal_env = BatchedDualArmEnv(None, 2, dtype=torch.float64, collision_backend="coal")
+    rng = np.random.default_rng(2)
+    q = JOINT_LOWER + rng.random((10_000, 2, 7)) * (JOINT_UPPER - JOINT_LOWER)
+    q[:500, 1] = q[:500, 0]  # both arms in the same joint pose (mirrored links, many near-parallel pairs)
+    q[500:1000, :, 3:] = 0.0  # straight wrists and elbows: collinear links within an arm
+    q_t = torch.as_tensor(q)
+    for ours, theirs in zip(torch_env.geometry(q_t), coal_env.geometry(q_t)):
+        torch.testing.assert_close(ours, theirs, atol=1e-6, rtol=0)
+    clearance = torch_env.geometry(q_t)[1]
+    assert (clearance < 0).any() and (clearance > 0.05).any()
+    checker = CoalCollisionChecker(EnvConfig().link_radii)  # and both against the reference checker itself
+    frames = forward_kinematics(q[:200], EnvConfig().resolved_base_poses())
+    np.testing.assert_allclose(clearance[:200].numpy(), [checker.distances(f).clearance for f in frames], atol=1e-6)
+
+
+@pytest.mark.parametrize("task", ["reach", "track"])
+def test_reset_samples_collision_free_episodes(task: str) -> None:
+    env = BatchedDualArmEnv(EnvConfig(task=task, max_steps=10), 64, dtype=torch.float64, seed=5)
+    _, clearance, self_d = env.geometry(env.q)
+    assert is_collision_free(clearance, self_d, env.config.collision_threshold).all()
+    assert (env.q >= torch.as_tensor(JOINT_LOWER)).all() and (env.q <= torch.as_tensor(JOINT_UPPER)).all()
+    again = BatchedDualArmEnv(EnvConfig(task=task, max_steps=10), 64, dtype=torch.float64, seed=5)
+    torch.testing.assert_close(again.q, env.q)  # seeded
+    torch.testing.assert_close(again.target_pos, env.target_pos)
+    if task == "track":
+        torch.testing.assert_close(env.target_pos[:, 0], env.ee_pos)  # the arms start on the trajectory
+
+
+def test_auto_reset_and_episode_length() -> None:
+    env = BatchedDualArmEnv(EnvConfig(max_steps=5), 8, seed=0)
+    env.t[:4] = 3  # rows at different points of their episodes
+    actions = torch.zeros(8, 2, 7)
+    truncated = [env.step(actions).truncated.clone() for _ in range(5)]
+    assert truncated[1][:4].all() and not truncated[1][4:].any()
+    assert truncated[4][4:].all() and not truncated[4][:4].any()
+    obs = env.observations()
+    assert obs.shape == (8, 2, 31) and env.state().shape == (8, 34)
+    torch.testing.assert_close(obs[4:, :, 30], torch.ones(4, 2))  # fresh episodes: all of the episode left
+
+
+@pytest.mark.parametrize("bad, message", [
+    (torch.zeros(4, 2, 6), "shape"),
+    (torch.zeros(4, 14), "shape"),
+    (torch.zeros(4, 2, 7, dtype=torch.long), "float"),
+    ([[0.0] * 7] * 2, "torch.Tensor"),
+])
+def test_bad_actions_raise_and_leave_state(bad, message: str) -> None:
+    env = BatchedDualArmEnv(None, 4, seed=0)
+    before = (env.q.clone(), env.t.clone(), env.clearance.clone())
+    with pytest.raises(ValueError, match=message):
+        env.step(bad)
+    for old, new in zip(before, (env.q, env.t, env.clearance)):
+        torch.testing.assert_close(old, new)
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_non_finite_actions_name_the_env(value: float) -> None:
+    env = BatchedDualArmEnv(None, 4, seed=0)
+    q = env.q.clone()
+    actions = torch.zeros(4, 2, 7)
+    actions[2, 1, 3] = value
+    with pytest.raises(ValueError, match=r"finite .*env 2, arm 1"):
+        env.step(actions)
+    torch.testing.assert_close(env.q, q)
+
+
+def test_bad_constructor_arguments() -> None:
+    with pytest.raises(ValueError, match="collision_backend"):
+        BatchedDualArmEnv(None, 2, collision_backend="fcl")
+    with pytest.raises(ValueError, match="num_envs"):
+        BatchedDualArmEnv(None, 0)
+    with pytest.raises(ValueError, match="dtype"):
+        BatchedDualArmEnv(None, 2, dtype=torch.float16)
