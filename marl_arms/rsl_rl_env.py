@@ -1,0 +1,164 @@
+"""rsl-rl (``rsl-rl-lib`` 5.5.1) ``VecEnv`` adapters of :class:`marl_arms.batched_env.BatchedDualArmEnv`.
+
+=====================  ===========  ==========  ===========================================  =======================
+adapter                rows         action      ``policy`` group                             ``critic`` group
+=====================  ===========  ==========  ===========================================  =======================
+``MultiAgentVecEnv``   2 N agents   (2N, 7)     local observation (31) + agent one-hot (2)   global state (34) + one-hot
+``  critic="local"``   2 N agents   (2N, 7)     local observation + one-hot                  the same as ``policy``
+``JointVecEnv``        N envs       (N, 14)     global state (34)                            global state (34)
+=====================  ===========  ==========  ===========================================  =======================
+
+Multi-agent rows are env-major (``[e0/arm_0, e0/arm_1, e1/arm_0, ...]``): each agent-row gets its own reward (the
+shared collision penalty included in both), and the env's done and time-out flags repeated per agent. The joint
+adapter's reward is the sum of both agents' rewards (the team return). Rewards, dones and ``extras["time_outs"]`` are
+1-D; ``dones`` include time-outs (there are no terminations). ``extras["log"]`` holds per-step means of each weighted
+reward term (``Reward/<name>``), the position error (``Metrics/pos_error_mm``), the collision rate and the clearance.
+
+``OnPolicyRunner.learn(init_at_random_ep_len=True)`` assigns independent random values to ``episode_length_buf``;
+the multi-agent adapter maps that buffer onto the envs (arm 0's row of each env wins), so both agents of an env stay
+in step.
+"""
+
+from __future__ import annotations
+
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from marl_arms.batched_env import BatchedDualArmEnv, BatchedStep
+from marl_arms.kinematics import NUM_JOINTS
+
+NUM_AGENTS = 2
+CRITIC_MODES = ("global", "local")
+
+
+def env_to_agent_rows(x: torch.Tensor) -> torch.Tensor:
+    """Per-env, per-agent values onto agent-rows (env-major). Shape: (N, 2, ...) -> (2N, ...)."""
+    return x.reshape(-1, *x.shape[2:])
+
+
+def agent_rows_to_env(x: torch.Tensor) -> torch.Tensor:
+    """Agent-rows back onto envs and agents. Shape: (2N, ...) -> (N, 2, ...)."""
+    return x.reshape(-1, NUM_AGENTS, *x.shape[1:])
+
+
+def repeat_per_agent(x: torch.Tensor) -> torch.Tensor:
+    """A per-env value for each of its agent-rows. Shape: (N, ...) -> (2N, ...)."""
+    return x.repeat_interleave(NUM_AGENTS, dim=0)
+
+
+def joint_to_agent_actions(actions: torch.Tensor) -> torch.Tensor:
+    """14-D joint actions onto both arms. Shape: (N, 14) -> (N, 2, 7)."""
+    return actions.reshape(-1, NUM_AGENTS, NUM_JOINTS)
+
+
+def agent_to_joint_actions(actions: torch.Tensor) -> torch.Tensor:
+    """Both arms' actions as one 14-D action. Shape: (N, 2, 7) -> (N, 14)."""
+    return actions.reshape(-1, NUM_AGENTS * NUM_JOINTS)
+
+
+def step_log(env: BatchedDualArmEnv, step: BatchedStep) -> dict[str, torch.Tensor]:
+    """``extras["log"]`` of one step: per-term reward means and task metrics (scalars)."""
+    info = step.info
+    log = {f"Reward/{name}": value.mean() for name, value in info["reward_terms"].items()}
+    log["Metrics/pos_error_mm"] = 1000.0 * info["pos_error"].mean()
+    log["Metrics/collision_rate"] = info["collision"].to(env.dtype).mean()
+    log["Metrics/clearance_mean_m"] = info["clearance"].mean()
+    return log
+
+
+class _BatchedVecEnv(VecEnv):
+    """What both adapters share: the wrapped env, device, config and episode length."""
+
+    def __init__(self, env: BatchedDualArmEnv, num_rows: int, num_actions: int) -> None:
+        self.env = env
+        self.num_envs, self.num_actions = num_rows, num_actions
+        self.max_episode_length = env.max_steps
+        self.device = env.device
+        self.cfg = env.config.to_dict()
+        self._obs = self._observe(*env.observe())
+
+    def get_observations(self) -> TensorDict:
+        """The observation groups of the current step (batch size ``num_envs``)."""
+        return self._obs
+
+    def _observe(self, obs: torch.Tensor, state: torch.Tensor) -> TensorDict:
+        raise NotImplementedError
+
+    def _step(self, actions: torch.Tensor) -> tuple[BatchedStep, dict]:
+        step = self.env.step(actions)
+        self._obs = self._observe(step.observations, step.info["state"])
+        return step, {"log": step_log(self.env, step)}
+
+
+class MultiAgentVecEnv(_BatchedVecEnv):
+    """Both arms as separate agent-rows of one batch (parameter-shared MAPPO, or IPPO with ``critic="local"``).
+
+    Args:
+        env: The batched env (N envs -> 2N rows).
+        critic: ``global`` (the critic group is the global state + agent one-hot, MAPPO) or ``local`` (the critic
+            sees only the agent's local observation + one-hot, IPPO).
+    """
+
+    def __init__(self, env: BatchedDualArmEnv, critic: str = "global") -> None:
+        if critic not in CRITIC_MODES:
+            raise ValueError(f"critic must be one of {list(CRITIC_MODES)}, got {critic!r}")
+        self.critic = critic
+        self._one_hot = torch.eye(NUM_AGENTS, dtype=env.dtype, device=env.device).repeat(env.num_envs, 1)  # (2N, 2)
+        super().__init__(env, NUM_AGENTS * env.num_envs, NUM_JOINTS)
+
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        """Steps taken in each row's episode (both rows of an env share it). Shape: (2N,)."""
+        return repeat_per_agent(self.env.t)
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value: torch.Tensor) -> None:
+        self.env.t[:] = agent_rows_to_env(value.to(self.env.t))[:, 0]  # arm 0's row sets its env
+
+    def _observe(self, obs: torch.Tensor, state: torch.Tensor) -> TensorDict:
+        policy = torch.cat([env_to_agent_rows(obs), self._one_hot], 1)
+        critic = policy if self.critic == "local" else torch.cat([repeat_per_agent(state), self._one_hot], 1)
+        return TensorDict({"policy": policy, "critic": critic}, batch_size=[self.num_envs], device=self.device)
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        """Steps all envs with agent-row actions (shape (2N, 7)); returns 1-D rewards and dones (2N,)."""
+        if tuple(actions.shape) != (self.num_envs, NUM_JOINTS):
+            raise ValueError(f"actions must have shape {(self.num_envs, NUM_JOINTS)} (agent-rows, joints), "
+                             f"got shape {tuple(actions.shape)}")
+        step, extras = self._step(agent_rows_to_env(actions))
+        dones = repeat_per_agent(step.truncated | step.terminated)
+        extras["time_outs"] = repeat_per_agent(step.truncated)
+        return self._obs, env_to_agent_rows(step.reward), dones, extras
+
+
+class JointVecEnv(_BatchedVecEnv):
+    """One row per env and one 14-D action for both arms (a single centralised agent).
+
+    Args:
+        env: The batched env (N envs -> N rows).
+    """
+
+    def __init__(self, env: BatchedDualArmEnv) -> None:
+        super().__init__(env, env.num_envs, NUM_AGENTS * NUM_JOINTS)
+
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        """Steps taken in each env's episode. Shape: (N,)."""
+        return self.env.t
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value: torch.Tensor) -> None:
+        self.env.t[:] = value.to(self.env.t)
+
+    def _observe(self, obs: torch.Tensor, state: torch.Tensor) -> TensorDict:
+        return TensorDict({"policy": state, "critic": state}, batch_size=[self.num_envs], device=self.device)
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        """Steps all envs with joint actions (shape (N, 14)); the reward is both agents' sum. Shapes (N,)."""
+        if tuple(actions.shape) != (self.num_envs, NUM_AGENTS * NUM_JOINTS):
+            raise ValueError(f"actions must have shape {(self.num_envs, NUM_AGENTS * NUM_JOINTS)} (envs, both arms' "
+                             f"joints), got shape {tuple(actions.shape)}")
+        step, extras = self._step(joint_to_agent_actions(actions))
+        extras["time_outs"] = step.truncated
+        return self._obs, step.reward.sum(1), step.truncated | step.terminated, extras

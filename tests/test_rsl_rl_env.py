@@ -1,0 +1,127 @@
+"""rsl-rl adapters: shapes, agent-row <-> env mapping, time-outs, and a real OnPolicyRunner on each."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+import torch
+from rsl_rl.runners import OnPolicyRunner
+
+from marl_arms.batched_env import BatchedDualArmEnv
+from marl_arms.config import EnvConfig
+from marl_arms.rsl_rl_env import (
+    JointVecEnv,
+    MultiAgentVecEnv,
+    agent_rows_to_env,
+    agent_to_joint_actions,
+    env_to_agent_rows,
+    joint_to_agent_actions,
+    repeat_per_agent,
+)
+
+NUM_ENVS, MAX_STEPS = 8, 6
+
+TRAIN_CFG = {
+    "num_steps_per_env": 4,
+    "save_interval": 100,
+    "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
+    "logger": "tensorboard",
+    "check_for_nan": True,
+    "algorithm": {"class_name": "PPO", "num_learning_epochs": 1, "num_mini_batches": 2, "learning_rate": 1e-3},
+    "actor": {"class_name": "MLPModel", "hidden_dims": [16], "activation": "elu", "obs_normalization": True,
+              "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.5, "std_type": "scalar"}},
+    "critic": {"class_name": "MLPModel", "hidden_dims": [16], "activation": "elu", "obs_normalization": True},
+}
+
+
+def _env(num_envs: int = NUM_ENVS, task: str = "reach") -> BatchedDualArmEnv:
+    return BatchedDualArmEnv(EnvConfig(task=task, max_steps=MAX_STEPS), num_envs, seed=0)
+
+
+def test_mapping_round_trips() -> None:
+    x = torch.arange(NUM_ENVS * 2 * 7.0).reshape(NUM_ENVS, 2, 7)
+    rows = env_to_agent_rows(x)
+    assert rows.shape == (2 * NUM_ENVS, 7)
+    torch.testing.assert_close(rows[3], x[1, 1])  # env-major: row 2e + i is env e, agent i
+    torch.testing.assert_close(agent_rows_to_env(rows), x)
+    torch.testing.assert_close(env_to_agent_rows(agent_rows_to_env(rows)), rows)
+    torch.testing.assert_close(joint_to_agent_actions(agent_to_joint_actions(x)), x)
+    torch.testing.assert_close(agent_to_joint_actions(x)[2, 7:], x[2, 1])
+    torch.testing.assert_close(repeat_per_agent(torch.arange(3)), torch.tensor([0, 0, 1, 1, 2, 2]))
+
+
+@pytest.mark.parametrize("critic, critic_dim", [("global", 36), ("local", 33)])
+def test_multi_agent_shapes_and_rows(critic: str, critic_dim: int) -> None:
+    env = _env()
+    vec = MultiAgentVecEnv(env, critic=critic)
+    obs = vec.get_observations()
+    assert vec.num_envs == 2 * NUM_ENVS and vec.num_actions == 7
+    assert obs["policy"].shape == (2 * NUM_ENVS, 33) and obs["critic"].shape == (2 * NUM_ENVS, critic_dim)
+    torch.testing.assert_close(obs["policy"][1::2, -2:], torch.tensor([[0.0, 1.0]]).expand(NUM_ENVS, 2))
+    torch.testing.assert_close(agent_rows_to_env(obs["policy"][:, :31]), env.observations())
+    if critic == "global":
+        torch.testing.assert_close(obs["critic"][0::2, :34], env.state())
+    actions = torch.rand(2 * NUM_ENVS, 7) * 2 - 1
+    reference = copy.deepcopy(env)
+    obs, rewards, dones, extras = vec.step(actions)
+    expected = reference.step(agent_rows_to_env(actions))
+    assert rewards.shape == dones.shape == extras["time_outs"].shape == (2 * NUM_ENVS,)
+    torch.testing.assert_close(agent_rows_to_env(rewards), expected.reward)  # per-agent rewards, env-major
+    torch.testing.assert_close(agent_rows_to_env(obs["policy"][:, :31]), expected.observations)
+    assert {"Metrics/pos_error_mm", "Metrics/collision_rate", "Metrics/clearance_mean_m"} <= set(extras["log"])
+    assert all(f"Reward/{name}" in extras["log"] for name in env.rewards.names)
+
+
+def test_multi_agent_time_outs_and_episode_length() -> None:
+    vec = MultiAgentVecEnv(_env())
+    vec.episode_length_buf = torch.randint(0, MAX_STEPS, (2 * NUM_ENVS,))  # what init_at_random_ep_len does
+    buf = agent_rows_to_env(vec.episode_length_buf)
+    torch.testing.assert_close(buf[:, 0], buf[:, 1])  # both agents of an env stay in step
+    for _ in range(MAX_STEPS):
+        _, _, dones, extras = vec.step(torch.zeros(2 * NUM_ENVS, 7))
+        assert dones.dtype == torch.bool and dones.ndim == 1
+        torch.testing.assert_close(dones, extras["time_outs"])  # only time-outs, never terminations
+        pairs = agent_rows_to_env(dones)
+        assert (pairs[:, 0] == pairs[:, 1]).all()
+    assert agent_rows_to_env(vec.episode_length_buf).max() < MAX_STEPS
+
+
+def test_joint_shapes() -> None:
+    env = _env()
+    vec = JointVecEnv(env)
+    obs = vec.get_observations()
+    assert vec.num_envs == NUM_ENVS and vec.num_actions == 14
+    assert obs["policy"].shape == obs["critic"].shape == (NUM_ENVS, 34)
+    reference = copy.deepcopy(env)
+    actions = torch.rand(NUM_ENVS, 14) * 2 - 1
+    _, rewards, dones, extras = vec.step(actions)
+    expected = reference.step(joint_to_agent_actions(actions))
+    assert rewards.shape == dones.shape == extras["time_outs"].shape == (NUM_ENVS,)
+    torch.testing.assert_close(rewards, expected.reward.sum(1))
+    vec.episode_length_buf = torch.full((NUM_ENVS,), MAX_STEPS - 1)
+    _, _, dones, extras = vec.step(actions)
+    assert dones.all() and extras["time_outs"].all()
+
+
+def test_bad_adapter_input() -> None:
+    with pytest.raises(ValueError, match="critic"):
+        MultiAgentVecEnv(_env(), critic="shared")
+    with pytest.raises(ValueError, match="shape"):
+        MultiAgentVecEnv(_env()).step(torch.zeros(NUM_ENVS, 14))
+    with pytest.raises(ValueError, match="shape"):
+        JointVecEnv(_env()).step(torch.zeros(2 * NUM_ENVS, 7))
+
+
+@pytest.mark.parametrize("make", [
+    lambda: MultiAgentVecEnv(_env()),
+    lambda: MultiAgentVecEnv(_env(task="track"), critic="local"),
+    lambda: JointVecEnv(_env()),
+], ids=["mappo", "ippo_local_critic", "joint"])
+def test_on_policy_runner_trains(make, tmp_path) -> None:
+    vec = make()
+    runner = OnPolicyRunner(vec, copy.deepcopy(TRAIN_CFG), log_dir=str(tmp_path), device="cpu")
+    runner.learn(num_learning_iterations=3, init_at_random_ep_len=True)
+    assert runner.current_learning_iteration == 2
+    assert any(p.name.startswith("events") for p in tmp_path.iterdir())  # the logger wrote the extras
+    assert torch.isfinite(next(runner.alg.actor.parameters())).all()
