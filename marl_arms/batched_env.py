@@ -80,9 +80,13 @@ class TorchDualArmFK:
             q: Joint angles of both arms (rad). Shape: (B, 2, 7).
 
         Returns:
-            Eight tensors of shape (3, 2, B) (xyz, arm, batch); frame 0's broadcasts as (3, 2, 1).
+            Eight tensors of shape (3, 2, B) (xyz, arm, batch).
         """
-        theta = (q + self._offset).permute(2, 1, 0).contiguous()  # (7, 2, B)
+        return self.origins_joint_first(q.permute(2, 1, 0))
+
+    def origins_joint_first(self, q: torch.Tensor) -> list[torch.Tensor]:
+        """:meth:`origins` for joint angles laid out joint first. ``q``: (7, 2, B); returns eight (3, 2, B)."""
+        theta = (q + self._offset[:, None, None]).contiguous()  # (7, 2, B)
         cos, sin = theta.cos(), theta.sin()
         x, y, z, p = self._base_cols
         out = [p]
@@ -95,7 +99,7 @@ class TorchDualArmFK:
                 p = p + d * z
             x, y, z = xr, _combine(ca, yr, sa, z), _combine(ca, z, -sa, yr)  # columns after R_x(α)
             out.append(p)
-        return [v.expand(3, 2, q.shape[0]) for v in out]
+        return [v.expand(3, 2, q.shape[-1]) for v in out]
 
 
 def _combine(wa: float, a: torch.Tensor, wb: float, b: torch.Tensor) -> torch.Tensor:
@@ -135,10 +139,13 @@ class BatchedDualArmEnv:
         dtype: ``torch.float32`` (default) or ``torch.float64``.
         collision_backend: ``torch`` (closed-form capsule distances) or ``coal`` (reference, loop over envs).
         seed: Seed of the env's torch generator (reset distribution).
+        compile: ``torch.compile`` the step's pure part and the observations (torch backend only; the first step
+            then takes ~20-60 s on CPU, later ones run fused kernels; results agree with eager to float rounding).
     """
 
     def __init__(self, config: EnvConfig | dict | None, num_envs: int, device: str | torch.device = "cpu",
-                 dtype: torch.dtype = torch.float32, collision_backend: str = "torch", seed: int = 0) -> None:
+                 dtype: torch.dtype = torch.float32, collision_backend: str = "torch", seed: int = 0,
+                 compile: bool = False) -> None:
         self.config = config if isinstance(config, EnvConfig) else EnvConfig.from_dict(config)
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
@@ -152,6 +159,9 @@ class BatchedDualArmEnv:
         self._setup_constants()
         self._generator = torch.Generator(device=self.device)
         self.reset(seed)
+        use_compile = compile and collision_backend == "torch"
+        self._transition_fn = torch.compile(self._transition, dynamic=False) if use_compile else self._transition
+        self._observe_fn = torch.compile(self.observe, dynamic=False) if use_compile else self.observe
 
     # ------------------------------------------------------------------ setup
     def _setup_constants(self) -> None:
@@ -159,7 +169,7 @@ class BatchedDualArmEnv:
         self.base_poses = c.resolved_base_poses()
         self.fk = TorchDualArmFK(self.base_poses, self.dtype, self.device)
         self.rewards = RewardTerms(c.rewards)
-        self._lo, self._hi = torch.as_tensor(JOINT_LOWER, **kw), torch.as_tensor(JOINT_UPPER, **kw)
+        self._lo, self._hi = (torch.as_tensor(v, **kw)[:, None, None] for v in (JOINT_LOWER, JOINT_UPPER))  # (7, 1, 1)
         self._mid, self._half = 0.5 * (self._hi + self._lo), 0.5 * (self._hi - self._lo)
         self._scale = c.max_joint_speed * c.dt
         radii = torch.as_tensor(c.link_radii, **kw)
@@ -170,16 +180,36 @@ class BatchedDualArmEnv:
         self._obs_index = torch.as_tensor(OBSERVATION_INDEX.reshape(-1), device=self.device)
         self._rows = torch.arange(self.num_envs, device=self.device)
         self._times = torch.arange(c.max_steps + 1, **kw) * c.dt
-        n, steps = self.num_envs, 1 if c.task == "reach" else c.max_steps + 1
-        self.q = torch.zeros(n, 2, NUM_JOINTS, **kw)
-        """Joint angles of both arms (rad). Shape: (N, 2, 7)."""
+        n, self._num_targets = self.num_envs, 1 if c.task == "reach" else c.max_steps + 1
+        # internal layouts put the batch last (joint or xyz first): elementwise ops and reductions stay contiguous
+        self._q = torch.zeros(NUM_JOINTS, 2, n, **kw)
         self.t = torch.zeros(n, dtype=torch.long, device=self.device)
         """Steps taken in the current episode. Shape: (N,)."""
-        self.target_pos = torch.zeros(n, steps, 2, 3, **kw)
-        """Target positions (world, m) of each step (track) or the one static target (reach). Shape: (N, S, 2, 3)."""
-        self.ee_pos = torch.zeros(n, 2, 3, **kw)
+        self._targets = torch.zeros(3, 2, self._num_targets, n, **kw)
+        self._ee = torch.zeros(3, 2, n, **kw)
         self.clearance = torch.zeros(n, **kw)
-        self.self_distance = torch.zeros(n, 2, **kw)
+        """Signed inter-arm clearance at the current configurations (m). Shape: (N,)."""
+        self._self_d = torch.zeros(2, n, **kw)
+
+    @property
+    def q(self) -> torch.Tensor:
+        """Joint angles of both arms (rad); a view, writable. Shape: (N, 2, 7)."""
+        return self._q.permute(2, 1, 0)
+
+    @property
+    def ee_pos(self) -> torch.Tensor:
+        """End-effector positions (world, m). Shape: (N, 2, 3)."""
+        return self._ee.permute(2, 1, 0)
+
+    @property
+    def self_distance(self) -> torch.Tensor:
+        """Signed self distance of each arm (m). Shape: (N, 2)."""
+        return self._self_d.T
+
+    @property
+    def target_pos(self) -> torch.Tensor:
+        """Targets of each step (track) or the one static target (reach) (world, m). Shape: (N, S, 2, 3)."""
+        return self._targets.permute(3, 2, 1, 0)
 
     # ------------------------------------------------------------------ geometry
     def geometry(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -191,17 +221,22 @@ class BatchedDualArmEnv:
         Returns:
             ``(ee_pos (B, 2, 3), clearance (B,), self_distance (B, 2))``.
         """
+        ee, clearance, self_d = self._geometry(q.permute(2, 1, 0))
+        return ee.permute(2, 1, 0), clearance, self_d.T
+
+    def _geometry(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`geometry` joint/xyz first: ``q`` (7, 2, B) -> ``(ee (3, 2, B), clearance (B,), self (2, B))``."""
         if self._checker is not None:
-            return self._coal_geometry(q)
-        o = self.fk.origins(q)
+            ee, clearance, self_d = self._coal_geometry(q.permute(2, 1, 0))
+            return ee.permute(2, 1, 0), clearance, self_d.T
+        o = self.fk.origins_joint_first(q)
         starts, ends = torch.stack([o[2], o[4], o[6]], 2), torch.stack([o[3], o[5], o[7]], 2)  # (3, arm, link, B)
         # arm-0 link i against arm-1 link j by broadcasting: (3, 3, 1, B) with (3, 1, 3, B) -> (3, 3, B)
         inter = segment_distance_xyz_first(starts[:, 0, :, None], ends[:, 0, :, None],
                                            starts[:, 1, None], ends[:, 1, None])
         (i, j), = SELF_PAIRS
         own = segment_distance_xyz_first(starts[:, :, i], ends[:, :, i], starts[:, :, j], ends[:, :, j])  # (2, B)
-        clearance = (inter - self._inter_radii).flatten(0, 1).amin(0)
-        return o[7].permute(2, 1, 0), clearance, (own - self._self_radii).T
+        return o[7], (inter - self._inter_radii).flatten(0, 1).amin(0), own - self._self_radii
 
     def _coal_geometry(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         frames = forward_kinematics(q.detach().to("cpu", torch.float64), torch.as_tensor(self.base_poses)).numpy()
@@ -232,13 +267,13 @@ class BatchedDualArmEnv:
             return
         k, c = len(env_ids), self.config
         if c.task == "reach":
-            target_q, target_pos = self._sample_free(k, lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS)))
+            target_q, targets = self._sample_free(k, lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS)))
             q0, _ = self._sample_free(k, lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS)))
             q0 = q0[:, 0]
         else:
-            target_q, target_pos = self._sample_free(k, self._draw_trajectories)
+            target_q, targets = self._sample_free(k, self._draw_trajectories)
             q0 = target_q[:, 0]
-        self._start(env_ids, q0, target_pos)
+        self._start(env_ids, q0, targets)
 
     def _rand(self, *shape: int) -> torch.Tensor:
         return torch.rand(shape, generator=self._generator, dtype=self.dtype, device=self.device)
@@ -259,22 +294,22 @@ class BatchedDualArmEnv:
             draw: ``m -> candidate configurations`` of shape (m, S, 2, 7); a row is kept when all S are free.
 
         Returns:
-            ``(configurations (k, S, 2, 7), end-effector positions (k, S, 2, 3))``.
+            ``(configurations (k, S, 2, 7), end-effector positions (3, 2, S, k))``.
         """
         pending = torch.arange(k, device=self.device)
         out_q = out_ee = None
         for _ in range(self.config.max_sampling_tries):
             cand = draw(len(pending))
             m, steps = cand.shape[:2]
-            ee, clearance, self_d = self.geometry(cand.reshape(m * steps, 2, NUM_JOINTS))
-            free = is_collision_free(clearance, self_d, self.config.collision_threshold).reshape(m, steps).all(1)
+            ee, clearance, self_d = self._geometry(cand.reshape(m * steps, 2, NUM_JOINTS).permute(2, 1, 0))
+            free = is_collision_free(clearance, self_d.T, self.config.collision_threshold).reshape(m, steps).all(1)
             if out_q is None:
-                out_q, out_ee = cand.new_zeros(k, *cand.shape[1:]), cand.new_zeros(k, steps, 2, 3)
+                out_q, out_ee = cand.new_zeros(k, *cand.shape[1:]), cand.new_zeros(3, 2, k, steps)
             out_q[pending[free]] = cand[free]
-            out_ee[pending[free]] = ee.reshape(m, steps, 2, 3)[free]
+            out_ee[:, :, pending[free]] = ee.reshape(3, 2, m, steps)[:, :, free]
             pending = pending[~free]
             if len(pending) == 0:
-                return out_q, out_ee
+                return out_q, out_ee.permute(0, 1, 3, 2)
         raise RuntimeError(
             f"no collision-free sample in max_sampling_tries={self.config.max_sampling_tries} tries for "
             f"{len(pending)} env(s); the layout, link_radii or collision_threshold leave too little free space"
@@ -306,16 +341,19 @@ class BatchedDualArmEnv:
         if tuple(q0.shape) != (k, 2, NUM_JOINTS) or tuple(target_q.shape) != (k, steps, 2, NUM_JOINTS):
             raise ValueError(f"need q0 of shape {(k, 2, NUM_JOINTS)} and target_q of shape "
                              f"{(k, steps, 2, NUM_JOINTS)}, got {tuple(q0.shape)} and {tuple(target_q.shape)}")
-        target_q = target_q.to(self.device, self.dtype)[:, : self.target_pos.shape[1]]
-        ee, _, _ = self.geometry(target_q.reshape(-1, 2, NUM_JOINTS))
-        self._start(env_ids.to(self.device), q0.to(self.device, self.dtype), ee.reshape(k, -1, 2, 3))
+        target_q = target_q.to(self.device, self.dtype)[:, : self._num_targets].reshape(-1, 2, NUM_JOINTS)
+        ee, _, _ = self._geometry(target_q.permute(2, 1, 0))
+        targets = ee.reshape(3, 2, k, self._num_targets).permute(0, 1, 3, 2)
+        self._start(env_ids.to(self.device), q0.to(self.device, self.dtype), targets)
 
-    def _start(self, env_ids: torch.Tensor, q0: torch.Tensor, target_pos: torch.Tensor) -> None:
-        self.q[env_ids] = q0
+    def _start(self, env_ids: torch.Tensor, q0: torch.Tensor, targets: torch.Tensor) -> None:
+        """Writes new episodes into rows ``env_ids``: ``q0`` (k, 2, 7), ``targets`` (3, 2, S, k)."""
+        q0 = q0.permute(2, 1, 0)
+        self._q[:, :, env_ids] = q0
         self.t[env_ids] = 0
-        self.target_pos[env_ids] = target_pos
-        ee, clearance, self_d = self.geometry(q0)
-        self.ee_pos[env_ids], self.clearance[env_ids], self.self_distance[env_ids] = ee, clearance, self_d
+        self._targets[..., env_ids] = targets
+        ee, clearance, self_d = self._geometry(q0)
+        self._ee[:, :, env_ids], self.clearance[env_ids], self._self_d[:, env_ids] = ee, clearance, self_d
 
     # ------------------------------------------------------------------ transition
     def check_actions(self, actions: torch.Tensor | np.ndarray) -> torch.Tensor:
@@ -344,64 +382,85 @@ class BatchedDualArmEnv:
         return a
 
     def next_q(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Joint angles after validated ``actions`` (N, 2, 7), clipped to the limits, and the clip count (N, 2)."""
-        a = actions.clamp(-1.0, 1.0)
+        """Joint angles after validated actions, clipped to the limits, and the number of clipped joints.
+
+        Args:
+            actions: Validated actions. Shape: (N, 2, 7).
+
+        Returns:
+            ``(q, clipped)``, joint first: shapes (7, 2, N) and (2, N).
+        """
+        a = actions.permute(2, 1, 0).clamp(-1.0, 1.0).contiguous()
         if self.config.action_mode == "delta":
-            raw = self.q + a * self._scale
+            raw = self._q + a * self._scale
         else:
             raw = self._mid + a * self._half
         q = torch.minimum(torch.maximum(raw, self._lo), self._hi)
-        return q, (q != raw).sum(-1)
+        return q, (q != raw).sum(0)
+
+    def _transition(self, actions: torch.Tensor) -> tuple:
+        """The pure part of a step (compiled when asked): next joints, geometry, errors and rewards.
+
+        Returns:
+            ``(q (7, 2, N), t (N,), ee (3, 2, N), clearance (N,), self distance (2, N), pos_error (N, 2),
+            reward (N, 2), weighted terms [(N, 2)], clipped (2, N))``.
+        """
+        q, clipped = self.next_q(actions)
+        t = self.t + 1
+        ee, clearance, self_d = self._geometry(q)
+        diff = self._target(t) - ee
+        pos_error = (diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]).sqrt().T  # (N, 2)
+        quantities = StepQuantities(pos_error, (q - self._q).permute(2, 1, 0), clearance[:, None].expand(-1, 2),
+                                    self_d.T, self.config.collision_threshold)
+        reward, terms = self.rewards(quantities)
+        return q, t, ee, clearance, self_d, pos_error, reward, terms, clipped
 
     def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
         """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""
-        q, clipped = self.next_q(self.check_actions(actions))
-        dq, self.q = q - self.q, q
-        self.t += 1
-        self.ee_pos, self.clearance, self.self_distance = self.geometry(q)
-        pos_error = (self._target_at(self.t) - self.ee_pos).square().sum(-1).sqrt()
-        d = self.config.collision_threshold
-        quantities = StepQuantities(pos_error, dq, self.clearance[:, None].expand(-1, 2), self.self_distance, d)
-        reward, terms = self.rewards(quantities)
+        actions = self.check_actions(actions)
+        self._q, self.t, self._ee, self.clearance, self._self_d, pos_error, reward, terms, clipped = (
+            self._transition_fn(actions))
         truncated = self.t >= self.max_steps
-        info = {"pos_error": pos_error, "clearance": self.clearance, "collision": self.clearance < d,
-                "self_distance": self.self_distance, "joints_clipped": clipped,
-                "reward_terms": dict(zip(self.rewards.names, terms))}
+        info = {"pos_error": pos_error, "clearance": self.clearance,
+                "collision": self.clearance < self.config.collision_threshold, "self_distance": self._self_d.T,
+                "joints_clipped": clipped.T, "reward_terms": dict(zip(self.rewards.names, terms))}
         done_ids = torch.nonzero(truncated).flatten()
         if len(done_ids):
-            info["final_observation"], info["final_state"] = self.observe()
+            info["final_observation"], info["final_state"] = self._observe_fn()
             # the reset writes rows in place: keep the step's tensors in ``info`` intact
-            self.ee_pos, self.clearance, self.self_distance = (v.clone() for v in self.geometry_view())
+            self._ee, self.clearance, self._self_d = self._ee.clone(), self.clearance.clone(), self._self_d.clone()
             self.reset_envs(done_ids)
-        obs, info["state"] = self.observe()
+        obs, info["state"] = self._observe_fn()
         return BatchedStep(obs, reward, torch.zeros_like(truncated), truncated, info)
 
     # ------------------------------------------------------------------ views
-    def geometry_view(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(ee_pos (N, 2, 3), clearance (N,), self_distance (N, 2))`` at the current configurations."""
-        return self.ee_pos, self.clearance, self.self_distance
+    def _target(self, t: torch.Tensor) -> torch.Tensor:
+        """Targets of step ``t`` per env (world, m), xyz first. Shape: (3, 2, N)."""
+        if self._num_targets == 1:
+            return self._targets[:, :, 0]
+        flat = self._targets.reshape(3, 2, -1)  # (3, 2, S * N): step-major
+        return torch.index_select(flat, 2, t.clamp(0, self.max_steps) * self.num_envs + self._rows)
 
-    def _target_at(self, t: torch.Tensor) -> torch.Tensor:
-        """Targets of step ``t`` per env (world, m). Shape: (N, 2, 3)."""
-        if self.target_pos.shape[1] == 1:
-            return self.target_pos[:, 0]
-        return self.target_pos[self._rows, t.clamp(0, self.max_steps)]
+    def _state_feature_first(self) -> torch.Tensor:
+        """The global state with the feature axis first. Shape: (34, N)."""
+        n = self.num_envs
+        target = self._target(self.t + 1)
+        rows = lambda v: v.permute(1, 0, 2).reshape(-1, n)  # noqa: E731 - (k, 2, N) -> (2k, N), arm-major
+        time_left = 1.0 - self.t.to(self.dtype) / self.max_steps
+        parts = [rows(self._q), rows(target), rows(self._ee), rows(target - self._ee), self.clearance[None],
+                 time_left[None]]
+        return torch.cat(parts, 0)
 
     def state(self) -> torch.Tensor:
         """The global state of each env (the ParallelEnv's layout). Shape: (N, 34)."""
-        n = self.num_envs
-        target = self._target_at(self.t + 1)
-        time_left = 1.0 - self.t.to(self.dtype) / self.max_steps
-        parts = [self.q.reshape(n, 14), target.reshape(n, 6), self.ee_pos.reshape(n, 6),
-                 (target - self.ee_pos).reshape(n, 6), self.clearance[:, None], time_left[:, None]]
-        return torch.cat(parts, 1)
+        return self._state_feature_first().T
 
     def observe(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(observations (N, 2, 31), state (N, 34))``; observations are gathered from the state."""
-        s = self.state()
-        return torch.index_select(s, 1, self._obs_index).reshape(self.num_envs, 2, OBS_DIM), s
+        s = self._state_feature_first()
+        obs = torch.index_select(s, 0, self._obs_index)  # (62, N)
+        return obs.T.reshape(self.num_envs, 2, OBS_DIM), s.T
 
     def observations(self) -> torch.Tensor:
         """Per-agent observations. Shape: (N, 2, 31)."""
         return self.observe()[0]
-
