@@ -1,0 +1,1 @@
+"""Trainers of the dual-arm controllers (one file per method)."""
