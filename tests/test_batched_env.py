@@ -35,10 +35,20 @@ def _reference(env: DualArmParallelEnv, episode, actions: np.ndarray) -> dict[st
 @pytest.mark.parametrize("task", ["reach", "track"])
 @pytest.mark.parametrize("action_mode", ["delta", "absolute"])
 def test_equal_to_parallel_env(task: str, action_mode: str, dtype: torch.dtype, tol: float) -> None:
+    _check_equal(task, action_mode, dtype, tol, "torch")
+
+
+@pytest.mark.parametrize("task", ["reach", "track"])
+def test_equal_to_parallel_env_with_coal_backend(task: str) -> None:
+    _check_equal(task, "delta", torch.float64, 1e-9, "coal")
+
+
+def _check_equal(task: str, action_mode: str, dtype: torch.dtype, tol: float, backend: str) -> None:
+    """Whole consecutive episodes from the same Episodes and actions: every step's outputs agree to ``tol``."""
     config = EnvConfig(task=task, action_mode=action_mode, max_steps=MAX_STEPS)
     reference_env = DualArmParallelEnv(config)
     rng = np.random.default_rng(7)
-    env = BatchedDualArmEnv(config, NUM_ENVS, dtype=dtype, seed=3)
+    env = BatchedDualArmEnv(config, NUM_ENVS, dtype=dtype, seed=3, collision_backend=backend)
     for _ in range(EPISODES):  # consecutive whole episodes, each started from the same Episode on both sides
         episodes = [reference_env.sim.sample_episode(rng) for _ in range(NUM_ENVS)]
         actions = rng.uniform(-1.3, 1.3, (MAX_STEPS, NUM_ENVS, 2, 7)).astype(np.float32)
