@@ -102,6 +102,12 @@ class TorchDualArmFK:
         return [v.expand(3, 2, q.shape[-1]) for v in out]
 
 
+def _writable(x: torch.Tensor) -> torch.Tensor:
+    """``x``, or a normal copy when it was made under ``torch.inference_mode`` (as in rsl-rl's rollouts) and is about
+    to be written in place outside it."""
+    return x.clone() if x.is_inference() and not torch.is_inference_mode_enabled() else x
+
+
 def _combine(wa: float, a: torch.Tensor, wb: float, b: torch.Tensor) -> torch.Tensor:
     """``wa a + wb b``, skipping zero weights and unit multiplications."""
     terms = [v if w == 1.0 else -v if w == -1.0 else w * v for w, v in ((wa, a), (wb, b)) if w]
@@ -349,6 +355,8 @@ class BatchedDualArmEnv:
     def _start(self, env_ids: torch.Tensor, q0: torch.Tensor, targets: torch.Tensor) -> None:
         """Writes new episodes into rows ``env_ids``: ``q0`` (k, 2, 7), ``targets`` (3, 2, S, k)."""
         q0 = q0.permute(2, 1, 0)
+        self._q, self.t, self._ee, self.clearance, self._self_d = (
+            _writable(v) for v in (self._q, self.t, self._ee, self.clearance, self._self_d))
         self._q[:, :, env_ids] = q0
         self.t[env_ids] = 0
         self._targets[..., env_ids] = targets

@@ -114,7 +114,7 @@ class MultiAgentVecEnv(_BatchedVecEnv):
 
     @episode_length_buf.setter
     def episode_length_buf(self, value: torch.Tensor) -> None:
-        self.env.t[:] = agent_rows_to_env(value.to(self.env.t))[:, 0]  # arm 0's row sets its env
+        self.env.t = agent_rows_to_env(value.to(self.env.t)).select(1, 0).clone()  # arm 0's row sets its env
 
     def _observe(self, obs: torch.Tensor, state: torch.Tensor) -> TensorDict:
         policy = torch.cat([env_to_agent_rows(obs), self._one_hot], 1)
@@ -149,7 +149,7 @@ class JointVecEnv(_BatchedVecEnv):
 
     @episode_length_buf.setter
     def episode_length_buf(self, value: torch.Tensor) -> None:
-        self.env.t[:] = value.to(self.env.t)
+        self.env.t = value.to(self.env.t).clone()
 
     def _observe(self, obs: torch.Tensor, state: torch.Tensor) -> TensorDict:
         return TensorDict({"policy": state, "critic": state}, batch_size=[self.num_envs], device=self.device)

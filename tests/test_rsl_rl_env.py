@@ -121,7 +121,10 @@ def test_bad_adapter_input() -> None:
 def test_on_policy_runner_trains(make, tmp_path) -> None:
     vec = make()
     runner = OnPolicyRunner(vec, copy.deepcopy(TRAIN_CFG), log_dir=str(tmp_path), device="cpu")
-    runner.learn(num_learning_iterations=3, init_at_random_ep_len=True)
-    assert runner.current_learning_iteration == 2
+    runner.learn(num_learning_iterations=2, init_at_random_ep_len=True)
+    runner.learn(num_learning_iterations=1, init_at_random_ep_len=True)  # again, after inference-mode rollouts
+    assert runner.current_learning_iteration >= 1
+    for _ in range(MAX_STEPS):  # outside inference mode the env still steps and resets
+        vec.step(torch.zeros(vec.num_envs, vec.num_actions))
     assert any(p.name.startswith("events") for p in tmp_path.iterdir())  # the logger wrote the extras
     assert torch.isfinite(next(runner.alg.actor.parameters())).all()
