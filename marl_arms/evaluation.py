@@ -1,0 +1,166 @@
+"""Deterministic evaluation of a controller on the coal ParallelEnv (the referee).
+
+A *controller* maps a batch of observations to actions: ``controller(obs, state) -> actions`` with ``obs`` of shape
+(E, 2, 31), ``state`` of shape (E, 34) and ``actions`` of shape (E, 2, 7) (numpy). ``E`` ParallelEnvs run in lockstep,
+each episode seeded with ``seed + k``, so every controller meets the same targets.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from marl_arms.config import EnvConfig
+from marl_arms.metrics import paper_accuracy, summarise_errors
+from marl_arms.parallel_env import AGENTS, DualArmParallelEnv
+
+Controller = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass
+class EpisodeRecord:
+    """Per-episode, per-arm quantities collected while evaluating (arrays of shape (E, 2) unless noted)."""
+
+    final_error: np.ndarray
+    squared_error_sum: np.ndarray
+    steps_to_5mm: np.ndarray
+    accuracy: np.ndarray
+    collided: np.ndarray
+    """Shape: (E,)."""
+    min_clearance: np.ndarray
+    """Shape: (E,)."""
+    self_collided: np.ndarray
+    clips: np.ndarray
+    motion: np.ndarray
+    last_q: np.ndarray
+    """Shape: (E, 2, 7)."""
+
+
+def _new_record(n: int) -> EpisodeRecord:
+    zeros = np.zeros((n, 2))
+    return EpisodeRecord(zeros.copy(), zeros.copy(), np.full((n, 2), np.nan), zeros.copy(), np.zeros(n, bool),
+                         np.full(n, np.inf), np.zeros((n, 2), bool), zeros.copy(), zeros.copy(), np.zeros((n, 2, 7)))
+
+
+def _observe(envs: list[DualArmParallelEnv]) -> tuple[np.ndarray, np.ndarray]:
+    obs = np.stack([e.sim.observations() for e in envs])
+    state = np.stack([e.state() for e in envs])
+    return obs, state
+
+
+def run_episodes(controller: Controller, config: EnvConfig, episodes: int, seed: int = 0,
+                 batch: int = 250, on_frame: Callable | None = None) -> EpisodeRecord:
+    """Runs ``episodes`` episodes and returns the raw per-episode records."""
+    records = []
+    for start in range(0, episodes, batch):
+        n = min(batch, episodes - start)
+        envs = [DualArmParallelEnv(config) for _ in range(n)]
+        for k, e in enumerate(envs):
+            e.reset(seed=seed + start + k)
+        rec = _new_record(n)
+        rec.last_q = np.stack([e.sim.q for e in envs])
+        _record_distances(rec, envs)
+        for t in range(config.max_steps):
+            obs, state = _observe(envs)
+            actions = np.asarray(controller(obs, state), dtype=np.float64)
+            infos = [e.step({a: actions[k, i] for i, a in enumerate(AGENTS)})[4] for k, e in enumerate(envs)]
+            _record_step(rec, envs, infos, t + 1)
+            if on_frame is not None and start == 0:
+                on_frame(envs, t + 1)
+        records.append(rec)
+    return _concat(records)
+
+
+def _record_distances(rec: EpisodeRecord, envs: list[DualArmParallelEnv]) -> None:
+    d = envs[0].config.collision_threshold
+    clearance = np.array([e.sim.clearance for e in envs])
+    rec.min_clearance = np.minimum(rec.min_clearance, clearance)
+    rec.collided |= clearance < d
+    rec.self_collided |= np.stack([e.sim.self_distance for e in envs]) < d
+
+
+def _record_step(rec: EpisodeRecord, envs: list[DualArmParallelEnv], infos: list[dict], t: int) -> None:
+    err = np.array([[info[a]["pos_error"] for a in AGENTS] for info in infos])
+    rec.final_error = err
+    rec.squared_error_sum += err**2
+    reached = np.isnan(rec.steps_to_5mm) & (err < 0.005)
+    rec.steps_to_5mm[reached] = t
+    ee = np.stack([e.sim.ee_pos for e in envs])
+    target = np.stack([e.sim.target_pos[e.sim.t] for e in envs])
+    origins = np.stack([e.sim.base_poses[:, :3, 3] for e in envs])
+    rec.accuracy = paper_accuracy(ee, target, origins)
+    rec.clips += np.array([[info[a]["joints_clipped"] for a in AGENTS] for info in infos])
+    q = np.stack([e.sim.q for e in envs])
+    rec.motion += np.abs(q - rec.last_q).sum(-1)
+    rec.last_q = q
+    _record_distances(rec, envs)
+
+
+def _concat(records: list[EpisodeRecord]) -> EpisodeRecord:
+    names = list(EpisodeRecord.__dataclass_fields__)
+    return EpisodeRecord(**{f: np.concatenate([getattr(r, f) for r in records]) for f in names})
+
+
+def _arm_metrics(rec: EpisodeRecord, arm: slice | int, task: str, max_steps: int) -> dict[str, float]:
+    errors = rec.final_error[:, arm].reshape(-1)
+    out = summarise_errors(errors)
+    out["paper_accuracy"] = float(rec.accuracy[:, arm].mean())
+    steps = rec.steps_to_5mm[:, arm].reshape(-1)
+    out["steps_to_5mm_mean"] = float(np.nanmean(steps)) if np.isfinite(steps).any() else float("nan")
+    out["reached_5mm_rate"] = float(np.isfinite(steps).mean())
+    out["joint_clips_per_episode"] = float(rec.clips[:, arm].mean())
+    out["self_collision_rate"] = float(rec.self_collided[:, arm].reshape(rec.self_collided.shape[0], -1)
+                                       .any(-1).mean())
+    if task == "track":
+        out["tracking_rms_mm"] = float(np.sqrt(rec.squared_error_sum[:, arm].mean() / max_steps) * 1000.0)
+    return out
+
+
+def summarise(rec: EpisodeRecord, config: EnvConfig) -> dict:
+    """Turns raw records into the evaluation table (stable top-level keys plus ``per_arm``)."""
+    both = slice(None)
+    out = {"episodes": int(rec.final_error.shape[0]), "task": config.task}
+    out.update(_arm_metrics(rec, both, config.task, config.max_steps))
+    out["collision_rate"] = float(rec.collided.mean())
+    out["min_clearance_m"] = float(rec.min_clearance.min())
+    out["motion_cost_rad_per_episode"] = float(rec.motion.sum(-1).mean())
+    out["per_arm"] = {a: _arm_metrics(rec, i, config.task, config.max_steps) for i, a in enumerate(AGENTS)}
+    for a, i in zip(AGENTS, range(2)):
+        out["per_arm"][a]["motion_cost_rad_per_episode"] = float(rec.motion[:, i].mean())
+    return out
+
+
+def evaluate(controller: Controller, config: EnvConfig, episodes: int = 1000, seed: int = 10_000) -> dict:
+    """Evaluates ``controller`` on ``episodes`` seeded episodes of the coal ParallelEnv."""
+    return summarise(run_episodes(controller, config, episodes, seed), config)
+
+
+def format_table(metrics: dict) -> str:
+    """A plain-text table of the headline metrics, per arm and together."""
+    rows = [
+        ("final error mean (mm)", "pos_error_mm_mean", "{:.2f}"),
+        ("final error median (mm)", "pos_error_mm_median", "{:.2f}"),
+        ("final error p95 (mm)", "pos_error_mm_p95", "{:.2f}"),
+        ("success < 1 mm", "success_rate_1mm", "{:.1%}"),
+        ("success < 5 mm", "success_rate_5mm", "{:.1%}"),
+        ("success < 10 mm", "success_rate_10mm", "{:.1%}"),
+        ("steps to 5 mm (mean)", "steps_to_5mm_mean", "{:.1f}"),
+        ("tracking RMS (mm)", "tracking_rms_mm", "{:.2f}"),
+        ("self-collision rate", "self_collision_rate", "{:.2%}"),
+        ("joint clips / episode", "joint_clips_per_episode", "{:.1f}"),
+        ("motion cost (rad / episode)", "motion_cost_rad_per_episode", "{:.2f}"),
+        ("paper accuracy (cosine)", "paper_accuracy", "{:.4f}"),
+    ]
+    arms = list(metrics["per_arm"])
+    lines = [f"{'metric':<30}{'both':>12}" + "".join(f"{a:>12}" for a in arms)]
+    for label, key, fmt in rows:
+        if key not in metrics:
+            continue
+        values = [metrics[key]] + [metrics["per_arm"][a].get(key, float("nan")) for a in arms]
+        lines.append(f"{label:<30}" + "".join(f"{fmt.format(v):>12}" for v in values))
+    lines.append(f"{'collision rate (episodes)':<30}{metrics['collision_rate']:>12.2%}")
+    lines.append(f"{'min clearance (mm)':<30}{metrics['min_clearance_m'] * 1000:>12.1f}")
+    lines.append(f"{'episodes':<30}{metrics['episodes']:>12d}")
+    return "\n".join(lines)

@@ -1,0 +1,79 @@
+"""The main job: train MAPPO (or IPPO / the joint policy) on the dual-arm task, then evaluate it with coal.
+
+With no arguments: MAPPO on ``reach`` with the embedded default config (``trainers/defaults.py``, the same values as
+``configs/mappo.yaml``) on CPU, then a 1,000-episode evaluation on the coal ParallelEnv.
+
+    python scripts/train_marl.py [--trainer mappo|ippo|joint] [--task reach|track] [--config FILE]
+        [--seed S] [--device cpu|cuda] [--num-envs N] [--iterations I] [--run-dir DIR] [--resume RUN_DIR]
+        [--set key.sub=value ...]
+
+Multi-GPU: ``torchrun --nproc_per_node=N scripts/train_marl.py --device cuda``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from trainers.config import TRAINERS, TrainConfig, apply_overrides
+from trainers.defaults import default_config
+from trainers.train import train
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", help="YAML train config (default: the embedded config of --trainer)")
+    p.add_argument("--trainer", choices=TRAINERS, help="mappo (default), ippo or joint")
+    p.add_argument("--task", choices=("reach", "track"), help="reach (default) or track")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--device", help="cpu (default) or cuda[:k]")
+    p.add_argument("--num-envs", type=int)
+    p.add_argument("--iterations", type=int)
+    p.add_argument("--run-dir", help="run folder (default: runs/<trainer>_<task>_<time>)")
+    p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its latest checkpoint")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set runner.algorithm.learning_rate=3e-4 (repeatable)")
+    p.add_argument("--no-eval", action="store_true", help="skip the final evaluation")
+    return p.parse_args(argv)
+
+
+def resolve_config(args: argparse.Namespace) -> TrainConfig:
+    """Base config (resumed run, file or embedded default), then flags, then ``--set`` overrides."""
+    if args.resume:
+        values = TrainConfig.from_yaml(str(Path(args.resume) / "config.yaml")).to_dict()
+    elif args.config:
+        values = TrainConfig.from_yaml(args.config).to_dict()
+        if args.trainer and args.trainer != values["trainer"]:
+            raise ValueError(f"--trainer {args.trainer} conflicts with trainer {values['trainer']!r} in {args.config}")
+    else:
+        values = default_config(args.trainer or "mappo", args.task or "reach")
+    if args.task:
+        values["env"]["task"] = args.task
+    for flag, key in (("seed", "seed"), ("device", "device"), ("num_envs", "num_envs"), ("iterations", "iterations")):
+        if getattr(args, flag) is not None:
+            values[key] = getattr(args, flag)
+    return TrainConfig.from_dict(apply_overrides(values, args.overrides))
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        config = resolve_config(args)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    run_dir = Path(args.resume or args.run_dir or
+                   f"runs/{config.trainer}_{config.env['task']}_{time.strftime('%Y%m%d-%H%M%S')}")
+    print(f"[marl_arms] run folder: {run_dir}", flush=True)
+    try:
+        train(config, run_dir, resume=bool(args.resume), evaluate_after=not args.no_eval)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,57 @@
+"""configs/*.yaml mirror the embedded defaults, and bad config values are errors naming the key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from marl_arms.config import EnvConfig
+from trainers.config import TRAINERS, TrainConfig, apply_overrides
+from trainers.defaults import default_config
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+
+
+@pytest.mark.parametrize("trainer", TRAINERS)
+@pytest.mark.parametrize("task", ["reach", "track"])
+def test_yaml_equals_embedded_default(trainer, task):
+    name = trainer if task == "reach" else f"{trainer}_track"
+    from_file = TrainConfig.from_yaml(str(CONFIGS / f"{name}.yaml"))
+    assert from_file.to_dict() == TrainConfig.from_dict(default_config(trainer, task)).to_dict()
+
+
+def test_env_yaml_equals_env_defaults():
+    values = yaml.safe_load((CONFIGS / "env.yaml").read_text())
+    assert EnvConfig.from_dict(values).to_dict() == EnvConfig().to_dict()
+
+
+@pytest.mark.parametrize("override,message", [
+    ("bogus=1", "unknown train config key.*bogus"),
+    ("num_envs=many", "num_envs must be of type int.*many"),
+    ("trainer=sac", "trainer must be one of.*sac"),
+    ("env.bogus=1", "unknown env config key.*bogus"),
+    ("env.collision_threshold=-1", "collision_threshold"),
+    ("runner.bogus=1", "unknown runner key.*bogus"),
+    ("runner.algorithm.learning_rat=0.1", "runner.algorithm: unknown key 'learning_rat'"),
+    ("runner.algorithm.learning_rate=fast", "runner.algorithm.learning_rate must be of type float"),
+    ("runner.actor.hidden_dims=12", "runner.actor.hidden_dims must be of type list"),
+    ("runner.actor.distribution_cfg.init_sd=1", "distribution_cfg: unknown key 'init_sd'"),
+    ("runner.critic.class_name=NoSuchModel", "runner.critic.class_name: cannot resolve"),
+    ("runner.num_steps_per_env=0", "num_steps_per_env must be an integer >= 1"),
+])
+def test_bad_values_name_the_key(override, message):
+    with pytest.raises(ValueError, match=message):
+        TrainConfig.from_dict(apply_overrides(default_config(), [override]))
+
+
+def test_overrides_parse_yaml_values():
+    values = apply_overrides(default_config(), ["runner.algorithm.learning_rate=3e-4", "env.task=track",
+                                                "runner.actor.hidden_dims=[64, 64]"])
+    config = TrainConfig.from_dict(values)
+    assert config.runner["algorithm"]["learning_rate"] == 3e-4
+    assert config.env_config().task == "track"
+    assert config.runner["actor"]["hidden_dims"] == [64, 64]
+    with pytest.raises(ValueError, match="key=value"):
+        apply_overrides(default_config(), ["novalue"])

@@ -1,0 +1,94 @@
+"""Smoke runs of the trainers through the main script (CleanRL style), resume, crash safety, multi-GPU guard."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from trainers.runner import latest_checkpoint, safe_load_checkpoint
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = ["--num-envs", "16", "--set", "runner.num_steps_per_env=8", "--set", "runner.actor.hidden_dims=[32, 32]",
+        "--set", "runner.critic.hidden_dims=[32, 32]", "--set", "env.max_steps=20", "--set", "eval_episodes=4"]
+
+
+def run_script(*args: str, env: dict | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
+    environ = {k: v for k, v in os.environ.items() if k != "WORLD_SIZE"}
+    environ.update(PYTHONPATH=str(ROOT), **(env or {}))
+    return subprocess.run([sys.executable, str(ROOT / "scripts" / "train_marl.py"), *args], capture_output=True,
+                          text=True, env=environ, timeout=timeout, cwd=ROOT)
+
+
+@pytest.mark.parametrize("trainer", ["mappo", "ippo", "joint"])
+def test_trainer_smoke_run(trainer, tmp_path):
+    result = run_script("--trainer", trainer, "--iterations", "2", "--run-dir", str(tmp_path), *TINY)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "[marl_arms] it 2/2" in result.stdout and "env-steps/s" in result.stdout
+    assert (tmp_path / "config.yaml").is_file() and latest_checkpoint(tmp_path) is not None
+    metrics = json.loads((tmp_path / "eval.json").read_text())
+    assert metrics["trainer"] == trainer and metrics["episodes"] == 4
+    assert list(tmp_path.glob("events.out.tfevents*")), "TensorBoard logs missing"
+
+
+def test_track_task_trains(tmp_path):
+    result = run_script("--task", "track", "--iterations", "1", "--run-dir", str(tmp_path), *TINY)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "tracking_rms_mm" in json.loads((tmp_path / "eval.json").read_text())
+
+
+def test_bad_flags_give_clear_errors(tmp_path):
+    result = run_script("--set", "runner.algorithm.learning_rat=0.1", "--run-dir", str(tmp_path))
+    assert result.returncode == 2 and "learning_rat" in result.stderr
+    result = run_script("--resume", str(tmp_path / "nothing"))
+    assert result.returncode != 0 and "nothing" in result.stderr
+
+
+def test_world_size_on_cpu_is_refused(tmp_path):
+    result = run_script("--iterations", "1", "--run-dir", str(tmp_path), *TINY, env={"WORLD_SIZE": "2"})
+    assert result.returncode == 2 and "WORLD_SIZE=2" in result.stderr and "cuda" in result.stderr
+
+
+def test_resume_restores_iteration_optimizer_and_normaliser(tmp_path):
+    first = run_script("--iterations", "2", "--run-dir", str(tmp_path), "--no-eval", *TINY,
+                       "--set", "runner.save_interval=1")
+    assert first.returncode == 0, first.stderr[-3000:]
+    before = safe_load_checkpoint(latest_checkpoint(tmp_path))
+    resumed = run_script("--resume", str(tmp_path), "--iterations", "4", "--no-eval")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert f"resuming {tmp_path}" in resumed.stdout
+    after = safe_load_checkpoint(latest_checkpoint(tmp_path))
+    assert after["iter"] > before["iter"]
+    assert after["optimizer_state_dict"]["state"], "optimizer state lost"
+    key = next(k for k in before["actor_state_dict"] if "normalizer" in k and "mean" in k)
+    assert not torch.equal(before["actor_state_dict"][key], after["actor_state_dict"][key])  # kept learning
+    assert "iterations: 4" in (tmp_path / "config.yaml").read_text()
+
+
+def test_sigkill_loses_only_steps_since_last_checkpoint(tmp_path):
+    args = [sys.executable, str(ROOT / "scripts" / "train_marl.py"), "--iterations", "500", "--run-dir",
+            str(tmp_path), "--no-eval", *TINY, "--set", "runner.save_interval=2"]
+    environ = {k: v for k, v in os.environ.items() if k != "WORLD_SIZE"}
+    proc = subprocess.Popen(args, cwd=ROOT, env={**environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.time() + 240
+    while time.time() < deadline:
+        ckpt = latest_checkpoint(tmp_path)
+        if ckpt is not None and int(ckpt.stem.split("_")[1]) >= 4:
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    for checkpoint in tmp_path.glob("model_*.pt"):
+        safe_load_checkpoint(checkpoint)  # every visible checkpoint is complete
+    last = safe_load_checkpoint(latest_checkpoint(tmp_path))["iter"]
+    resumed = run_script("--resume", str(tmp_path), "--iterations", str(last + 3), "--no-eval")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert f"iteration {last + 1} of {last + 3}" in resumed.stdout

@@ -1,0 +1,187 @@
+"""Training configuration: one dataclass whose fields map one-to-one onto ``configs/<trainer>.yaml``.
+
+The ``runner`` part is rsl-rl-lib's own train config (``num_steps_per_env``, ``obs_groups``, ``algorithm``, ``actor``,
+``critic``, each component with a ``class_name``); its keys are checked against the signatures of the classes they
+name, so a misspelt key is an error that names it instead of a silent default.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import inspect
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import yaml
+from rsl_rl.utils import resolve_callable
+
+from marl_arms.config import EnvConfig
+
+TRAINERS = ("mappo", "ippo", "joint")
+RUNNER_KEYS = {"num_steps_per_env", "save_interval", "obs_groups", "logger", "check_for_nan", "algorithm", "actor",
+               "critic", "run_name", "torch_compile_mode"}
+RUNNER_INTERNAL = {"algorithm": {"actor", "critic", "storage", "device", "multi_gpu_cfg", "self"},
+                   "model": {"self", "obs", "obs_groups", "obs_set", "output_dim"}}
+
+
+@dataclass
+class TrainConfig:
+    """Everything one training run needs."""
+
+    trainer: str = "mappo"
+    """``mappo`` (centralised critic), ``ippo`` (local critic) or ``joint`` (one policy for all 14 joints)."""
+    seed: int = 0
+    """Seed of the env, the networks and PPO's sampling (rank r of a multi-GPU run uses seed + r)."""
+    device: str = "cpu"
+    """``cpu`` or ``cuda[:k]`` for the batched env and the networks."""
+    num_envs: int = 4096
+    """Parallel environments (each holds both arms)."""
+    iterations: int = 300
+    """PPO iterations (each collects ``num_steps_per_env`` steps of every env)."""
+    collision_backend: str = "torch"
+    """Batched env's distance kernel during training: ``torch`` (closed form) or ``coal``."""
+    eval_episodes: int = 1000
+    """Episodes of the final evaluation on the coal ParallelEnv (0 skips it)."""
+    eval_seed: int = 10_000
+    """Seed of the first evaluation episode."""
+    env: dict[str, Any] = field(default_factory=dict)
+    """Environment fields (:class:`marl_arms.config.EnvConfig`)."""
+    runner: dict[str, Any] = field(default_factory=dict)
+    """rsl-rl-lib's train config for ``OnPolicyRunner``."""
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> TrainConfig:
+        """Builds and validates a config; unknown keys and wrong types are errors naming the key."""
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise ValueError(f"unknown train config key(s) {unknown}; allowed keys: {sorted(known)}")
+        defaults = cls()
+        for key, value in values.items():
+            _check_type(key, value, getattr(defaults, key))
+        config = cls(**copy.deepcopy(values))
+        config.validate()
+        return config
+
+    @classmethod
+    def from_yaml(cls, path: str) -> TrainConfig:
+        """Reads a YAML config file."""
+        with open(path, encoding="utf-8") as handle:
+            values = yaml.safe_load(handle) or {}
+        if not isinstance(values, dict):
+            raise ValueError(f"{path}: a config file must hold a mapping, got {type(values).__name__}")
+        return cls.from_dict(values)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-dict form (what the run folder's ``config.yaml`` holds)."""
+        return copy.deepcopy(dataclasses.asdict(self))
+
+    def env_config(self) -> EnvConfig:
+        """The validated environment config."""
+        return EnvConfig.from_dict(self.env)
+
+    def validate(self) -> None:
+        """Raises ``ValueError`` naming the first bad value."""
+        if self.trainer not in TRAINERS:
+            raise ValueError(f"trainer must be one of {list(TRAINERS)}, got {self.trainer!r}")
+        if self.collision_backend not in ("torch", "coal"):
+            raise ValueError(f"collision_backend must be 'torch' or 'coal', got {self.collision_backend!r}")
+        for key in ("num_envs", "iterations"):
+            if getattr(self, key) < 1:
+                raise ValueError(f"{key} must be >= 1, got {getattr(self, key)!r}")
+        if self.eval_episodes < 0:
+            raise ValueError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
+        self.env_config()
+        validate_runner(self.runner)
+
+
+def _check_type(key: str, value: Any, default: Any) -> None:
+    """Raises when ``value`` is not of the kind of ``default`` (ints are accepted for floats)."""
+    if default is None or value is None and default is None:
+        return
+    if isinstance(default, bool) or isinstance(value, bool):
+        ok = isinstance(value, bool) and isinstance(default, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and math.isfinite(value)
+    elif isinstance(default, (list, tuple)):
+        ok = isinstance(value, (list, tuple))
+    else:
+        ok = isinstance(value, type(default))
+    if not ok:
+        kind = "list" if isinstance(default, (list, tuple)) else type(default).__name__
+        raise ValueError(f"{key} must be of type {kind}, got {value!r} ({type(value).__name__})")
+
+
+def _check_component(path: str, spec: Any, kind: str) -> None:
+    """Checks a ``{class_name: ..., **kwargs}`` dict against the named class's constructor."""
+    if not isinstance(spec, dict) or "class_name" not in spec:
+        raise ValueError(f"runner.{path} must be a mapping with a 'class_name', got {spec!r}")
+    try:
+        cls = resolve_callable(spec["class_name"])
+    except Exception as exc:  # noqa: BLE001 - rsl-rl raises several kinds
+        raise ValueError(f"runner.{path}.class_name: cannot resolve {spec['class_name']!r} ({exc})") from exc
+    params = inspect.signature(cls.__init__).parameters
+    allowed = set(params) - RUNNER_INTERNAL[kind]
+    for key, value in spec.items():
+        if key == "class_name":
+            continue
+        if key not in allowed:
+            raise ValueError(f"runner.{path}: unknown key {key!r} for {spec['class_name']}; allowed: {sorted(allowed)}")
+        default = params[key].default
+        if default is not inspect.Parameter.empty:
+            _check_type(f"runner.{path}.{key}", value, default)
+    if kind == "model" and spec.get("distribution_cfg") is not None:
+        _check_component(f"{path}.distribution_cfg", spec["distribution_cfg"], "distribution")
+
+
+RUNNER_INTERNAL["distribution"] = {"self", "output_dim"}
+
+
+def validate_runner(runner: dict[str, Any]) -> None:
+    """Checks rsl-rl's train config dict (keys and types) without building anything."""
+    unknown = sorted(set(runner) - RUNNER_KEYS)
+    if unknown:
+        raise ValueError(f"unknown runner key(s) {unknown}; allowed: {sorted(RUNNER_KEYS)}")
+    for key in ("num_steps_per_env", "save_interval"):
+        if key in runner and (not isinstance(runner[key], int) or isinstance(runner[key], bool) or runner[key] < 1):
+            raise ValueError(f"runner.{key} must be an integer >= 1, got {runner[key]!r}")
+    for key in ("algorithm", "actor", "critic"):
+        if key not in runner:
+            raise ValueError(f"runner.{key} is required")
+    _check_component("algorithm", runner["algorithm"], "algorithm")
+    _check_component("actor", runner["actor"], "model")
+    _check_component("critic", runner["critic"], "model")
+
+
+def apply_overrides(values: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Applies ``key.sub=value`` overrides (values parsed as YAML) to a nested dict copy.
+
+    Raises:
+        ValueError: for a malformed override or a path through a non-mapping.
+    """
+    out = copy.deepcopy(values)
+    for item in overrides:
+        if "=" not in item:
+            raise ValueError(f"--set expects key=value, got {item!r}")
+        key, raw = item.split("=", 1)
+        parts = key.strip().split(".")
+        node = out
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"--set {key}: {part!r} is not a mapping")
+        node[parts[-1]] = _parse_value(raw)
+    return out
+
+
+def _parse_value(raw: str) -> Any:
+    """YAML value of ``raw``; numbers YAML 1.1 reads as strings (``3e-4``) become floats."""
+    value = yaml.safe_load(raw)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value

@@ -1,0 +1,77 @@
+"""The embedded default configs of ``scripts/train_marl.py`` (``configs/<trainer>.yaml`` hold the same values).
+
+All three trainers share the network sizes (parameter-matched up to the input/output layers), PPO settings and the
+env-step budget (``num_envs × num_steps_per_env × iterations``), so the comparison is fair. They differ only in what
+the actor and critic see: MAPPO — local observation + agent one-hot for the actor, global state + one-hot for the
+critic; IPPO — the local observation for both; joint — the global state for both and one 14-D action.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+from marl_arms.config import EnvConfig
+
+HIDDEN_DIMS = [256, 256, 128]
+
+OBS_GROUPS = {
+    "mappo": {"actor": ["policy"], "critic": ["critic"]},
+    "ippo": {"actor": ["policy"], "critic": ["policy"]},
+    "joint": {"actor": ["policy"], "critic": ["critic"]},
+}
+
+TASK_BUDGETS = {"reach": {"iterations": 300, "max_steps": 100}, "track": {"iterations": 300, "max_steps": 100}}
+"""Per-task default budgets (the track task has its own)."""
+
+
+def _model(stochastic: bool) -> dict[str, Any]:
+    model: dict[str, Any] = {"class_name": "MLPModel", "hidden_dims": list(HIDDEN_DIMS), "activation": "elu",
+                             "obs_normalization": True}
+    if stochastic:
+        model["distribution_cfg"] = {"class_name": "GaussianDistribution", "init_std": 0.6, "std_type": "log"}
+    return model
+
+
+def default_runner(trainer: str) -> dict[str, Any]:
+    """rsl-rl-lib's train config for ``trainer``."""
+    return {
+        "num_steps_per_env": 24,
+        "save_interval": 25,
+        "obs_groups": copy.deepcopy(OBS_GROUPS[trainer]),
+        "logger": "tensorboard",
+        "check_for_nan": True,
+        "algorithm": {
+            "class_name": "PPO",
+            "num_learning_epochs": 5,
+            "num_mini_batches": 4,
+            "clip_param": 0.2,
+            "gamma": 0.99,
+            "lam": 0.95,
+            "value_loss_coef": 1.0,
+            "entropy_coef": 0.002,
+            "learning_rate": 0.001,
+            "max_grad_norm": 1.0,
+            "schedule": "adaptive",
+            "desired_kl": 0.01,
+        },
+        "actor": _model(stochastic=True),
+        "critic": _model(stochastic=False),
+    }
+
+
+def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any]:
+    """The full default train config for ``trainer`` on ``task`` (a plain dict, see :class:`TrainConfig`)."""
+    env = EnvConfig(task=task, max_steps=TASK_BUDGETS[task]["max_steps"]).to_dict()
+    return {
+        "trainer": trainer,
+        "seed": 0,
+        "device": "cpu",
+        "num_envs": 4096,
+        "iterations": TASK_BUDGETS[task]["iterations"],
+        "collision_backend": "torch",
+        "eval_episodes": 1000,
+        "eval_seed": 10_000,
+        "env": env,
+        "runner": default_runner(trainer),
+    }

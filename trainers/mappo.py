@@ -1,0 +1,44 @@
+"""MAPPO: decentralised actors, a centralised critic on the global state (Yu et al., 2022).
+
+Both arms are agent-rows of one batch. The actor (one network shared by both arms) sees the agent's local
+observation + agent one-hot; the critic sees the global state + the same one-hot (agent-specific input). Observation
+normalisation (``obs_normalization``) is on for both models; large batches (4096 envs × 2 agents × 24 steps) and
+5 epochs follow the paper's recipe. rsl-rl's ``PPO`` and ``MLPModel`` do the learning.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from marl_arms.batched_env import BatchedDualArmEnv
+from marl_arms.rsl_rl_env import MultiAgentVecEnv
+
+CRITIC = "global"
+
+
+def make_vec_env(env: BatchedDualArmEnv) -> MultiAgentVecEnv:
+    """The rsl-rl view of ``env`` for this trainer."""
+    return MultiAgentVecEnv(env, critic=CRITIC)
+
+
+def policy_observations(obs: np.ndarray | torch.Tensor, state: np.ndarray | torch.Tensor) -> TensorDict:
+    """The actor's input for ParallelEnv observations, laid out as :class:`MultiAgentVecEnv` lays it out.
+
+    Args:
+        obs: Per-agent observations. Shape: (E, 2, 31).
+        state: Global states. Shape: (E, 34).
+
+    Returns:
+        ``{"policy": local observation + one-hot}`` with batch size 2E (env-major rows).
+    """
+    obs = torch.as_tensor(obs, dtype=torch.float32)
+    e = obs.shape[0]
+    one_hot = torch.eye(2).repeat(e, 1)
+    return TensorDict({"policy": torch.cat([obs.reshape(2 * e, -1), one_hot], 1)}, batch_size=[2 * e])
+
+
+def env_actions(actions: torch.Tensor, num_envs: int) -> torch.Tensor:
+    """Actor outputs onto both arms. Shape: (2E, 7) -> (E, 2, 7)."""
+    return actions.reshape(num_envs, 2, -1)

@@ -1,0 +1,83 @@
+"""Trained actors as controllers: rebuild an rsl-rl ``MLPModel`` from a run and drive the ParallelEnv with it."""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import torch
+from rsl_rl.models import MLPModel
+from rsl_rl.utils import resolve_class
+from tensordict import TensorDict
+
+from marl_arms.evaluation import Controller
+from marl_arms.simulator import OBS_DIM, STATE_DIM
+from trainers.config import TrainConfig
+from trainers.runner import latest_checkpoint, safe_load_checkpoint
+
+ACTION_DIMS = {"mappo": 7, "ippo": 7, "joint": 14}
+
+
+def trainer_module(name: str) -> ModuleType:
+    """``trainers.mappo``, ``trainers.ippo`` or ``trainers.joint``."""
+    if name not in ACTION_DIMS:
+        raise ValueError(f"trainer must be one of {sorted(ACTION_DIMS)}, got {name!r}")
+    return importlib.import_module(f"trainers.{name}")
+
+
+def build_actor(config: TrainConfig) -> MLPModel:
+    """An untrained actor with the architecture of ``config``."""
+    module = trainer_module(config.trainer)
+    dummy = module.policy_observations(np.zeros((1, 2, OBS_DIM)), np.zeros((1, STATE_DIM)))
+    actor_class, actor_cfg = resolve_class(dict(config.runner["actor"]))
+    obs_groups = {"actor": list(config.runner["obs_groups"]["actor"])}
+    return actor_class(dummy, obs_groups, "actor", ACTION_DIMS[config.trainer], **actor_cfg)
+
+
+def make_controller(actor: MLPModel, trainer: str, device: str = "cpu") -> Controller:
+    """Deterministic controller (the actor's mean) for :func:`marl_arms.evaluation.evaluate`."""
+    module = trainer_module(trainer)
+    actor = actor.to(device).eval()
+
+    def controller(obs: np.ndarray, state: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            td: TensorDict = module.policy_observations(obs, state).to(device)
+            out = actor(td)
+        return module.env_actions(out, obs.shape[0]).cpu().double().numpy()
+
+    return controller
+
+
+def resolve_checkpoint(path: str | Path) -> tuple[Path, Path]:
+    """``(checkpoint file, run folder)`` for a run folder (latest checkpoint) or a checkpoint file."""
+    path = Path(path)
+    if path.is_dir():
+        checkpoint = latest_checkpoint(path)
+        if checkpoint is None:
+            raise ValueError(f"{path}: no model_<iteration>.pt checkpoint in this folder")
+        return checkpoint, path
+    if not path.is_file():
+        raise ValueError(f"{path}: no such run folder or checkpoint file")
+    return path, path.parent
+
+
+def load_run(path: str | Path, device: str = "cpu") -> tuple[TrainConfig, MLPModel, Path]:
+    """Loads a run's config and its trained actor (safely: ``weights_only=True``).
+
+    Raises:
+        ValueError: for a missing config, a bad checkpoint, or a checkpoint that does not fit the config's trainer.
+    """
+    checkpoint, run_dir = resolve_checkpoint(path)
+    config_path = run_dir / "config.yaml"
+    if not config_path.is_file():
+        raise ValueError(f"{run_dir}: no config.yaml beside the checkpoint")
+    config = TrainConfig.from_yaml(str(config_path))
+    data = safe_load_checkpoint(checkpoint, map_location="cpu")
+    actor = build_actor(config)
+    try:
+        actor.load_state_dict(data["actor_state_dict"])
+    except RuntimeError as exc:
+        raise ValueError(f"{checkpoint}: weights do not fit a {config.trainer!r} actor ({exc})") from exc
+    return config, actor.to(device).eval(), checkpoint

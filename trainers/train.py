@@ -1,0 +1,128 @@
+"""One training run: build the batched env and rsl-rl runner from a :class:`TrainConfig`, learn, evaluate.
+
+The run folder holds ``config.yaml`` (the fully resolved config), TensorBoard logs, ``model_<it>.pt`` checkpoints
+(written atomically) and, after the final evaluation on the coal ParallelEnv, ``eval.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+from marl_arms.batched_env import BatchedDualArmEnv
+from marl_arms.evaluation import evaluate, format_table
+from trainers.config import TrainConfig
+from trainers.policy import make_controller, trainer_module
+from trainers.runner import SafeOnPolicyRunner, atomic_write_text, latest_checkpoint, safe_load_checkpoint
+
+
+def distributed_rank(device: str) -> tuple[int, int, str]:
+    """``(world size, global rank, device)`` from torchrun's variables.
+
+    Raises:
+        ValueError: when ``WORLD_SIZE > 1`` but the device is not CUDA.
+    """
+    world = int(os.getenv("WORLD_SIZE", "1"))
+    if world <= 1:
+        return 1, 0, device
+    if not device.startswith("cuda"):
+        raise ValueError(f"WORLD_SIZE={world} (a torchrun launch) needs --device cuda, got device {device!r}; "
+                         "unset WORLD_SIZE for a single-process CPU run")
+    return world, int(os.getenv("RANK", "0")), f"cuda:{int(os.getenv('LOCAL_RANK', '0'))}"
+
+
+def seed_everything(seed: int) -> None:
+    """Seeds Python, numpy and torch."""
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+class ProgressPrinter:
+    """One compact line per iteration (beside rsl-rl's block): env-steps, env-steps/s, reward, error, ETA."""
+
+    def __init__(self, runner: SafeOnPolicyRunner, env_steps_per_iteration: int) -> None:
+        self.runner, self.per_iteration = runner, env_steps_per_iteration
+        self.start, self.done = time.time(), 0
+        self._log = runner.logger.log
+        runner.logger.log = self.log
+
+    def log(self, it: int, start_it: int, total_it: int, **kwargs) -> None:
+        extras = {k: float(torch.stack([torch.as_tensor(e[k]).float().mean() for e in self.runner.logger.ep_extras
+                                        if k in e]).mean())
+                  for k in ("Metrics/pos_error_mm", "Metrics/collision_rate") if self.runner.logger.ep_extras}
+        rewards = self.runner.logger.rewbuffer
+        self._log(it=it, start_it=start_it, total_it=total_it, **kwargs)
+        self.done += 1
+        elapsed = time.time() - self.start
+        eta = elapsed / self.done * (total_it - start_it - self.done)
+        env_steps = (it + 1) * self.per_iteration
+        print(f"[marl_arms] it {it + 1}/{total_it}  env-steps {env_steps:,}  "
+              f"{self.done * self.per_iteration / elapsed:,.0f} env-steps/s  "
+              f"reward {np.mean(rewards) if rewards else float('nan'):.2f}  "
+              f"pos error {extras.get('Metrics/pos_error_mm', float('nan')):.1f} mm  "
+              f"collisions {100 * extras.get('Metrics/collision_rate', float('nan')):.2f} %  "
+              f"ETA {eta / 60:.1f} min", flush=True)
+
+
+def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: int) -> SafeOnPolicyRunner:
+    """The batched env, its rsl-rl adapter and the runner for ``config``."""
+    env = BatchedDualArmEnv(config.env_config(), config.num_envs, device=device,
+                            collision_backend=config.collision_backend, seed=seed)
+    vec_env = trainer_module(config.trainer).make_vec_env(env)
+    runner_cfg = json.loads(json.dumps(config.runner))  # rsl-rl mutates its config: hand it a deep copy
+    runner_cfg.setdefault("run_name", run_dir.name if run_dir else None)
+    return SafeOnPolicyRunner(vec_env, runner_cfg, log_dir=str(run_dir) if run_dir else None, device=device)
+
+
+def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evaluate_after: bool = True) -> dict:
+    """Trains (or resumes) a run and evaluates the final policy.
+
+    Args:
+        config: The resolved config (written to ``run_dir/config.yaml``).
+        run_dir: The run folder.
+        resume: Continue from the latest checkpoint in ``run_dir`` (optimizer, normalisers, iteration restored).
+        evaluate_after: Evaluate on the coal ParallelEnv when done (rank 0 only).
+
+    Returns:
+        The evaluation metrics (empty when not evaluated).
+    """
+    run_dir = Path(run_dir)
+    world, rank, device = distributed_rank(config.device)
+    seed_everything(config.seed + rank)
+    if rank == 0:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(yaml.safe_dump(config.to_dict(), sort_keys=False), run_dir / "config.yaml")
+    runner = build_runner(config, run_dir if rank == 0 else None, device, config.seed + rank)
+    done = 0
+    if resume:
+        checkpoint = latest_checkpoint(run_dir)
+        if checkpoint is None:
+            raise ValueError(f"--resume {run_dir}: no checkpoint to resume from")
+        runner.load(str(checkpoint), map_location=device)
+        done = int(safe_load_checkpoint(checkpoint)["iter"]) + 1
+        print(f"[marl_arms] resuming {checkpoint} (iteration {done} of {config.iterations})", flush=True)
+    remaining = max(config.iterations - done, 0)
+    per_iteration = config.num_envs * config.runner["num_steps_per_env"] * world
+    if rank == 0:
+        ProgressPrinter(runner, per_iteration)
+    start = time.time()
+    if remaining:
+        runner.learn(remaining, init_at_random_ep_len=not resume)
+    train_seconds = time.time() - start
+    if rank != 0 or not evaluate_after or config.eval_episodes == 0:
+        return {}
+    controller = make_controller(runner.get_inference_policy(device="cpu"), config.trainer)
+    metrics = evaluate(controller, config.env_config(), config.eval_episodes, config.eval_seed)
+    metrics.update(trainer=config.trainer, seed=config.seed, iterations=config.iterations,
+                   env_steps=config.iterations * per_iteration, train_seconds=train_seconds)
+    atomic_write_text(json.dumps(metrics, indent=2), run_dir / "eval.json")
+    print(format_table(metrics), flush=True)
+    return metrics
