@@ -1,0 +1,169 @@
+"""The ``marl-arms`` command: ``eval`` (on the coal ParallelEnv, the referee), ``export`` (ONNX) and ``compare``.
+
+    marl-arms eval RUN_DIR_OR_CHECKPOINT [--episodes 1000] [--task reach|track] [--seed S] [--json out.json]
+        [--render out.gif --render-episodes 3] [--device cpu] [--onnx policy.onnx] [--kind ...]
+    marl-arms eval --kind ik [--task ...]          # the IK reference
+    marl-arms eval model.pt                        # an fk_supervised model file is detected by its format tag
+    marl-arms export RUN_DIR [--out policy.onnx]
+    marl-arms compare [--quick] ...                # = python scripts/compare.py
+
+Bad inputs (a missing path, a file holding pickled code, a truncated file, a checkpoint of another trainer) print
+``error: <path>: <reason>`` and exit with status 2; nothing from such a file is executed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from marl_arms.controllers import FACTORIES, LoadedController, ik_reference, load_controller
+
+
+def _eval_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval", help="evaluate a run, checkpoint, ONNX file, fk_supervised model or the IK reference")
+    p.add_argument("path", nargs="?", help="run folder (latest checkpoint), model_<it>.pt, .onnx or fk model file")
+    p.add_argument("--episodes", type=int, default=1000, help="evaluation episodes (default 1000)")
+    p.add_argument("--task", choices=("reach", "track"), help="task (default: the one it was trained on)")
+    p.add_argument("--seed", type=int, default=10_000, help="seed of the first episode (default 10000)")
+    p.add_argument("--json", metavar="FILE", help="write the metrics as JSON")
+    p.add_argument("--render", metavar="GIF", help="write an animated GIF of the first episodes")
+    p.add_argument("--render-episodes", type=int, default=3, help="episodes in the GIF (default 3)")
+    p.add_argument("--device", default="cpu", help="torch device of the policy (default cpu)")
+    p.add_argument("--onnx", metavar="FILE", help="evaluate this exported policy with onnxruntime")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: small batches)")
+    p.add_argument("--kind", choices=sorted([*FACTORIES, "ik", "ik_plain"]),
+                   help="controller kind (default: detected from the path)")
+
+
+def _export_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("export", help="export a run's actor to ONNX (policy.onnx + policy.onnx.data)")
+    p.add_argument("path", help="run folder or model_<it>.pt")
+    p.add_argument("--out", help="output .onnx file or folder (default: the run folder)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``marl-arms`` argument parser (``compare`` passes its arguments through)."""
+    parser = argparse.ArgumentParser(prog="marl-arms", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    _eval_parser(sub)
+    _export_parser(sub)
+    sub.add_parser("compare", help="MAPPO vs IPPO vs joint over seeds (see scripts/compare.py --help)",
+                   add_help=False)
+    return parser
+
+
+def resolve_controller(args: argparse.Namespace) -> LoadedController:
+    """The controller named by ``eval``'s arguments.
+
+    Raises:
+        ValueError: for a missing or bad path, or contradicting arguments.
+    """
+    if args.kind in ("ik", "ik_plain"):
+        return ik_reference(task=args.task, collision_aware=args.kind == "ik")
+    if args.onnx:
+        loaded = load_controller(args.onnx, kind="onnx", task=args.task)
+        _check_onnx_matches_run(args.path, loaded)
+        return loaded
+    if not args.path:
+        raise ValueError("eval needs RUN_DIR_OR_CHECKPOINT (or --onnx FILE, or --kind ik)")
+    return load_controller(args.path, kind=args.kind, task=args.task, device=args.device)
+
+
+def _check_onnx_matches_run(path: str | None, loaded: LoadedController) -> None:
+    if not path:
+        return
+    from trainers.config import TrainConfig
+
+    config_path = Path(path) / "config.yaml" if Path(path).is_dir() else Path(path).parent / "config.yaml"
+    if not config_path.is_file():
+        raise ValueError(f"{path}: no config.yaml to check --onnx {loaded.source} against")
+    trainer = TrainConfig.from_yaml(str(config_path)).trainer
+    if trainer != loaded.name:
+        raise ValueError(f"--onnx {loaded.source} holds a {loaded.name!r} policy but {config_path} is {trainer!r}")
+
+
+def jsonable(value: object) -> object:
+    """``value`` with NaN/inf replaced by None and numpy scalars by Python numbers (strict JSON)."""
+    if isinstance(value, dict):
+        return {k: jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def evaluate_loaded(loaded: LoadedController, episodes: int, seed: int) -> dict:
+    """Runs the evaluation and adds ``controller``, ``source``, ``seed`` and ``eval_seconds``."""
+    from marl_arms.evaluation import evaluate
+
+    if episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    start = time.perf_counter()
+    metrics = evaluate(loaded.controller, loaded.env_config, episodes, seed)
+    metrics.update(controller=loaded.name, source=loaded.source, seed=seed,
+                   eval_seconds=time.perf_counter() - start)
+    return metrics
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    """``marl-arms eval``."""
+    import torch
+
+    from marl_arms.evaluation import format_table
+    from trainers.runner import atomic_write_text
+
+    torch.set_num_threads(max(1, args.threads))
+    loaded = resolve_controller(args)
+    metrics = evaluate_loaded(loaded, args.episodes, args.seed)
+    print(f"{loaded.name} ({loaded.source or 'reference'}) on {metrics['task']}, seeds {args.seed}.."
+          f"{args.seed + args.episodes - 1}, coal ParallelEnv")
+    print(format_table(metrics))
+    if args.json:
+        atomic_write_text(json.dumps(jsonable(metrics), indent=2, allow_nan=False), args.json)
+        print(f"wrote {args.json}")
+    if args.render:
+        from marl_arms.gif import render_gif
+
+        render_gif(loaded.controller, loaded.env_config, args.render, args.render_episodes, args.seed)
+        print(f"wrote {args.render}")
+    return 0
+
+
+def run_export(args: argparse.Namespace) -> int:
+    """``marl-arms export``: writes the ONNX file and prints its largest difference from torch."""
+    from marl_arms.export import export_onnx, max_abs_difference
+    from trainers.policy import load_run
+
+    config, actor, checkpoint = load_run(args.path)
+    out = Path(args.out) if args.out else checkpoint.parent / "policy.onnx"
+    if out.suffix != ".onnx":
+        out = out / "policy.onnx"
+    export_onnx(actor, config, out)
+    print(f"exported {checkpoint} ({config.trainer}) to {out}; "
+          f"max |onnx - torch| = {max_abs_difference(actor, config.trainer, out):.2e}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``marl-arms``; returns the exit status (2 for bad inputs)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["compare"]:
+        from trainers.compare import main as compare_main
+
+        return compare_main(argv[1:])
+    args = build_parser().parse_args(argv)
+    try:
+        return run_eval(args) if args.command == "eval" else run_export(args)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,225 @@
+"""Controller factories for the evaluation: rsl-rl runs, ONNX exports, the paper's supervised model, an IK reference.
+
+Every factory returns a :class:`LoadedController`: the controller ``controller(obs (E, 2, 31), state (E, 34)) ->
+actions (E, 2, 7)`` of :mod:`marl_arms.evaluation`, the env config it was made for, and a label. Factories live in
+:data:`FACTORIES` (``register_factory`` adds one), so new kinds join the CLI and the comparison without changes there.
+
+**One-shot controllers** (the paper's supervised network, IK) map the targets to *absolute* joint angles
+``q_target``. They read the targets ``l_{t+1}`` from the state (indices 14-19) and reach ``q_target`` through the
+env's action mode: ``delta`` (default) moves at most ``max_joint_speed · dt`` per joint and step,
+
+    a = clip((q_target - q) / (max_joint_speed · dt), -1, 1),
+
+so a far target takes several steps (the same speed limit the RL policies live with); ``absolute`` maps
+``q_target`` onto [-1, 1] directly, ``a = (q_target - mid) / half_range``. ``q_target`` is recomputed only for rows
+whose target moved (every step in ``track``, once per episode in ``reach``).
+
+Loading is safe: checkpoints go through ``torch.load(weights_only=True)``; a file with pickled code, a truncated
+file or a checkpoint that does not fit its run's trainer raises ``ValueError`` naming the path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from marl_arms.config import EnvConfig
+from marl_arms.evaluation import Controller
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
+from marl_arms.simulator import OBS_DIM, STATE_DIM
+
+CRITIC_INPUT = {"mappo": STATE_DIM + 2, "ippo": OBS_DIM + 2, "joint": STATE_DIM}
+"""Width of the critic's input per trainer: tells a MAPPO checkpoint from an IPPO one (same actor)."""
+
+OneShotSolver = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""``solver(targets (N, 2, 3), q (N, 2, 7)) -> q_target (N, 2, 7)`` (world metres, radians)."""
+
+
+@dataclass
+class LoadedController:
+    """A controller ready for :func:`marl_arms.evaluation.evaluate`.
+
+    Attributes:
+        name: Label for tables (``mappo``, ``joint``, ``ik``, ``fk_supervised``, ...).
+        controller: ``controller(obs (E, 2, 31), state (E, 34)) -> actions (E, 2, 7)``.
+        env_config: The env it was trained (or set up) for.
+        source: The file or folder it came from ("" for the IK reference).
+    """
+
+    name: str
+    controller: Controller
+    env_config: EnvConfig
+    source: str = ""
+
+
+def with_task(config: EnvConfig, task: str | None) -> EnvConfig:
+    """``config`` with ``task`` replaced (None keeps it); validated."""
+    if task is None or task == config.task:
+        return config
+    return EnvConfig.from_dict({**config.to_dict(), "task": task})
+
+
+# ---------------------------------------------------------------------------------------------- one-shot controllers
+def actions_towards(q_target: np.ndarray, q: np.ndarray, config: EnvConfig) -> np.ndarray:
+    """Actions that move ``q`` towards ``q_target`` under the env's action mode. Shapes: (E, 2, 7)."""
+    if config.action_mode == "absolute":
+        mid, half = (JOINT_UPPER + JOINT_LOWER) / 2, (JOINT_UPPER - JOINT_LOWER) / 2
+        return np.clip((q_target - mid) / half, -1.0, 1.0)
+    return np.clip((q_target - q) / (config.max_joint_speed * config.dt), -1.0, 1.0)
+
+
+def one_shot_controller(solver: OneShotSolver, config: EnvConfig, tolerance: float = 1e-9) -> Controller:
+    """Wraps a targets -> q solver as a step controller (re-solving only rows whose target moved).
+
+    Args:
+        solver: ``solver(targets (N, 2, 3), q (N, 2, 7)) -> q_target (N, 2, 7)``.
+        config: The env config (action mode, speed, dt).
+        tolerance: Target change (m) that triggers a new solve.
+    """
+    cache: dict[str, np.ndarray] = {}
+
+    def controller(obs: np.ndarray, state: np.ndarray) -> np.ndarray:
+        targets, q = state[:, 14:20].reshape(-1, 2, 3), state[:, 0:14].reshape(-1, 2, 7)
+        last = cache.get("targets")
+        if last is None or last.shape != targets.shape:
+            cache["q_target"], moved = np.zeros_like(q), np.ones(len(q), bool)
+        else:
+            moved = np.abs(targets - last).max(axis=(1, 2)) > tolerance
+        if moved.any():
+            cache["q_target"][moved] = solver(targets[moved], q[moved])
+        cache["targets"] = targets.copy()
+        return actions_towards(cache["q_target"], q, config)
+
+    return controller
+
+
+def ik_solver(config: EnvConfig, collision_aware: bool = True, restarts: int = 4, iterations: int = 60
+              ) -> OneShotSolver:
+    """Batched DLS IK of both arms (:func:`marl_arms.ik.solve_ik_pair`), warm-started at the current q."""
+    from marl_arms.ik import solve_ik_pair
+
+    poses = config.resolved_base_poses()
+
+    def solve(targets: np.ndarray, q: np.ndarray) -> np.ndarray:
+        result = solve_ik_pair(targets, poses, link_radii=config.link_radii, threshold=config.collision_threshold,
+                               collision_aware=collision_aware, restarts=restarts, iterations=iterations,
+                               q_init=torch.as_tensor(q))
+        return result.q.numpy()
+
+    return solve
+
+
+def ik_reference(config: EnvConfig | None = None, task: str | None = None, collision_aware: bool = True
+                 ) -> LoadedController:
+    """The classical reference: DLS IK (with null-space clearance repair) reached through delta steps."""
+    config = with_task(config or EnvConfig(), task)
+    name = "ik" if collision_aware else "ik_plain"
+    return LoadedController(name, one_shot_controller(ik_solver(config, collision_aware), config), config)
+
+
+def from_fk_model(path: str | Path, task: str | None = None, device: str = "cpu") -> LoadedController:
+    """The paper's supervised network (``trainers.fk_supervised``): targets -> q, reached through delta steps."""
+    from trainers.fk_supervised import load_fk_policy
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such fk_supervised model file")
+    try:
+        policy = load_fk_policy(path, device=device)
+    except ValueError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - torch raises several kinds for bad or unsafe files
+        raise ValueError(f"{path}: not a loadable fk_supervised model ({type(exc).__name__}: {exc})") from exc
+    config = with_task(policy.env_config, task)
+    return LoadedController("fk_supervised", one_shot_controller(lambda t, q: policy(t), config), config, str(path))
+
+
+# ---------------------------------------------------------------------------------------------- learned policies
+def check_trainer(checkpoint: Path, data: dict, trainer: str) -> None:
+    """Raises ``ValueError`` when the checkpoint's critic does not have ``trainer``'s input width."""
+    weight = data.get("critic_state_dict", {}).get("mlp.0.weight")
+    if weight is None:
+        return
+    expected = CRITIC_INPUT[trainer]
+    if weight.shape[-1] != expected:
+        found = [t for t, w in CRITIC_INPUT.items() if w == weight.shape[-1]]
+        raise ValueError(f"{checkpoint}: checkpoint of another trainer ({found or 'unknown'}): its critic takes "
+                         f"{weight.shape[-1]} inputs, a {trainer!r} critic (config.yaml) takes {expected}")
+
+
+def from_run(path: str | Path, task: str | None = None, device: str = "cpu") -> LoadedController:
+    """A trained rsl-rl run (folder: latest checkpoint) or one ``model_<it>.pt`` (its folder's config.yaml)."""
+    from trainers.policy import load_run, make_controller
+    from trainers.runner import safe_load_checkpoint
+
+    config, actor, checkpoint = load_run(path, device=device)
+    check_trainer(checkpoint, safe_load_checkpoint(checkpoint), config.trainer)
+    env_config = with_task(config.env_config(), task)
+    return LoadedController(config.trainer, make_controller(actor, config.trainer, device), env_config,
+                            str(checkpoint))
+
+
+def from_onnx(path: str | Path, task: str | None = None, device: str = "cpu") -> LoadedController:
+    """An exported actor (``marl-arms export``) run with onnxruntime; trainer and env come from its metadata."""
+    from marl_arms.export import onnx_controller, read_metadata
+
+    trainer, config = read_metadata(path)
+    return LoadedController(trainer, onnx_controller(path, trainer), with_task(config.env_config(), task), str(path))
+
+
+FACTORIES: dict[str, Callable[..., LoadedController]] = {
+    "rsl_rl": from_run,
+    "onnx": from_onnx,
+    "fk_supervised": from_fk_model,
+}
+
+
+def register_factory(kind: str, factory: Callable[..., LoadedController]) -> None:
+    """Adds a controller kind: ``factory(path, task=None, device="cpu") -> LoadedController``."""
+    FACTORIES[kind] = factory
+
+
+def detect_kind(path: str | Path) -> str:
+    """``onnx`` for ``*.onnx``, ``fk_supervised`` for a supervised model file, else ``rsl_rl``.
+
+    Raises:
+        ValueError: for a path that does not exist.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: no such run folder, checkpoint or model file")
+    if path.suffix == ".onnx":
+        return "onnx"
+    if path.is_file() and _is_fk_model(path):
+        return "fk_supervised"
+    return "rsl_rl"
+
+
+def _is_fk_model(path: Path) -> bool:
+    try:
+        from trainers.fk_supervised import MODEL_FORMAT
+    except ImportError:
+        return False
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # noqa: BLE001 - the rsl-rl loader reports bad files with a clear message
+        return False
+    return isinstance(blob, dict) and blob.get("format") == MODEL_FORMAT
+
+
+def load_controller(path: str | Path, kind: str | None = None, task: str | None = None, device: str = "cpu"
+                    ) -> LoadedController:
+    """Loads any controller kind (auto-detected from ``path`` when ``kind`` is None)."""
+    kind = kind or detect_kind(path)
+    if kind not in FACTORIES:
+        raise ValueError(f"unknown controller kind {kind!r}; known: {sorted(FACTORIES)}")
+    return FACTORIES[kind](path, task=task, device=device)
+
+
+def replace_task(loaded: LoadedController, task: str | None) -> LoadedController:
+    """``loaded`` evaluated on another task (same controller)."""
+    return replace(loaded, env_config=with_task(loaded.env_config, task))
