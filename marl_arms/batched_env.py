@@ -21,6 +21,7 @@ and ``coal`` (coal's per-pair functors in a loop over environments after vectori
 
 from __future__ import annotations
 
+import ctypes
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -46,6 +47,22 @@ from marl_arms.simulator import OBS_DIM, OBSERVATION_INDEX, Episode
 from marl_arms.tasks import TrajectoryParams, is_collision_free, trajectory_from_uniform, trajectory_q, uniform_configs
 
 COLLISION_BACKENDS = ("torch", "coal")
+
+
+def reuse_freed_memory(threshold_bytes: int = 32 << 20) -> bool:
+    """Lets glibc keep freed memory blocks up to ``threshold_bytes`` instead of returning them to the OS.
+
+    An eager step allocates fresh temporaries of a few hundred kB; above glibc's default mmap threshold each one is a
+    new mapping whose pages fault in on first touch, which made the segment-distance kernel about 3x slower here.
+    Process-wide and opt-in (the benchmark and trainers call it); a no-op returning False without glibc.
+    """
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    return bool(libc.mallopt(m_mmap_threshold, threshold_bytes)) and bool(
+        libc.mallopt(m_trim_threshold, 4 * threshold_bytes))
 
 
 def _exact(value: float) -> float:

@@ -9,6 +9,9 @@ runs under uniform random actions:
 * the collision kernels alone at 4,096 envs (torch closed form vs the coal functor loop) and their ratio;
 * the rsl-rl adapters (multi-agent and joint) at 4,096 envs.
 
+It calls :func:`marl_arms.batched_env.reuse_freed_memory` first (glibc keeps freed blocks: eager temporaries then
+reuse warm pages) and uses one torch thread unless ``--threads`` says otherwise.
+
 ``--json`` prints the same figures as one flat JSON object (e.g. ``batched_torch_4096_env_steps_per_s``,
 ``batched_coal_4096_env_steps_per_s``). ``--quick`` measures 4,096 envs only, with shorter runs.
 
@@ -27,7 +30,7 @@ import numpy as np
 import torch
 
 from marl_arms import parallel_env
-from marl_arms.batched_env import BatchedDualArmEnv
+from marl_arms.batched_env import BatchedDualArmEnv, reuse_freed_memory
 from marl_arms.config import EnvConfig
 from marl_arms.layout_stats import naive_motion_collision_share
 from marl_arms.rsl_rl_env import JointVecEnv, MultiAgentVecEnv
@@ -141,7 +144,8 @@ def measure(args: argparse.Namespace) -> dict[str, float]:
 
 def report(figures: dict[str, float], args: argparse.Namespace) -> None:
     """Human-readable lines."""
-    print(f"torch threads: {figures['torch_threads']}; medians of {args.repeats} x {args.seconds:g} s")
+    print(f"torch threads: {figures['torch_threads']}; freed memory kept: {bool(figures['malloc_reuse'])}; "
+          f"medians of {args.repeats} x {args.seconds:g} s")
     print(f"ParallelEnv, random actions: {figures['parallel_env_steps_per_s']:,.0f} env-steps/s")
     print(f"naive joint-space motion through a collision: {100 * figures['naive_motion_collision_share']:.1f} % "
           f"of {args.episodes} episodes")
@@ -167,7 +171,8 @@ def main() -> None:
     if args.quick:
         args.seconds, args.episodes = min(args.seconds, 0.5), min(args.episodes, 200)
     torch.set_num_threads(args.threads)
-    figures = measure(args)
+    tuned = reuse_freed_memory()
+    figures = {"malloc_reuse": float(tuned), **measure(args)}
     if args.json:
         print(json.dumps(figures))
     else:
