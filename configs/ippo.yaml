@@ -4,6 +4,7 @@ seed: 0
 device: cpu
 num_envs: 4096
 iterations: 300
+time_limit_minutes: 13.0
 collision_backend: torch
 eval_episodes: 1000
 eval_seed: 10000

@@ -55,6 +55,25 @@ def _advance(q, action, delta_mode, scale, mid, half_range, lo, hi, out_q, out_d
         out_clipped[arm] = count
 
 
+@numba.njit(cache=True)
+def _views(q, frames, target, target_next, clearance, time_left, ee, pos_error, state):  # pragma: no cover
+    """Compiled end effectors, position errors (to ``target``) and the global state (with ``target_next``)."""
+    for arm in range(2):
+        acc = 0.0
+        for k in range(3):
+            ee[arm, k] = frames[arm, 7, k, 3]
+            diff = target[arm, k] - ee[arm, k]
+            acc += diff * diff
+            state[14 + 3 * arm + k] = target_next[arm, k]
+            state[20 + 3 * arm + k] = ee[arm, k]
+            state[26 + 3 * arm + k] = target_next[arm, k] - ee[arm, k]
+        pos_error[arm] = np.sqrt(acc)
+        for j in range(7):
+            state[7 * arm + j] = q[arm, j]
+    state[32] = clearance
+    state[33] = time_left
+
+
 @dataclass
 class Episode:
     """Initial state and targets of one episode.
@@ -159,7 +178,7 @@ class DualArmSim:
         self.target_euler = euler_zyx(tips[..., :3, :3])
         self.clearance, s0, s1 = self._update_geometry(self.q)
         self.self_distance = np.array([s0, s1])
-        self.ee_pos = self.fk.frames[:, -1, :3, 3].copy()
+        self._refresh()
 
     # ------------------------------------------------------------------ transition
     def next_q(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -187,14 +206,19 @@ class DualArmSim:
         clearance, s0, s1 = self._update_geometry(q)
         self.clearance = clearance
         self.self_distance = np.array([s0, s1])
-        self.ee_pos = self.fk.frames[:, -1, :3, 3].copy()
-        diff = self.target_pos[self.t] - self.ee_pos
-        pos_error = np.sqrt((diff * diff).sum(-1))
+        pos_error = self._refresh()
         self._clearance2.fill(clearance)
         quantities = StepQuantities(pos_error, dq, self._clearance2, self.self_distance,
                                     self.config.collision_threshold)
         reward, terms = self.rewards(quantities)
         return StepResult(reward, terms, pos_error, clearance, self.self_distance, clipped)
+
+    def _refresh(self) -> np.ndarray:
+        """Recomputes end effectors, the global state and the errors to this step's target (returned, (2,))."""
+        self.ee_pos, pos_error, self._state = np.empty((2, 3)), np.empty(2), np.empty(STATE_DIM)
+        _views(self.q, self.fk.frames, self.target_pos[self.t], self.current_target(), self.clearance,
+               1.0 - self.t / self.config.max_steps, self.ee_pos, pos_error, self._state)
+        return pos_error
 
     # ------------------------------------------------------------------ views
     def current_target(self) -> np.ndarray:
@@ -203,15 +227,8 @@ class DualArmSim:
 
     def observations(self) -> np.ndarray:
         """Per-agent observations (see the env card), gathered from :meth:`state`. Shape: (2, 31)."""
-        return self.state()[OBSERVATION_INDEX]
+        return self._state[OBSERVATION_INDEX]
 
     def state(self) -> np.ndarray:
         """The global state for a centralised critic (see the env card). Shape: (34,)."""
-        target = self.current_target()
-        s = np.empty(STATE_DIM)
-        s[0:14] = self.q.reshape(-1)
-        s[14:20] = target.reshape(-1)
-        s[20:26] = self.ee_pos.reshape(-1)
-        s[26:32] = (target - self.ee_pos).reshape(-1)
-        s[32], s[33] = self.clearance, 1.0 - self.t / self.config.max_steps
-        return s
+        return self._state.copy()

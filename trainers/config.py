@@ -40,6 +40,8 @@ class TrainConfig:
     """Parallel environments (each holds both arms)."""
     iterations: int = 300
     """PPO iterations (each collects ``num_steps_per_env`` steps of every env)."""
+    time_limit_minutes: float = 0.0
+    """Stop learning after the iteration that crosses this wall-clock budget (0: no limit); checkpoint kept."""
     collision_backend: str = "torch"
     """Batched env's distance kernel during training: ``torch`` (closed form) or ``coal``."""
     eval_episodes: int = 1000
@@ -91,6 +93,8 @@ class TrainConfig:
         for key in ("num_envs", "iterations"):
             if getattr(self, key) < 1:
                 raise ValueError(f"{key} must be >= 1, got {getattr(self, key)!r}")
+        if self.time_limit_minutes < 0:
+            raise ValueError(f"time_limit_minutes must be >= 0, got {self.time_limit_minutes!r}")
         if self.eval_episodes < 0:
             raise ValueError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
         self.env_config()

@@ -69,6 +69,7 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "device": "cpu",
         "num_envs": 4096,
         "iterations": TASK_BUDGETS[task]["iterations"],
+        "time_limit_minutes": 13.0,
         "collision_backend": "torch",
         "eval_episodes": 1000,
         "eval_seed": 10_000,

@@ -45,11 +45,23 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-class ProgressPrinter:
-    """One compact line per iteration (beside rsl-rl's block): env-steps, env-steps/s, reward, error, ETA."""
+class TimeLimitReached(Exception):
+    """Raised after the iteration that crossed ``time_limit_minutes``."""
 
-    def __init__(self, runner: SafeOnPolicyRunner, env_steps_per_iteration: int) -> None:
-        self.runner, self.per_iteration = runner, env_steps_per_iteration
+    def __init__(self, iteration: int) -> None:
+        super().__init__(f"time limit reached after iteration {iteration}")
+        self.iteration = iteration
+
+
+class ProgressPrinter:
+    """One compact line per iteration (beside rsl-rl's block): env-steps, env-steps/s, reward, error, ETA.
+
+    It also enforces the wall-clock budget: after logging the iteration that crosses ``time_limit_s`` it raises
+    :class:`TimeLimitReached`.
+    """
+
+    def __init__(self, runner: SafeOnPolicyRunner, env_steps_per_iteration: int, time_limit_s: float = 0.0) -> None:
+        self.runner, self.per_iteration, self.time_limit_s = runner, env_steps_per_iteration, time_limit_s
         self.start, self.done = time.time(), 0
         self._log = runner.logger.log
         runner.logger.log = self.log
@@ -63,6 +75,8 @@ class ProgressPrinter:
         self.done += 1
         elapsed = time.time() - self.start
         eta = elapsed / self.done * (total_it - start_it - self.done)
+        if self.time_limit_s:
+            eta = min(eta, max(self.time_limit_s - elapsed, 0.0))
         env_steps = (it + 1) * self.per_iteration
         print(f"[marl_arms] it {it + 1}/{total_it}  env-steps {env_steps:,}  "
               f"{self.done * self.per_iteration / elapsed:,.0f} env-steps/s  "
@@ -70,6 +84,8 @@ class ProgressPrinter:
               f"pos error {extras.get('Metrics/pos_error_mm', float('nan')):.1f} mm  "
               f"collisions {100 * extras.get('Metrics/collision_rate', float('nan')):.2f} %  "
               f"ETA {eta / 60:.1f} min", flush=True)
+        if self.time_limit_s and elapsed > self.time_limit_s and it + 1 < total_it:
+            raise TimeLimitReached(it)
 
 
 def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: int) -> SafeOnPolicyRunner:
@@ -111,18 +127,28 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evalua
         print(f"[marl_arms] resuming {checkpoint} (iteration {done} of {config.iterations})", flush=True)
     remaining = max(config.iterations - done, 0)
     per_iteration = config.num_envs * config.runner["num_steps_per_env"] * world
+    limit = 60.0 * config.time_limit_minutes if world == 1 else 0.0  # ranks must stop together: no limit there
     if rank == 0:
-        ProgressPrinter(runner, per_iteration)
+        ProgressPrinter(runner, per_iteration, limit)
     start = time.time()
+    iterations_run = remaining
     if remaining:
-        runner.learn(remaining, init_at_random_ep_len=not resume)
+        try:
+            runner.learn(remaining, init_at_random_ep_len=not resume)
+        except TimeLimitReached as stop:
+            iterations_run = stop.iteration + 1 - done
+            runner.current_learning_iteration = stop.iteration
+            runner.save(str(run_dir / f"model_{stop.iteration}.pt"))
+            if runner.logger.writer is not None:
+                runner.logger.writer.close()
+            print(f"[marl_arms] {stop}; stopped after {config.time_limit_minutes:g} min", flush=True)
     train_seconds = time.time() - start
     if rank != 0 or not evaluate_after or config.eval_episodes == 0:
         return {}
     controller = make_controller(runner.get_inference_policy(device="cpu"), config.trainer)
     metrics = evaluate(controller, config.env_config(), config.eval_episodes, config.eval_seed)
-    metrics.update(trainer=config.trainer, seed=config.seed, iterations=config.iterations,
-                   env_steps=config.iterations * per_iteration, train_seconds=train_seconds)
+    metrics.update(trainer=config.trainer, seed=config.seed, iterations=done + iterations_run,
+                   env_steps=(done + iterations_run) * per_iteration, train_seconds=train_seconds)
     atomic_write_text(json.dumps(metrics, indent=2), run_dir / "eval.json")
     print(format_table(metrics), flush=True)
     return metrics
