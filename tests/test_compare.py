@@ -1,0 +1,55 @@
+"""``scripts/compare.py --quick`` end to end (tiny budget), its statistics, and the reference rows."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from marl_arms.cli import main
+from trainers.compare import CompareSettings, markdown_table, mean_ci, run_config, summarise_runs
+
+
+def test_mean_ci_uses_student_t() -> None:
+    mean, half = mean_ci([1.0, 2.0, 3.0])
+    assert mean == 2.0
+    assert half == pytest.approx(4.302653 * 1.0 / np.sqrt(3), rel=1e-6)  # t_{0.975, 2} · s / √n
+    assert np.isnan(mean_ci([5.0])[1]) and mean_ci([float("nan"), 1.0])[0] == 1.0
+
+
+def test_same_budget_for_every_trainer() -> None:
+    settings = CompareSettings.quick()
+    budgets = {t: (c.num_envs, c.iterations, c.runner["num_steps_per_env"], c.env["max_steps"])
+               for t in ("mappo", "ippo", "joint") for c in [run_config(settings, t, 0)]}
+    assert len(set(budgets.values())) == 1
+
+
+def test_table_has_ci_and_reference_without() -> None:
+    rows = [{"trainer": "mappo", "pos_error_mm_mean": v, "env_steps": 10} for v in (1.0, 2.0)]
+    rows.append({"trainer": "ik", "pos_error_mm_mean": 0.5, "env_steps": 0})
+    table = markdown_table(summarise_runs(rows), "header")
+    assert "| mappo | 2 | 1.50 ± " in table and "| ik | 1 | 0.50 |" in table
+
+
+def test_quick_compare_writes_results(tmp_path: Path) -> None:
+    out = tmp_path / "results"
+    assert main(["compare", "--quick", "--with-ik", "--out", str(out)]) == 0
+    for name in ("compare.md", "runs.csv", "runs.json", "summary.json", "pos_error_mm_vs_env_steps.png",
+                 "pos_error_mm_vs_wall_time.png", "collision_rate_vs_env_steps.png",
+                 "collision_rate_vs_wall_time.png"):
+        assert (out / name).is_file(), name
+    table = (out / "compare.md").read_text()
+    for trainer in ("mappo", "ippo", "joint", "ik"):
+        assert f"| {trainer} |" in table
+    runs = json.loads((out / "runs.json").read_text())["runs"]
+    assert len(runs) == 3 * 2 + 1
+    assert {r["env_steps"] for r in runs if r["trainer"] != "ik"} == {16 * 2 * 24}
+    with open(out / "runs.csv", encoding="utf-8") as handle:
+        assert len(list(csv.DictReader(handle))) == 7
+
+
+def test_bad_seeds_exit_2(tmp_path: Path) -> None:
+    assert main(["compare", "--quick", "--seeds", "0", "--out", str(tmp_path)]) == 2

@@ -1,0 +1,325 @@
+"""MAPPO vs IPPO vs the joint policy (and the IK / fk_supervised references) on one task and one env-step budget.
+
+Each trainer is trained over several seeds with :func:`trainers.train.train` (the same default config apart from
+the trainer, so the networks, PPO settings and ``num_envs × num_steps_per_env × iterations`` env-steps are equal),
+then every run is evaluated on the coal ParallelEnv with the ``marl-arms eval`` code (same episodes for all). The
+``results/`` folder gets:
+
+- ``compare.md``: mean ± 95 % CI (Student t, n - 1 dof) of each headline metric, wall time and env-steps;
+- ``runs.csv`` / ``runs.json``: every run's metrics; ``summary.json``: the table's numbers;
+- ``<metric>_vs_<axis>.png``: the training curves read from each run's TensorBoard events
+  (``Metrics/pos_error_mm``, ``Metrics/collision_rate``) against env-steps and wall time, one line per trainer
+  with its 95 % CI band (the analogues of the paper's Figs. 6 and 7).
+
+``quick`` mode (for tests) uses 2 seeds, 16 envs, 2 iterations, 20-step episodes and 4 evaluation episodes; the
+full mode is ≥ 5 seeds of the default budget (see the README for its run time).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from trainers.config import TRAINERS, TrainConfig, apply_overrides
+from trainers.defaults import default_config
+from trainers.runner import atomic_write_text
+
+HEADLINE = ("pos_error_mm_mean", "pos_error_mm_median", "pos_error_mm_p95", "success_rate_5mm", "collision_rate",
+            "min_clearance_m", "paper_accuracy", "tracking_rms_mm", "train_seconds", "env_steps")
+CURVES = {"pos_error_mm": "Metrics/pos_error_mm", "collision_rate": "Metrics/collision_rate"}
+
+
+@dataclass
+class CompareSettings:
+    """What to compare and with which budget."""
+
+    trainers: tuple[str, ...] = TRAINERS
+    """Trainers to train (each over ``seeds`` seeds)."""
+    seeds: int = 5
+    """Seeds per trainer (0, 1, ...)."""
+    task: str = "reach"
+    """``reach`` or ``track``."""
+    num_envs: int | None = None
+    """Parallel envs (None: the default config's)."""
+    iterations: int | None = None
+    """PPO iterations (None: the default config's)."""
+    eval_episodes: int = 1000
+    """Evaluation episodes per run on the coal ParallelEnv."""
+    eval_seed: int = 10_000
+    """First evaluation seed (all runs meet the same episodes)."""
+    device: str = "cpu"
+    """Training device."""
+    overrides: list[str] = field(default_factory=list)
+    """``key=value`` config overrides applied to every run."""
+    with_ik: bool = False
+    """Add the IK reference row."""
+    fk_model: str | None = None
+    """Add a row for this fk_supervised model file."""
+
+    @classmethod
+    def quick(cls, **kwargs) -> CompareSettings:
+        """A tiny budget for tests: 2 seeds, 16 envs, 2 iterations, 20-step episodes, 4 evaluation episodes."""
+        base = dict(seeds=2, num_envs=16, iterations=2, eval_episodes=4, overrides=["env.max_steps=20"])
+        base.update({k: v for k, v in kwargs.items() if v is not None})
+        return cls(**base)
+
+
+def run_config(settings: CompareSettings, trainer: str, seed: int) -> TrainConfig:
+    """The resolved config of one run (the default config of ``trainer`` with the shared budget)."""
+    values = default_config(trainer, settings.task)
+    values.update(seed=seed, device=settings.device, eval_episodes=0)
+    for key in ("num_envs", "iterations"):
+        if getattr(settings, key) is not None:
+            values[key] = getattr(settings, key)
+    values = apply_overrides(values, settings.overrides)
+    values["runner"]["save_interval"] = max(values["iterations"], 1)
+    return TrainConfig.from_dict(values)
+
+
+def train_and_evaluate(settings: CompareSettings, trainer: str, seed: int, runs_dir: Path) -> dict:
+    """Trains one run, evaluates it like ``marl-arms eval`` and returns its row."""
+    from marl_arms.cli import evaluate_loaded
+    from marl_arms.controllers import load_controller
+    from trainers.train import train
+
+    config = run_config(settings, trainer, seed)
+    run_dir = runs_dir / f"{trainer}_{settings.task}_s{seed}"
+    start = time.perf_counter()
+    train(config, run_dir, evaluate_after=False)
+    seconds = time.perf_counter() - start
+    metrics = evaluate_loaded(load_controller(run_dir, task=settings.task), settings.eval_episodes,
+                              settings.eval_seed)
+    env_steps = config.iterations * config.num_envs * config.runner["num_steps_per_env"]
+    metrics.update(trainer=trainer, seed=seed, run_dir=str(run_dir), train_seconds=seconds, env_steps=env_steps,
+                   seconds_per_iteration=seconds / config.iterations)
+    return metrics
+
+
+def reference_rows(settings: CompareSettings) -> list[dict]:
+    """Rows of the IK reference and the fk_supervised model (deterministic: evaluated once)."""
+    from marl_arms.cli import evaluate_loaded
+    from marl_arms.controllers import from_fk_model, ik_reference, with_task
+
+    env = run_config(settings, settings.trainers[0] if settings.trainers else "mappo", 0).env_config()
+    loaded = []
+    if settings.with_ik:
+        loaded.append(ik_reference(with_task(env, settings.task)))
+    if settings.fk_model:
+        loaded.append(from_fk_model(settings.fk_model, task=settings.task))
+    rows = []
+    for item in loaded:  # the episode length of the RL runs, for the same episodes
+        item.env_config = type(env).from_dict({**item.env_config.to_dict(), "max_steps": env.max_steps})
+        metrics = evaluate_loaded(item, settings.eval_episodes, settings.eval_seed)
+        metrics.update(trainer=item.name, seed=0, run_dir=item.source, train_seconds=0.0, env_steps=0)
+        rows.append(metrics)
+    return rows
+
+
+# ---------------------------------------------------------------------------------------------- statistics
+def mean_ci(values: list[float], level: float = 0.95) -> tuple[float, float]:
+    """Mean and the half-width of its Student-t confidence interval (NaN half-width for n < 2; NaNs dropped)."""
+    x = np.asarray([v for v in values if v is not None and np.isfinite(v)], dtype=float)
+    if x.size == 0:
+        return float("nan"), float("nan")
+    if x.size < 2:
+        return float(x.mean()), float("nan")
+    half = stats.t.ppf(0.5 + level / 2, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size)
+    return float(x.mean()), float(half)
+
+
+def summarise_runs(rows: list[dict]) -> dict[str, dict]:
+    """``{trainer: {"n": seeds, metric: [mean, ci half-width], ...}}`` over each trainer's rows."""
+    out: dict[str, dict] = {}
+    for trainer in dict.fromkeys(r["trainer"] for r in rows):
+        group = [r for r in rows if r["trainer"] == trainer]
+        out[trainer] = {"n": len(group)}
+        for key in HEADLINE:
+            if any(key in r for r in group):
+                out[trainer][key] = list(mean_ci([r.get(key, float("nan")) for r in group]))
+    return out
+
+
+def _fmt(key: str, mean: float, half: float) -> str:
+    scale, fmt = (100.0, "{:.1f} %") if key in ("success_rate_5mm", "collision_rate") else (1.0, "{:.2f}")
+    if key == "min_clearance_m":
+        scale, fmt = 1000.0, "{:.1f} mm"
+    if key == "env_steps":
+        return f"{mean:,.0f}"
+    if key == "paper_accuracy":
+        fmt = "{:.4f}"
+    text = fmt.format(mean * scale)
+    return text if not np.isfinite(half) else f"{text} ± {fmt.format(half * scale).split(' ')[0]}"
+
+
+def markdown_table(summary: dict[str, dict], header: str) -> str:
+    """The comparison table (mean ± 95 % CI over seeds)."""
+    keys = [k for k in HEADLINE if any(k in s for s in summary.values())]
+    lines = [header, "", "| trainer | seeds | " + " | ".join(keys) + " |", "|---" * (len(keys) + 2) + "|"]
+    for trainer, s in summary.items():
+        cells = [_fmt(k, *s[k]) if k in s else "–" for k in keys]
+        lines.append(f"| {trainer} | {s['n']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------------------------- curves
+def read_curves(run_dir: str | Path, per_iteration: int) -> dict[str, np.ndarray]:
+    """Training curves of one run: ``env_steps``, ``wall_seconds`` and each :data:`CURVES` tag. Shape: (iters,)."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
+    acc.Reload()
+    tags = set(acc.Tags().get("scalars", []))
+    out: dict[str, np.ndarray] = {}
+    for name, tag in CURVES.items():
+        if tag in tags:
+            events = acc.Scalars(tag)
+            out[name] = np.array([e.value for e in events])
+            out["env_steps"] = np.array([(e.step + 1) * per_iteration for e in events], dtype=float)
+            out["wall_seconds"] = np.array([e.wall_time for e in events]) - acc.FirstEventTimestamp()
+    return out
+
+
+def plot_curves(rows: list[dict], out_dir: Path) -> list[Path]:
+    """``<metric>_vs_env_steps.png`` and ``<metric>_vs_wall_time.png``: mean over seeds with a 95 % CI band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves = {}
+    for r in rows:
+        if r.get("env_steps"):
+            per_it = r["env_steps"] / max(r.get("iterations_done", 1), 1)
+            curves.setdefault(r["trainer"], []).append(read_curves(r["run_dir"], int(per_it)))
+    written = []
+    for metric in CURVES:
+        for axis, label in (("env_steps", "env-steps"), ("wall_seconds", "wall time (s)")):
+            fig, ax = plt.subplots(figsize=(6, 4))
+            for trainer, runs in curves.items():
+                _band(ax, [c for c in runs if metric in c], axis, metric, trainer)
+            ax.set_xlabel(label)
+            ax.set_ylabel(metric.replace("_", " "))
+            ax.legend()
+            ax.grid(alpha=0.3)
+            path = out_dir / f"{metric}_vs_{'env_steps' if axis == 'env_steps' else 'wall_time'}.png"
+            fig.tight_layout()
+            fig.savefig(path, dpi=100)
+            plt.close(fig)
+            written.append(path)
+    return written
+
+
+def _band(ax, runs: list[dict[str, np.ndarray]], axis: str, metric: str, label: str) -> None:
+    """One trainer's mean line and CI band, the runs interpolated onto a common x grid."""
+    if not runs:
+        return
+    hi = min(c[axis][-1] for c in runs)
+    lo = max(c[axis][0] for c in runs)
+    grid = np.linspace(lo, hi, 50) if hi > lo else np.array([lo])
+    ys = np.stack([np.interp(grid, c[axis], c[metric]) for c in runs])
+    stats_ = [mean_ci(list(col)) for col in ys.T]
+    mean, half = np.array([m for m, _ in stats_]), np.nan_to_num(np.array([h for _, h in stats_]))
+    (line,) = ax.plot(grid, mean, label=f"{label} (n={len(runs)})", marker="o" if grid.size < 3 else None)
+    ax.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.25)
+
+
+# ---------------------------------------------------------------------------------------------- outputs
+def write_results(rows: list[dict], settings: CompareSettings, out_dir: Path, command: str) -> dict[str, Path]:
+    """Writes the table, CSV/JSON of all runs, the summary and the plots into ``out_dir``."""
+    from marl_arms.cli import jsonable
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summary = summarise_runs(rows)
+    header = (f"Task `{settings.task}`, {settings.eval_episodes} evaluation episodes per run on the coal ParallelEnv; "
+              f"mean ± 95 % CI (t) over seeds. `{command}`, {time.strftime('%Y-%m-%d')}.")
+    paths = {"table": out_dir / "compare.md", "csv": out_dir / "runs.csv", "json": out_dir / "runs.json",
+             "summary": out_dir / "summary.json"}
+    atomic_write_text(markdown_table(summary, header), paths["table"])
+    atomic_write_text(json.dumps(jsonable({"settings": asdict(settings), "runs": rows}), indent=2), paths["json"])
+    atomic_write_text(json.dumps(jsonable(summary), indent=2), paths["summary"])
+    _write_csv(rows, paths["csv"])
+    for k, p in enumerate(plot_curves(rows, out_dir)):
+        paths[f"plot{k}"] = p
+    return paths
+
+
+def _write_csv(rows: list[dict], path: Path) -> None:
+    keys = list(dict.fromkeys(k for r in rows for k, v in r.items() if not isinstance(v, dict)))
+    with open(path, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, fieldnames=keys, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def compare(settings: CompareSettings, out_dir: str | Path, command: str = "scripts/compare.py") -> dict[str, Path]:
+    """Trains and evaluates every (trainer, seed), adds the reference rows and writes ``out_dir``."""
+    out_dir = Path(out_dir)
+    rows = []
+    for trainer in settings.trainers:
+        for seed in range(settings.seeds):
+            print(f"[compare] {trainer} seed {seed}", flush=True)
+            row = train_and_evaluate(settings, trainer, seed, out_dir / "runs")
+            row["iterations_done"] = run_config(settings, trainer, seed).iterations
+            rows.append(row)
+    rows += reference_rows(settings)
+    paths = write_results(rows, settings, out_dir, command)
+    print(paths["table"].read_text(), flush=True)
+    return paths
+
+
+def parse_args(argv: list[str] | None = None):
+    """Arguments of ``scripts/compare.py`` / ``marl-arms compare``."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="compare", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="tiny budget for tests (2 seeds; not a result)")
+    p.add_argument("--trainers", nargs="+", choices=TRAINERS, help="default: mappo ippo joint")
+    p.add_argument("--seeds", type=int, help="seeds per trainer (default 5; quick 2)")
+    p.add_argument("--task", choices=("reach", "track"), default="reach")
+    p.add_argument("--num-envs", type=int)
+    p.add_argument("--iterations", type=int)
+    p.add_argument("--eval-episodes", type=int, help="default 1000; quick 4")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--set", dest="overrides", action="append", default=None, metavar="KEY=VALUE")
+    p.add_argument("--with-ik", action="store_true", help="add the IK reference row")
+    p.add_argument("--fk-model", help="add a row for this fk_supervised model file")
+    p.add_argument("--out", default="results", help="results folder (default results/)")
+    return p.parse_args(argv)
+
+
+def settings_from_args(args) -> CompareSettings:
+    """:class:`CompareSettings` from parsed arguments (``--quick`` fills in the tiny budget)."""
+    given = dict(trainers=tuple(args.trainers) if args.trainers else None, seeds=args.seeds, task=args.task,
+                 num_envs=args.num_envs, iterations=args.iterations, eval_episodes=args.eval_episodes,
+                 device=args.device, overrides=args.overrides, with_ik=args.with_ik, fk_model=args.fk_model)
+    if args.quick:
+        settings = CompareSettings.quick(**given)
+    else:
+        settings = CompareSettings(**{k: v for k, v in given.items() if v is not None})
+        if settings.seeds < 5:
+            print(f"[compare] warning: {settings.seeds} seeds; the issue asks for >= 5 in a full comparison")
+    if settings.seeds < 1 or settings.eval_episodes < 1:
+        raise ValueError(f"--seeds and --eval-episodes must be >= 1, got {settings.seeds}, {settings.eval_episodes}")
+    return settings
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Runs the comparison; returns 2 for bad arguments."""
+    import shlex
+    import sys
+
+    args = parse_args(argv)
+    command = "python scripts/compare.py " + shlex.join(sys.argv[1:] if argv is None else argv)
+    try:
+        compare(settings_from_args(args), args.out, command.strip())
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
