@@ -153,3 +153,23 @@ def test_bad_constructor_arguments() -> None:
         BatchedDualArmEnv(None, 0)
     with pytest.raises(ValueError, match="dtype"):
         BatchedDualArmEnv(None, 2, dtype=torch.float16)
+
+
+def test_bench_script_reports_batched_figures() -> None:
+    """Smoke test of ``scripts/bench_env.py --json`` with a tiny budget (figures are not checked, keys are)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    cmd = [sys.executable, "scripts/bench_env.py", "--quick", "--no-compile", "--seconds", "0.02", "--repeats", "1",
+           "--episodes", "5", "--json"]
+    out = subprocess.run(cmd, cwd=root, env={**os.environ, "PYTHONPATH": str(root)}, capture_output=True, text=True,
+                         check=True, timeout=120)
+    figures = json.loads(out.stdout.strip().splitlines()[-1])
+    for key in ("parallel_env_steps_per_s", "batched_torch_4096_env_steps_per_s", "batched_coal_4096_env_steps_per_s",
+                "collision_torch_vs_coal_speedup_4096", "rsl_rl_multi_agent_4096_env_steps_per_s",
+                "rsl_rl_joint_4096_env_steps_per_s"):
+        assert figures[key] > 0
