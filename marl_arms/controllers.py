@@ -21,7 +21,7 @@ file or a checkpoint that does not fit its run's trainer raises ``ValueError`` n
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -219,7 +219,3 @@ def load_controller(path: str | Path, kind: str | None = None, task: str | None 
         raise ValueError(f"unknown controller kind {kind!r}; known: {sorted(FACTORIES)}")
     return FACTORIES[kind](path, task=task, device=device)
 
-
-def replace_task(loaded: LoadedController, task: str | None) -> LoadedController:
-    """``loaded`` evaluated on another task (same controller)."""
-    return replace(loaded, env_config=with_task(loaded.env_config, task))
