@@ -15,14 +15,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from marl_arms.controllers import FACTORIES, LoadedController, ik_reference, load_controller
+from marl_arms.metrics import jsonable
 
 
 def _eval_parser(sub: argparse._SubParsersAction) -> None:
@@ -87,19 +85,6 @@ def _check_onnx_matches_run(path: str | None, loaded: LoadedController) -> None:
     trainer = TrainConfig.from_yaml(str(config_path)).trainer
     if trainer != loaded.name:
         raise ValueError(f"--onnx {loaded.source} holds a {loaded.name!r} policy but {config_path} is {trainer!r}")
-
-
-def jsonable(value: object) -> object:
-    """``value`` with NaN/inf replaced by None and numpy scalars by Python numbers (strict JSON)."""
-    if isinstance(value, dict):
-        return {k: jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
 
 
 def evaluate_loaded(loaded: LoadedController, episodes: int, seed: int) -> dict:

@@ -7,6 +7,8 @@ that stays near 1 for errors of several centimetres, so it is reported only for 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from marl_arms.backend import Array, namespace
@@ -43,3 +45,16 @@ def summarise_errors(errors_m: np.ndarray, prefix: str = "pos_error_mm") -> dict
         "success_rate_5mm": float((mm < 5.0).mean()),
         "success_rate_10mm": float((mm < 10.0).mean()),
     }
+
+
+def jsonable(value: object) -> object:
+    """``value`` with NaN/inf replaced by None and numpy scalars by Python numbers (strict JSON)."""
+    if isinstance(value, dict):
+        return {k: jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value

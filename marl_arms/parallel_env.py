@@ -120,9 +120,8 @@ def validate_actions(actions: Any, agents: list[str]) -> np.ndarray:
         if a.shape != (NUM_JOINTS,):
             raise ValueError(f"action of {agent!r} must have shape ({NUM_JOINTS},), got shape {a.shape}")
     out = np.array(arrays, dtype=np.float64)
-    finite = np.isfinite(out).all(-1)
-    if not finite.all():
-        agent = agents[int(np.argmin(finite))]
+    if not np.isfinite(out).all():
+        agent = agents[int(np.argmin(np.isfinite(out).all(-1)))]
         values = out[agents.index(agent)].tolist()
         raise ValueError(f"action of {agent!r} must be finite (allowed range [-1, 1]), got {values}")
     return out
@@ -178,8 +177,7 @@ class DualArmParallelEnv(ParallelEnv):
         self.sim.reset(episode)
         self.agents = self.possible_agents[:]
         obs = self.sim.observations()
-        zero = np.zeros(2, dtype=np.int64)
-        return {a: obs[i] for i, a in enumerate(self.agents)}, self._infos(None, zero)
+        return {a: obs[i] for i, a in enumerate(self.agents)}, self._infos(None, [0, 0])
 
     def _check_episode(self, episode: Episode) -> Episode:
         shape = (self.config.max_steps + 1, 2, NUM_JOINTS)
@@ -202,31 +200,27 @@ class DualArmParallelEnv(ParallelEnv):
         rewards = {a: reward[i] for i, a in enumerate(agents)}
         terminations = {a: False for a in agents}
         truncations = {a: truncated for a in agents}
-        infos = self._infos(result, result.clipped)
+        infos = self._infos(result.terms, result.clipped.tolist())
         if truncated:
             self.agents = []
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
 
-    def _infos(self, result, clipped: np.ndarray) -> dict[str, dict]:
+    def _infos(self, terms: np.ndarray | None, clipped: list[int]) -> dict[str, dict]:
         sim, d = self.sim, self.config.collision_threshold
-        target = sim.target_pos[sim.t].copy()
-        euler = sim.target_euler[sim.t].copy()
+        target, euler = sim.target_pos[sim.t].copy(), sim.target_euler[sim.t].copy()
         q, ee = sim.q.copy(), sim.ee_pos.copy()
-        diff = target - ee
-        error = np.sqrt((diff * diff).sum(-1)).tolist()
-        self_d = sim.self_distance.tolist()
-        clearance, clipped = float(sim.clearance), clipped.tolist()
+        error, self_d, clearance = sim.pos_error.tolist(), sim.self_distance.tolist(), float(sim.clearance)
         names = sim.rewards.names
-        terms = np.array(result.terms).T.tolist() if result is not None else [[0.0] * len(names)] * 2
+        per_agent = terms.T.tolist() if terms is not None else [[0.0] * len(names)] * 2
         success = self.config.success_threshold
         return {
             agent: {
                 "q": q[i], "ee_pos": ee[i], "target_pos": target[i], "target_euler": euler[i],
                 "pos_error": error[i], "clearance": clearance, "collision": clearance < d,
                 "self_distance": self_d[i], "self_collision": self_d[i] < d, "joints_clipped": clipped[i],
-                "success": error[i] < success, "reward_terms": dict(zip(names, terms[i])), "step": sim.t,
+                "success": error[i] < success, "reward_terms": dict(zip(names, per_agent[i])), "step": sim.t,
             }
             for i, agent in enumerate(self.possible_agents)
         }

@@ -117,6 +117,11 @@ class RewardTerms:
             params = {k: v for k, v in spec.items() if k not in ("weight", "term")}
             self._resolved.append((TERMS[spec.get("term", name)], float(spec["weight"]), params))
 
+    @property
+    def resolved(self) -> list[tuple[str, float, dict[str, float]]]:
+        """``(function name, weight, params)`` of each term, in :attr:`names` order."""
+        return [(func.__name__, weight, dict(params)) for func, weight, params in self._resolved]
+
     def __call__(self, s: StepQuantities) -> tuple[Array, list[Array]]:
         """Weighted sum of the terms.
 

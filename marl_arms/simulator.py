@@ -16,6 +16,7 @@ from marl_arms.collision import CoalCollisionChecker
 from marl_arms.config import EnvConfig
 from marl_arms.fast_fk import DualArmFK
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
+from marl_arms.fast_rewards import CompiledRewardTerms
 from marl_arms.rewards import RewardTerms, StepQuantities
 from marl_arms.tasks import trajectory_from_uniform, trajectory_q, uniform_configs
 
@@ -93,7 +94,8 @@ class StepResult:
     """Quantities of one transition (numpy, per arm on the leading axis of size 2)."""
 
     reward: np.ndarray
-    terms: list[np.ndarray]
+    terms: np.ndarray
+    """Weighted value of each reward term. Shape: (num_terms, 2)."""
     pos_error: np.ndarray
     clearance: float
     self_distance: np.ndarray
@@ -117,9 +119,12 @@ class DualArmSim:
         self.episode: Episode | None = None
         self.target_pos = np.zeros((config.max_steps + 1, 2, 3))
         self.ee_pos = np.zeros((2, 3))
+        self.pos_error = np.zeros(2)
         self.clearance = 0.0
         self.self_distance = np.zeros(2)
         self.rewards = RewardTerms(config.rewards)
+        self._compiled_rewards = CompiledRewardTerms(self.rewards) if CompiledRewardTerms.supports(self.rewards) \
+            else None
         self._clearance2 = np.zeros(2)
         self._delta = config.action_mode == "delta"
         self._scale = config.max_joint_speed * config.dt
@@ -207,18 +212,24 @@ class DualArmSim:
         self.clearance = clearance
         self.self_distance = np.array([s0, s1])
         pos_error = self._refresh()
-        self._clearance2.fill(clearance)
-        quantities = StepQuantities(pos_error, dq, self._clearance2, self.self_distance,
-                                    self.config.collision_threshold)
-        reward, terms = self.rewards(quantities)
+        reward, terms = self._rewards(pos_error, dq)
         return StepResult(reward, terms, pos_error, clearance, self.self_distance, clipped)
+
+    def _rewards(self, pos_error: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The configured reward terms (compiled when every term has a compiled twin)."""
+        d = self.config.collision_threshold
+        if self._compiled_rewards is not None:
+            return self._compiled_rewards(pos_error, dq, self.clearance, self.self_distance, d)
+        self._clearance2.fill(self.clearance)
+        reward, terms = self.rewards(StepQuantities(pos_error, dq, self._clearance2, self.self_distance, d))
+        return reward, np.array(terms).reshape(len(terms), 2)
 
     def _refresh(self) -> np.ndarray:
         """Recomputes end effectors, the global state and the errors to this step's target (returned, (2,))."""
-        self.ee_pos, pos_error, self._state = np.empty((2, 3)), np.empty(2), np.empty(STATE_DIM)
+        self.ee_pos, self.pos_error, self._state = np.empty((2, 3)), np.empty(2), np.empty(STATE_DIM)
         _views(self.q, self.fk.frames, self.target_pos[self.t], self.current_target(), self.clearance,
-               1.0 - self.t / self.config.max_steps, self.ee_pos, pos_error, self._state)
-        return pos_error
+               1.0 - self.t / self.config.max_steps, self.ee_pos, self.pos_error, self._state)
+        return self.pos_error
 
     # ------------------------------------------------------------------ views
     def current_target(self) -> np.ndarray:

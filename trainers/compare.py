@@ -232,7 +232,7 @@ def _band(ax, runs: list[dict[str, np.ndarray]], axis: str, metric: str, label: 
 # ---------------------------------------------------------------------------------------------- outputs
 def write_results(rows: list[dict], settings: CompareSettings, out_dir: Path, command: str) -> dict[str, Path]:
     """Writes the table, CSV/JSON of all runs, the summary and the plots into ``out_dir``."""
-    from marl_arms.cli import jsonable
+    from marl_arms.metrics import jsonable
 
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = summarise_runs(rows)

@@ -16,8 +16,9 @@ import numpy as np
 import torch
 import yaml
 
-from marl_arms.batched_env import BatchedDualArmEnv
+from marl_arms.batched_env import BatchedDualArmEnv, reuse_freed_memory
 from marl_arms.evaluation import evaluate, format_table
+from marl_arms.metrics import jsonable
 from trainers.config import TrainConfig
 from trainers.policy import make_controller, trainer_module
 from trainers.runner import SafeOnPolicyRunner, atomic_write_text, latest_checkpoint, safe_load_checkpoint
@@ -69,7 +70,8 @@ class ProgressPrinter:
     def log(self, it: int, start_it: int, total_it: int, **kwargs) -> None:
         extras = {k: float(torch.stack([torch.as_tensor(e[k]).float().mean() for e in self.runner.logger.ep_extras
                                         if k in e]).mean())
-                  for k in ("Metrics/pos_error_mm", "Metrics/collision_rate") if self.runner.logger.ep_extras}
+                  for k in ("Metrics/final_pos_error_mm", "Metrics/collision_rate")
+                  if any(k in e for e in self.runner.logger.ep_extras)}
         rewards = self.runner.logger.rewbuffer
         self._log(it=it, start_it=start_it, total_it=total_it, **kwargs)
         self.done += 1
@@ -81,7 +83,7 @@ class ProgressPrinter:
         print(f"[marl_arms] it {it + 1}/{total_it}  env-steps {env_steps:,}  "
               f"{self.done * self.per_iteration / elapsed:,.0f} env-steps/s  "
               f"reward {np.mean(rewards) if rewards else float('nan'):.2f}  "
-              f"pos error {extras.get('Metrics/pos_error_mm', float('nan')):.1f} mm  "
+              f"final error {extras.get('Metrics/final_pos_error_mm', float('nan')):.1f} mm  "
               f"collisions {100 * extras.get('Metrics/collision_rate', float('nan')):.2f} %  "
               f"ETA {eta / 60:.1f} min", flush=True)
         if self.time_limit_s and elapsed > self.time_limit_s and it + 1 < total_it:
@@ -112,6 +114,7 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evalua
     """
     run_dir = Path(run_dir)
     world, rank, device = distributed_rank(config.device)
+    reuse_freed_memory()  # eager env temporaries stay in glibc's pool instead of faulting in fresh pages
     seed_everything(config.seed + rank)
     if rank == 0:
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -146,9 +149,14 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evalua
     if rank != 0 or not evaluate_after or config.eval_episodes == 0:
         return {}
     controller = make_controller(runner.get_inference_policy(device="cpu"), config.trainer)
-    metrics = evaluate(controller, config.env_config(), config.eval_episodes, config.eval_seed)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the evaluation's batches are small: one thread is ~3x faster than fighting over two
+    try:
+        metrics = evaluate(controller, config.env_config(), config.eval_episodes, config.eval_seed)
+    finally:
+        torch.set_num_threads(threads)
     metrics.update(trainer=config.trainer, seed=config.seed, iterations=done + iterations_run,
                    env_steps=(done + iterations_run) * per_iteration, train_seconds=train_seconds)
-    atomic_write_text(json.dumps(metrics, indent=2), run_dir / "eval.json")
+    atomic_write_text(json.dumps(jsonable(metrics), indent=2, allow_nan=False), run_dir / "eval.json")
     print(format_table(metrics), flush=True)
     return metrics
