@@ -12,8 +12,8 @@ Multi-agent rows are env-major (``[e0/arm_0, e0/arm_1, e1/arm_0, ...]``): each a
 shared collision penalty included in both), and the env's done and time-out flags repeated per agent. The joint
 adapter's reward is the sum of both agents' rewards (the team return). Rewards, dones and ``extras["time_outs"]`` are
 1-D; ``dones`` include time-outs (there are no terminations). ``extras["log"]`` holds per-step means of each weighted
-reward term (``Reward/<name>``), the position error (``Metrics/pos_error_mm``; at the last step of the episodes that ended:
-``Metrics/final_pos_error_mm``), the collision rate and the clearance.
+reward term (``Reward/<name>``), the position error (``Metrics/pos_error_mm``; at the last step of the episodes that
+ended: ``Metrics/final_pos_error_mm``), the collision rate and the clearance.
 
 ``OnPolicyRunner.learn(init_at_random_ep_len=True)`` assigns independent random values to ``episode_length_buf``;
 the multi-agent adapter maps that buffer onto the envs (arm 0's row of each env wins), so both agents of an env stay

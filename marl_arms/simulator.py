@@ -15,8 +15,8 @@ import numpy as np
 from marl_arms.collision import CoalCollisionChecker
 from marl_arms.config import EnvConfig
 from marl_arms.fast_fk import DualArmFK
-from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
 from marl_arms.fast_rewards import CompiledRewardTerms
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
 from marl_arms.rewards import RewardTerms, StepQuantities
 from marl_arms.tasks import trajectory_from_uniform, trajectory_q, uniform_configs
 
