@@ -2,8 +2,8 @@
 trainer: joint
 seed: 0
 device: cpu
-num_envs: 4096
-iterations: 300
+num_envs: 1024
+iterations: 600
 time_limit_minutes: 13.0
 collision_backend: torch
 eval_episodes: 1000
@@ -72,8 +72,7 @@ runner:
   actor:
     class_name: MLPModel
     hidden_dims:
-    - 256
-    - 256
+    - 128
     - 128
     activation: elu
     obs_normalization: true
@@ -84,8 +83,7 @@ runner:
   critic:
     class_name: MLPModel
     hidden_dims:
-    - 256
-    - 256
+    - 128
     - 128
     activation: elu
     obs_normalization: true

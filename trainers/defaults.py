@@ -13,7 +13,7 @@ from typing import Any
 
 from marl_arms.config import EnvConfig
 
-HIDDEN_DIMS = [256, 256, 128]
+HIDDEN_DIMS = [128, 128]
 
 OBS_GROUPS = {
     "mappo": {"actor": ["policy"], "critic": ["critic"]},
@@ -21,7 +21,7 @@ OBS_GROUPS = {
     "joint": {"actor": ["policy"], "critic": ["critic"]},
 }
 
-TASK_BUDGETS = {"reach": {"iterations": 300, "max_steps": 100}, "track": {"iterations": 300, "max_steps": 100}}
+TASK_BUDGETS = {"reach": {"iterations": 600, "max_steps": 100}, "track": {"iterations": 600, "max_steps": 100}}
 """Per-task default budgets (the track task has its own)."""
 
 
@@ -67,7 +67,7 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "trainer": trainer,
         "seed": 0,
         "device": "cpu",
-        "num_envs": 4096,
+        "num_envs": 1024,
         "iterations": TASK_BUDGETS[task]["iterations"],
         "time_limit_minutes": 13.0,
         "collision_backend": "torch",
