@@ -9,6 +9,7 @@ A = 14). The trainer's name and the run's resolved config are stored in the mode
 
 from __future__ import annotations
 
+import inspect
 import json
 from pathlib import Path
 
@@ -24,6 +25,13 @@ TRAINER_KEY = "marl_arms.trainer"
 CONFIG_KEY = "marl_arms.config"
 
 
+def _onnx_module(actor: torch.nn.Module) -> torch.nn.Module:
+    """rsl-rl's exportable actor; ``as_onnx`` takes ``verbose`` in rsl-rl-lib 5.5.1 and no argument from 5.5.2."""
+    if "verbose" in inspect.signature(actor.as_onnx).parameters:
+        return actor.as_onnx(verbose=False)
+    return actor.as_onnx()
+
+
 def export_onnx(actor: MLPModel, config: TrainConfig, path: str | Path) -> Path:
     """Writes ``actor`` as an ONNX file (plus ``<name>.data`` when torch stores weights externally).
 
@@ -37,7 +45,7 @@ def export_onnx(actor: MLPModel, config: TrainConfig, path: str | Path) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    model = actor.as_onnx(verbose=False).to("cpu").eval()
+    model = _onnx_module(actor).to("cpu").eval()
     dummy = torch.zeros(2, model.input_size)
     batch = torch.export.Dim("batch", min=1)
     program = torch.onnx.export(model, (dummy,), dynamo=True, input_names=["obs"], output_names=["actions"],
