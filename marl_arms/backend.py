@@ -27,23 +27,3 @@ def as_like(value: Any, like: Array) -> Array:
     if isinstance(like, torch.Tensor):
         return torch.as_tensor(value, dtype=like.dtype, device=like.device)
     return np.asarray(value, dtype=like.dtype)
-
-
-def concat(arrays: list[Array], axis: int = -1) -> Array:
-    """Concatenates along ``axis`` (``numpy.concatenate`` / ``torch.cat``)."""
-    if isinstance(arrays[0], torch.Tensor):
-        return torch.cat(arrays, dim=axis)
-    return np.concatenate(arrays, axis=axis)
-
-
-def norm(x: Array) -> Array:
-    """Euclidean norm over the last axis. Shape: (...,)."""
-    xp = namespace(x)
-    return xp.sqrt((x * x).sum(-1))
-
-
-def clip(x: Array, lo: Array, hi: Array) -> Array:
-    """Elementwise clip into ``[lo, hi]`` (arrays broadcast against ``x``)."""
-    if isinstance(x, torch.Tensor):
-        return torch.minimum(torch.maximum(x, lo), hi)
-    return np.minimum(np.maximum(x, lo), hi)

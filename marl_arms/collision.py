@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import coal
 import numpy as np
 
-from marl_arms.backend import Array, namespace
+from marl_arms.backend import Array
 from marl_arms.kinematics import FOREARM_LENGTH, HAND_LENGTH, UPPER_ARM_LENGTH
 
 LINK_NAMES = ("upper_arm", "forearm", "hand")
@@ -48,11 +48,8 @@ def link_segments(frames: Array) -> tuple[Array, Array]:
     Returns:
         ``(starts, ends)``, each of shape (..., 3, 3): link index, then xyz.
     """
-    xp = namespace(frames)
     origins = frames[..., :3, 3]
-    starts = xp.stack([origins[..., a, :] for a, _ in LINK_FRAMES], -2)
-    ends = xp.stack([origins[..., b, :] for _, b in LINK_FRAMES], -2)
-    return starts, ends
+    return origins[..., [a for a, _ in LINK_FRAMES], :], origins[..., [b for _, b in LINK_FRAMES], :]
 
 
 def capsule_poses(frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

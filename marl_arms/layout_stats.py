@@ -25,7 +25,7 @@ def naive_motion_collision_share(config: EnvConfig | None = None, episodes: int 
         episode = sim.sample_episode(rng)
         q0, q1 = episode.q0, episode.target_q[0]
         for alpha in np.linspace(0.0, 1.0, num_points):
-            clearance, _, _ = sim._update_geometry(q0 + alpha * (q1 - q0))
+            clearance, _, _ = sim.geometry(q0 + alpha * (q1 - q0))
             if clearance < d:
                 hits += 1
                 break

@@ -13,12 +13,10 @@ from __future__ import annotations
 
 import torch
 
-from marl_arms.collision import INTER_PAIRS, LINK_FRAMES, SELF_PAIRS
+from marl_arms.collision import INTER_PAIRS, SELF_PAIRS, link_segments
 
 PARALLEL_EPS = 1e-12
 """Relative threshold on ``a e - b²`` below which two segments count as parallel."""
-_START_FRAMES = [a for a, _ in LINK_FRAMES]
-_END_FRAMES = [b for _, b in LINK_FRAMES]
 
 
 def segment_distance(p1: torch.Tensor, q1: torch.Tensor, p2: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
@@ -106,19 +104,6 @@ def pair_distances_xyz_first(starts: torch.Tensor, ends: torch.Tensor, radii_sum
     return segment_distance_xyz_first(starts[:, first], ends[:, first], starts[:, second], ends[:, second]) - radii_sum
 
 
-def link_segment_points(frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Start and end points of the three capsule links of each arm.
-
-    Args:
-        frames: World frame transforms. Shape: (..., 8, 4, 4).
-
-    Returns:
-        ``(starts, ends)``, each of shape (..., 3, 3): link index, then xyz.
-    """
-    origins = frames[..., :3, 3]
-    return origins[..., _START_FRAMES, :], origins[..., _END_FRAMES, :]
-
-
 def capsule_pair_distances(frames: torch.Tensor, link_radii: torch.Tensor | tuple[float, float, float]
                            ) -> tuple[torch.Tensor, torch.Tensor]:
     """Signed link-surface distances of both arms: all inter-arm pairs and each arm's non-adjacent pair.
@@ -132,7 +117,7 @@ def capsule_pair_distances(frames: torch.Tensor, link_radii: torch.Tensor | tupl
         (..., 3, 3); the self distance of each arm, shape (..., 2).
     """
     batch = frames.shape[:-4]
-    starts, ends = link_segment_points(frames)  # (..., 2, 3, 3)
+    starts, ends = link_segments(frames)  # (..., 2, 3, 3)
     starts, ends = (v.reshape(-1, 6, 3).permute(2, 1, 0) for v in (starts, ends))  # (3, 6, B)
     d = pair_distances_xyz_first(starts, ends, pair_radii(link_radii, frames))  # (11, B)
     pairs = d[:9].T.reshape(*batch, 3, 3)

@@ -132,7 +132,8 @@ class DualArmSim:
         self._mid = 0.5 * (JOINT_UPPER + JOINT_LOWER)
 
     # ------------------------------------------------------------------ distances
-    def _update_geometry(self, q: np.ndarray) -> tuple[float, float, float]:
+    def geometry(self, q: np.ndarray) -> tuple[float, float, float]:
+        """Moves the arms to ``q`` (shape (2, 7)) and returns ``(clearance, self distance arm 0, arm 1)`` (m)."""
         self.fk.update(q)
         self.checker.set_poses(self.fk.rotations, self.fk.centres)
         return self.checker.clearance_and_self()
@@ -140,7 +141,7 @@ class DualArmSim:
     def configuration_is_free(self, q: np.ndarray) -> bool:
         """True when ``q`` (shape (2, 7)) has clearance and both self distances >= D."""
         d = self.config.collision_threshold
-        clearance, s0, s1 = self._update_geometry(q)
+        clearance, s0, s1 = self.geometry(q)
         return clearance >= d and s0 >= d and s1 >= d
 
     # ------------------------------------------------------------------ episodes
@@ -181,7 +182,7 @@ class DualArmSim:
         tips = np.broadcast_to(tips, (len(episode.target_q), *tips.shape[1:]))
         self.target_pos = tips[..., :3, 3]
         self.target_euler = euler_zyx(tips[..., :3, :3])
-        self.clearance, s0, s1 = self._update_geometry(self.q)
+        self.clearance, s0, s1 = self.geometry(self.q)
         self.self_distance = np.array([s0, s1])
         self._refresh()
 
@@ -208,7 +209,7 @@ class DualArmSim:
         q, dq, clipped = self.next_q(action)
         self.q = q
         self.t += 1
-        clearance, s0, s1 = self._update_geometry(q)
+        clearance, s0, s1 = self.geometry(q)
         self.clearance = clearance
         self.self_distance = np.array([s0, s1])
         pos_error = self._refresh()

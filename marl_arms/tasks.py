@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from marl_arms.backend import Array, namespace
+from marl_arms.backend import Array, as_like, namespace
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
 
 TRACK_FREQ_RANGE_HZ = (0.1, 0.4)
@@ -72,8 +72,6 @@ def uniform_configs(u: Array) -> Array:
 
 
 def _limits_like(u: Array) -> tuple[Array, Array]:
-    from marl_arms.backend import as_like
-
     return as_like(JOINT_LOWER, u), as_like(JOINT_UPPER, u)
 
 
