@@ -9,8 +9,8 @@ ones in ``info["final_observation"]``.
 
 =====================  ==================================================================
 ``step(actions)``      actions ``(N, 2, 7)`` in [-1, 1] (finite values outside are clipped)
-observations           ``(N, 2, 31)``: per agent, the ParallelEnv's observation layout
-state                  ``(N, 34)``: the global state
+observations           ``(N, 2, 37)``: per agent, the ParallelEnv's observation layout
+state                  ``(N, 37)``: the global state
 reward                 ``(N, 2)``: per agent, shared collision penalty included
 terminated/truncated   ``(N,)`` bool; no terminations, truncation at ``max_steps``
 =====================  ==================================================================
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from marl_arms.collision import SELF_PAIRS, CoalCollisionChecker, capsule_poses
+from marl_arms.collision import AXIS_CONTACT, SELF_PAIRS, CoalCollisionChecker, capsule_poses
 from marl_arms.config import EnvConfig
 from marl_arms.kinematics import (
     DH_A,
@@ -42,8 +42,8 @@ from marl_arms.kinematics import (
     forward_kinematics,
 )
 from marl_arms.rewards import RewardTerms, StepQuantities
-from marl_arms.segment_distance import segment_distance_xyz_first
-from marl_arms.simulator import OBS_DIM, OBSERVATION_INDEX, Episode
+from marl_arms.segment_distance import segment_distance_xyz_first, segment_gap_xyz_first
+from marl_arms.simulator import AFFINE_OBS_DIM, Episode, fine_error, observation_map
 from marl_arms.tasks import TrajectoryParams, is_collision_free, trajectory_from_uniform, trajectory_q, uniform_configs
 
 COLLISION_BACKENDS = ("torch", "coal")
@@ -136,13 +136,13 @@ class BatchedStep:
     """What :meth:`BatchedDualArmEnv.step` returns (all on the env's device).
 
     Attributes:
-        observations: Per-agent observations after the step (reset ones for finished envs). Shape: (N, 2, 31).
+        observations: Per-agent observations after the step (reset ones for finished envs). Shape: (N, 2, 37).
         reward: Per-agent reward. Shape: (N, 2).
         terminated: Always False. Shape: (N,).
         truncated: True where the episode reached ``max_steps`` (and was reset). Shape: (N,).
         info: ``pos_error`` (N, 2), ``clearance`` (N,), ``collision`` (N,), ``self_distance`` (N, 2),
-            ``joints_clipped`` (N, 2), ``reward_terms`` (name -> (N, 2) weighted), ``state`` (N, 34); when an env
-            finished, also ``final_observation`` (N, 2, 31) and ``final_state`` (N, 34) from before the reset.
+            ``joints_clipped`` (N, 2), ``reward_terms`` (name -> (N, 2) weighted), ``state`` (N, 37); when an env
+            finished, also ``final_observation`` (N, 2, 37) and ``final_state`` (N, 37) from before the reset.
     """
 
     observations: torch.Tensor
@@ -200,7 +200,9 @@ class BatchedDualArmEnv:
         (i, j), = SELF_PAIRS
         self._self_radii = radii[i] + radii[j]
         self._checker = CoalCollisionChecker(c.link_radii) if self.collision_backend == "coal" else None
-        self._obs_index = torch.as_tensor(OBSERVATION_INDEX.reshape(-1), device=self.device)
+        matrix, offset = observation_map(self.base_poses)
+        self._obs_matrix = torch.as_tensor(matrix.reshape(2 * AFFINE_OBS_DIM, -1), **kw)  # (62, 34)
+        self._obs_offset = torch.as_tensor(offset.reshape(-1, 1), **kw)  # (62, 1)
         self._rows = torch.arange(self.num_envs, device=self.device)
         self._times = torch.arange(c.max_steps + 1, **kw) * c.dt
         n, self._num_targets = self.num_envs, 1 if c.task == "reach" else c.max_steps + 1
@@ -277,7 +279,7 @@ class BatchedDualArmEnv:
         """Samples new episodes for all envs (reseeding first when ``seed`` is given).
 
         Returns:
-            The observations. Shape: (N, 2, 31).
+            The observations. Shape: (N, 2, 37).
         """
         if seed is not None:
             self._generator.manual_seed(int(seed))
@@ -467,25 +469,40 @@ class BatchedDualArmEnv:
         return torch.index_select(flat, 2, t.clamp(0, self.max_steps) * self.num_envs + self._rows)
 
     def _state_feature_first(self) -> torch.Tensor:
-        """The global state with the feature axis first. Shape: (34, N)."""
+        """The global state with the feature axis first. Shape: (37, N)."""
         n = self.num_envs
         target = self._target(self.t + 1)
         rows = lambda v: v.permute(1, 0, 2).reshape(-1, n)  # noqa: E731 - (k, 2, N) -> (2k, N), arm-major
         time_left = 1.0 - self.t.to(self.dtype) / self.max_steps
         parts = [rows(self._q), rows(target), rows(self._ee), rows(target - self._ee), self.clearance[None],
-                 time_left[None]]
+                 time_left[None], self._separation()]
         return torch.cat(parts, 0)
 
+    def _separation(self) -> torch.Tensor:
+        """Unit vector from arm 0's closest link point to arm 1's (closest capsule pair; zero where the axes meet).
+
+        Computed with the torch segment formula for both collision backends. Shape: (3, N).
+        """
+        o = self.fk.origins_joint_first(self._q)
+        starts, ends = torch.stack([o[2], o[4], o[6]], 2), torch.stack([o[3], o[5], o[7]], 2)  # (3, arm, link, N)
+        gap = segment_gap_xyz_first(starts[:, 0, :, None], ends[:, 0, :, None], starts[:, 1, None], ends[:, 1, None])
+        gap = gap.flatten(1, 2)  # (3, 9, N), arm 0 minus arm 1
+        length = gap.norm(dim=0)  # (9, N)
+        k = (length - self._inter_radii.flatten(0, 1)).argmin(0)  # (N,)
+        best = torch.gather(gap, 1, k[None, None].expand(3, 1, -1))[:, 0]  # (3, N)
+        norm = best.norm(dim=0)
+        return torch.where(norm > AXIS_CONTACT, -best / norm.clamp_min(AXIS_CONTACT), 0.0)
+
     def state(self) -> torch.Tensor:
-        """The global state of each env (the ParallelEnv's layout). Shape: (N, 34)."""
+        """The global state of each env (the ParallelEnv's layout). Shape: (N, 37)."""
         return self._state_feature_first().T
 
     def observe(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(observations (N, 2, 31), state (N, 34))``; observations are gathered from the state."""
+        """``(observations (N, 2, 37), state (N, 37))``; observations: an affine map of the state + the fine error."""
         s = self._state_feature_first()
-        obs = torch.index_select(s, 0, self._obs_index)  # (62, N)
-        return obs.T.reshape(self.num_envs, 2, OBS_DIM), s.T
+        affine = (self._obs_matrix @ s + self._obs_offset).T.reshape(self.num_envs, 2, AFFINE_OBS_DIM)
+        return torch.cat([affine, fine_error(affine[..., 23:26])], -1), s.T
 
     def observations(self) -> torch.Tensor:
-        """Per-agent observations. Shape: (N, 2, 31)."""
+        """Per-agent observations. Shape: (N, 2, 37)."""
         return self.observe()[0]

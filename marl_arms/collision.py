@@ -11,8 +11,10 @@ index  link        segment (frames)  length (m)   capsule axis
 =====  ==========  ================  ===========  ======================
 
 The **clearance** is the signed minimum distance between any link surface of arm 0 and any of arm 1 (all 9 pairs;
-negative when capsules interpenetrate). The **self distance** of an arm is the signed distance between its
-non-adjacent links (upper arm and hand). A collision is a distance below the threshold ``D``.
+negative when capsules interpenetrate). The **separation direction** is the unit vector from arm 0's closest link
+point to arm 1's, along the axis of the closest pair (coal's ``normal``; zero where the two link axes meet). The
+**self distance** of an arm is the signed distance between its non-adjacent links (upper arm and hand). A collision
+is a distance below the threshold ``D``.
 
 coal has no batched API: :class:`CoalCollisionChecker` builds shapes and per-pair distance functors once, and each
 call updates the six transforms in place from rotations and centres computed vectorised over all links.
@@ -37,6 +39,8 @@ SELF_PAIRS = ((0, 2),)
 """Non-adjacent link pairs of one arm, checked for self-collision."""
 INTER_PAIRS = tuple((i, j) for i in range(NUM_LINKS) for j in range(NUM_LINKS))
 """All (arm-0 link, arm-1 link) pairs."""
+AXIS_CONTACT = 1e-6
+"""Axis distance (m) below which two links' axes meet and the separation direction is set to zero."""
 
 
 def link_segments(frames: Array) -> tuple[Array, Array]:
@@ -152,3 +156,17 @@ class CoalCollisionChecker:
         clearance = min(f(t0[i], t1[j], req, res) for f, (i, j) in zip(self._inter, INTER_PAIRS))
         (i, j), f = SELF_PAIRS[0], self._self[0]
         return clearance, f(t0[i], t0[j], req, res), f(t1[i], t1[j], req, res)
+
+    def clearance_self_and_direction(self) -> tuple[float, float, float, np.ndarray]:
+        """:meth:`clearance_and_self` and the separation direction (world, unit, arm 0 -> arm 1; shape (3,))."""
+        t0, t1 = self._transforms
+        req, res = self._request, self._result
+        clearance, direction = np.inf, np.zeros(3)
+        for f, (i, j) in zip(self._inter, INTER_PAIRS):
+            d = f(t0[i], t1[j], req, res)
+            if d < clearance:
+                clearance, direction = d, np.array(res.normal)  # a copy: the result's vector is overwritten
+                if d + self.link_radii[i] + self.link_radii[j] < AXIS_CONTACT:
+                    direction = np.zeros(3)  # the link axes meet: no direction
+        (i, j), f = SELF_PAIRS[0], self._self[0]
+        return clearance, f(t0[i], t0[j], req, res), f(t1[i], t1[j], req, res), direction

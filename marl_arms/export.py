@@ -2,7 +2,7 @@
 
 The exported graph is rsl-rl's deterministic actor (``MLPModel.as_onnx``: observation normaliser, MLP, mean of the
 Gaussian) with a dynamic batch axis: input ``obs`` of shape (B, D), output ``actions`` of shape (B, A), where the rows
-are laid out as the trainer lays them out (MAPPO/IPPO: B = 2E agent-rows, D = 31 + 2, A = 7; joint: B = E, D = 34,
+are laid out as the trainer lays them out (MAPPO/IPPO: B = 2E agent-rows, D = 37 + 2, A = 7; joint: B = E, D = 37,
 A = 14). The trainer's name and the run's resolved config are stored in the model's ``metadata_props``
 (``marl_arms.trainer``, ``marl_arms.config``), so ``marl-arms eval --onnx policy.onnx`` needs nothing else.
 """
@@ -18,6 +18,7 @@ import torch
 from rsl_rl.models import MLPModel
 
 from marl_arms.evaluation import Controller
+from marl_arms.simulator import OBS_DIM, STATE_DIM
 from trainers.config import TrainConfig
 from trainers.policy import trainer_module
 
@@ -103,7 +104,7 @@ def onnx_controller(path: str | Path, trainer: str) -> Controller:
         trainer: ``mappo``, ``ippo`` or ``joint`` (how rows are laid out).
 
     Returns:
-        ``controller(obs (E, 2, 31), state (E, 34)) -> actions (E, 2, 7)``.
+        ``controller(obs (E, 2, 37), state (E, 37)) -> actions (E, 2, 7)``.
     """
     module = trainer_module(trainer)
     session = onnx_session(path)
@@ -122,6 +123,6 @@ def max_abs_difference(actor: MLPModel, trainer: str, path: str | Path, episodes
     from trainers.policy import make_controller
 
     rng = np.random.default_rng(seed)
-    obs, state = rng.normal(size=(episodes, 2, 31)), rng.normal(size=(episodes, 34))
+    obs, state = rng.normal(size=(episodes, 2, OBS_DIM)), rng.normal(size=(episodes, STATE_DIM))
     reference = make_controller(actor, trainer)(obs, state)
     return float(np.abs(onnx_controller(path, trainer)(obs, state) - reference).max())

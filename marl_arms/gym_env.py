@@ -1,7 +1,7 @@
 """Single-agent Gymnasium view of the dual-arm env: one agent drives both arms.
 
 Registered as ``marl_arms/DualArmJoint-v0``. Action: ``Box(-1, 1, (14,))`` (arm 0's 7 joints, then arm 1's);
-observation: the global state (34, see :mod:`marl_arms.parallel_env`); reward: the sum of both agents' rewards;
+observation: the global state (37, see :mod:`marl_arms.parallel_env`); reward: the sum of both agents' rewards;
 ``terminated`` is always False, ``truncated`` after ``max_steps``. ``info`` holds both agents' infos under
 ``arm_0``/``arm_1``.
 """

@@ -4,8 +4,8 @@
 Import             ``from marl_arms import parallel_env, env, raw_env``
 Agents             ``arm_0`` (right shoulder), ``arm_1`` (left shoulder)
 Action (each)      ``Box(-1, 1, (7,), float32)``
-Observation        ``Box((31,), float64)``
-State              ``Box((34,), float64)``
+Observation        ``Box((37,), float64)``
+State              ``Box((37,), float64)``
 =================  ==========================================================================================
 
 Two arms with Table 1's kinematics sit on a torso whose shoulders are 0.30 m apart and turned 70° inward, so their
@@ -18,7 +18,10 @@ D, measured with coal on link capsules.
 to it; the result is clipped to the joint limits and ``infos[agent]["joints_clipped"]`` counts the clipped joints.
 NaN/inf, a wrong shape or a non-float dtype raise ``ValueError`` and leave the env unchanged.
 
-**Observation of agent i** (j is the other arm; world frame: x forward, y left, z up; metres, radians):
+**Observation of agent i** (j is the other arm; metres, radians). Points and directions are expressed in arm i's
+own base frame (Table 1's frame 0: ``p_i = R_i^T (p - t_i)`` with ``(R_i, t_i)`` the base pose, see
+:mod:`marl_arms.layout`), so that reaching looks the same to both arms and one shared actor serves both; the global
+state keeps the world frame (x forward, y left, z up):
 
 =======  ==================================  =====  ===================
 index    meaning                             unit   range
@@ -32,10 +35,17 @@ index    meaning                             unit   range
 26-28    other arm's end-effector position   m      [-2, 2]
 29       clearance (signed, inter-arm)       m      [-1, 3]
 30       share of the episode left           1      [0, 1]
+31-33    separation direction: unit vector   1      [-1, 1]
+         from the own arm's closest link
+         point towards the other arm's
+34-36    fine error: ``e / max(|e|, 1 cm)``  1      [-1, 1]
+         (``e`` = slots 23-25: the error
+         magnified within 1 cm)
 =======  ==================================  =====  ===================
 
 **State** (``state()``, for a centralised critic): ``q_0, q_1`` (0-13), targets of arm 0 and 1 (14-19), end
-effectors (20-25), errors target - end effector (26-31), clearance (32), share of the episode left (33).
+effectors (20-25), errors target - end effector (26-31), clearance (32), share of the episode left (33), the
+separation direction from arm 0 to arm 1 (34-36; the axis of the closest capsule pair, coal's ``normal``).
 
 **Reward of agent i**: the weighted terms of ``config.rewards`` (:mod:`marl_arms.rewards`): its own position error
 (``position_error_l2``, ``position_error_tanh``), its own motion cost ``sum |Δq|`` (``motion_l1``), the *shared*
@@ -150,7 +160,7 @@ class DualArmParallelEnv(ParallelEnv):
     # PettingZoo checks that these return the same object every call
     @functools.cache  # noqa: B019 - two agents, lives as long as the env
     def observation_space(self, agent: str) -> spaces.Box:
-        """Observation space of ``agent`` (shape (31,))."""
+        """Observation space of ``agent`` (shape (37,))."""
         self._check_agent(agent)
         low, high = _observation_bounds()
         return spaces.Box(low, high, dtype=np.float64)
@@ -226,7 +236,7 @@ class DualArmParallelEnv(ParallelEnv):
         }
 
     def state(self) -> np.ndarray:
-        """The global state (shape (34,))."""
+        """The global state (shape (37,))."""
         return self.sim.state()
 
     def render(self) -> np.ndarray | None:

@@ -3,9 +3,9 @@
 =====================  ===========  ==========  ===========================================  =======================
 adapter                rows         action      ``policy`` group                             ``critic`` group
 =====================  ===========  ==========  ===========================================  =======================
-``MultiAgentVecEnv``   2 N agents   (2N, 7)     local observation (31) + agent one-hot (2)   global state (34) + one-hot
+``MultiAgentVecEnv``   2 N agents   (2N, 7)     local observation (37) + agent one-hot (2)   global state (37) + policy
 ``  critic="local"``   2 N agents   (2N, 7)     local observation + one-hot                  the same as ``policy``
-``JointVecEnv``        N envs       (N, 14)     global state (34)                            global state (34)
+``JointVecEnv``        N envs       (N, 14)     both observations (2 · 37)                   the same as ``policy``
 =====================  ===========  ==========  ===========================================  =======================
 
 Multi-agent rows are env-major (``[e0/arm_0, e0/arm_1, e1/arm_0, ...]``): each agent-row gets its own reward (the
@@ -99,8 +99,9 @@ class MultiAgentVecEnv(_BatchedVecEnv):
 
     Args:
         env: The batched env (N envs -> 2N rows).
-        critic: ``global`` (the critic group is the global state + agent one-hot, MAPPO) or ``local`` (the critic
-            sees only the agent's local observation + one-hot, IPPO).
+        critic: ``global`` (the critic group is the agent-specific global state of Yu et al.: global state + the
+            agent's local observation + one-hot, MAPPO) or ``local`` (the critic sees only the agent's local
+            observation + one-hot, IPPO).
     """
 
     def __init__(self, env: BatchedDualArmEnv, critic: str = "global") -> None:
@@ -121,7 +122,7 @@ class MultiAgentVecEnv(_BatchedVecEnv):
 
     def _observe(self, obs: torch.Tensor, state: torch.Tensor) -> TensorDict:
         policy = torch.cat([env_to_agent_rows(obs), self._one_hot], 1)
-        critic = policy if self.critic == "local" else torch.cat([repeat_per_agent(state), self._one_hot], 1)
+        critic = policy if self.critic == "local" else torch.cat([repeat_per_agent(state), policy], 1)
         return TensorDict({"policy": policy, "critic": critic}, batch_size=[self.num_envs], device=self.device)
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
@@ -155,7 +156,8 @@ class JointVecEnv(_BatchedVecEnv):
         self.env.t = value.to(self.env.t).clone()
 
     def _observe(self, obs: torch.Tensor, state: torch.Tensor) -> TensorDict:
-        return TensorDict({"policy": state, "critic": state}, batch_size=[self.num_envs], device=self.device)
+        both = obs.reshape(obs.shape[0], -1)  # arm 0's observation, then arm 1's
+        return TensorDict({"policy": both, "critic": both}, batch_size=[self.num_envs], device=self.device)
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Steps all envs with joint actions (shape (N, 14)); the reward is both agents' sum. Shapes (N,)."""

@@ -47,6 +47,22 @@ def segment_distance_xyz_first(p1: torch.Tensor, q1: torch.Tensor, p2: torch.Ten
     Returns:
         The distances. Shape: (...,) (the broadcast batch shape).
     """
+    gap = segment_gap_xyz_first(p1, q1, p2, q2)
+    return _dot(gap, gap).clamp_min_(0.0).sqrt_()
+
+
+def segment_gap_xyz_first(p1: torch.Tensor, q1: torch.Tensor, p2: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
+    """The vector between the closest points of two segments, from the second to the first, xyz first.
+
+    Args:
+        p1: Start of the first segments. Shape: (3, ...).
+        q1: End of the first segments. Shape: (3, ...).
+        p2: Start of the second segments. Shape: (3, ...).
+        q2: End of the second segments. Shape: (3, ...).
+
+    Returns:
+        ``(p1 + s d1) - (p2 + t d2)`` at the closest pair of points. Shape: (3, ...) (the broadcast batch shape).
+    """
     d1, d2, r = q1 - p1, q2 - p2, p1 - p2
     a, e = _dot(d1, d1), _dot(d2, d2)  # squared lengths
     b, c, f = _dot(d1, d2), _dot(d1, r), _dot(d2, r)
@@ -62,8 +78,7 @@ def segment_distance_xyz_first(p1: torch.Tensor, q1: torch.Tensor, p2: torch.Ten
     # where t was clamped, recompute s for that t: s = (b t - c) / a, clamped; a point segment (a = 0) takes s = 0
     s_re = torch.where(a > tiny, ((b * t - c) / a_safe).clamp_(0.0, 1.0), 0.0)
     s = torch.where(t != t_raw, s_re, s)
-    gap = r + s * d1 - t * d2  # (p1 + s d1) - (p2 + t d2)
-    return _dot(gap, gap).clamp_min_(0.0).sqrt_()
+    return r + s * d1 - t * d2  # (p1 + s d1) - (p2 + t d2)
 
 
 def _dot(u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:

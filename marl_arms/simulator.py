@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from marl_arms.backend import Array
 from marl_arms.collision import CoalCollisionChecker
 from marl_arms.config import EnvConfig
 from marl_arms.fast_fk import DualArmFK
@@ -20,25 +21,77 @@ from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx
 from marl_arms.rewards import RewardTerms, StepQuantities
 from marl_arms.tasks import trajectory_from_uniform, trajectory_q, uniform_configs
 
-OBS_DIM = 31
-STATE_DIM = 34
+AFFINE_OBS_DIM = 34
+"""Observation slots that are an affine map of the state (see :func:`observation_map`)."""
+OBS_DIM = 37
+STATE_DIM = 37
+FINE_ERROR_RADIUS = 0.01
+"""Radius of the magnified own error (m): slots 31-33 hold ``e / max(|e|, r)``."""
 
 
 def _observation_index() -> np.ndarray:
-    """Where each observation slot of each agent is read from the state vector. Shape: (2, 31)."""
-    index = np.zeros((2, OBS_DIM), dtype=np.int64)
+    """Where each affine observation slot of each agent is read from the state vector. Shape: (2, 34)."""
+    index = np.zeros((2, AFFINE_OBS_DIM), dtype=np.int64)
     for i, j in ((0, 1), (1, 0)):
         index[i] = np.concatenate([
             np.arange(7) + 7 * i, np.arange(7) + 7 * j,  # joints
             np.arange(3) + 14 + 3 * i, np.arange(3) + 14 + 3 * j,  # targets
             np.arange(3) + 20 + 3 * i, np.arange(3) + 26 + 3 * i,  # own end effector, own error
             np.arange(3) + 20 + 3 * j, [32, 33],  # other end effector, clearance, time left
+            np.arange(3) + 34,  # separation direction (towards the other arm)
         ])
     return index
 
 
 OBSERVATION_INDEX = _observation_index()
-"""Agent observations as a gather from the global state: ``obs[i] = state[OBSERVATION_INDEX[i]]``."""
+"""Where agent i's observation slots come from in the global state (world frame): ``state[OBSERVATION_INDEX[i]]``."""
+
+POSITION_SLOTS = (14, 17, 20, 26)
+"""First index of each 3-D point of an observation (targets, own and other end effector)."""
+VECTOR_SLOTS = (23,)
+"""First index of each 3-D direction of an observation (the own error)."""
+
+
+def observation_map(base_poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Agent observations as an affine map of the global state: ``obs[i] = matrix[i] @ state + offset[i]``.
+
+    The map gathers :data:`OBSERVATION_INDEX` and expresses every point and direction in arm i's own base frame
+    (``R_i^T (p - t_i)`` and ``R_i^T e``), so that reaching looks the same to both arms whatever the layout.
+
+    Args:
+        base_poses: Base poses of the two arms in the world. Shape: (2, 4, 4).
+
+    Returns:
+        ``(matrix, offset)``. Shapes: (2, 34, 37), (2, 34).
+    """
+    matrix, offset = np.zeros((2, AFFINE_OBS_DIM, STATE_DIM)), np.zeros((2, AFFINE_OBS_DIM))
+    for i in range(2):
+        matrix[i, np.arange(AFFINE_OBS_DIM), OBSERVATION_INDEX[i]] = 1.0
+        rot_t = base_poses[i, :3, :3].T
+        for slot in POSITION_SLOTS + VECTOR_SLOTS:
+            rows = slice(slot, slot + 3)
+            matrix[i, rows] = 0.0
+            matrix[i, rows][:, OBSERVATION_INDEX[i, rows]] = rot_t  # a view: rows of slot, columns of its source
+            if slot in POSITION_SLOTS:
+                offset[i, rows] = -rot_t @ base_poses[i, :3, 3]
+        rows = slice(31, 34)
+        matrix[i, rows] = 0.0
+        matrix[i, rows][:, OBSERVATION_INDEX[i, rows]] = rot_t if i == 0 else -rot_t
+    return matrix, offset
+
+
+def fine_error(error: Array, radius: float = FINE_ERROR_RADIUS) -> Array:
+    """The own error magnified near the target: ``e / max(|e|, radius)`` — ``e / radius`` within ``radius`` of the
+    target, the unit direction beyond (numpy or torch). Keeps millimetres visible after observation normalisation.
+
+    Args:
+        error: Error vectors target - end effector (m). Shape: (..., 3).
+
+    Returns:
+        Shape: (..., 3), entries in [-1, 1].
+    """
+    norm = ((error * error).sum(-1) ** 0.5)[..., None]
+    return error / norm.clip(min=radius)
 
 
 @numba.njit(cache=True)
@@ -57,7 +110,7 @@ def _advance(q, action, delta_mode, scale, mid, half_range, lo, hi, out_q, out_d
 
 
 @numba.njit(cache=True)
-def _views(q, frames, target, target_next, clearance, time_left, ee, pos_error, state):  # pragma: no cover
+def _views(q, frames, target, target_next, clearance, time_left, separation, ee, pos_error, state):  # pragma: no cover
     """Compiled end effectors, position errors (to ``target``) and the global state (with ``target_next``)."""
     for arm in range(2):
         acc = 0.0
@@ -73,6 +126,8 @@ def _views(q, frames, target, target_next, clearance, time_left, ee, pos_error, 
             state[7 * arm + j] = q[arm, j]
     state[32] = clearance
     state[33] = time_left
+    for k in range(3):
+        state[34 + k] = separation[k]
 
 
 @dataclass
@@ -121,6 +176,8 @@ class DualArmSim:
         self.ee_pos = np.zeros((2, 3))
         self.pos_error = np.zeros(2)
         self.clearance = 0.0
+        self.separation = np.zeros(3)
+        """Unit vector from arm 0's closest link point to arm 1's (world). Shape: (3,)."""
         self.self_distance = np.zeros(2)
         self.rewards = RewardTerms(config.rewards)
         self._compiled_rewards = CompiledRewardTerms(self.rewards) if CompiledRewardTerms.supports(self.rewards) \
@@ -130,6 +187,7 @@ class DualArmSim:
         self._scale = config.max_joint_speed * config.dt
         self._half_range = 0.5 * (JOINT_UPPER - JOINT_LOWER)
         self._mid = 0.5 * (JOINT_UPPER + JOINT_LOWER)
+        self._obs_matrix, self._obs_offset = observation_map(self.base_poses)
 
     # ------------------------------------------------------------------ distances
     def geometry(self, q: np.ndarray) -> tuple[float, float, float]:
@@ -137,6 +195,13 @@ class DualArmSim:
         self.fk.update(q)
         self.checker.set_poses(self.fk.rotations, self.fk.centres)
         return self.checker.clearance_and_self()
+
+    def _measure(self, q: np.ndarray) -> None:
+        """Moves the arms to ``q`` (shape (2, 7)) and stores the clearance, self distances and separation direction."""
+        self.fk.update(q)
+        self.checker.set_poses(self.fk.rotations, self.fk.centres)
+        self.clearance, s0, s1, self.separation = self.checker.clearance_self_and_direction()
+        self.self_distance = np.array([s0, s1])
 
     def configuration_is_free(self, q: np.ndarray) -> bool:
         """True when ``q`` (shape (2, 7)) has clearance and both self distances >= D."""
@@ -182,8 +247,7 @@ class DualArmSim:
         tips = np.broadcast_to(tips, (len(episode.target_q), *tips.shape[1:]))
         self.target_pos = tips[..., :3, 3]
         self.target_euler = euler_zyx(tips[..., :3, :3])
-        self.clearance, s0, s1 = self.geometry(self.q)
-        self.self_distance = np.array([s0, s1])
+        self._measure(self.q)
         self._refresh()
 
     # ------------------------------------------------------------------ transition
@@ -209,12 +273,10 @@ class DualArmSim:
         q, dq, clipped = self.next_q(action)
         self.q = q
         self.t += 1
-        clearance, s0, s1 = self.geometry(q)
-        self.clearance = clearance
-        self.self_distance = np.array([s0, s1])
+        self._measure(q)
         pos_error = self._refresh()
         reward, terms = self._rewards(pos_error, dq)
-        return StepResult(reward, terms, pos_error, clearance, self.self_distance, clipped)
+        return StepResult(reward, terms, pos_error, self.clearance, self.self_distance, clipped)
 
     def _rewards(self, pos_error: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The configured reward terms (compiled when every term has a compiled twin)."""
@@ -229,7 +291,7 @@ class DualArmSim:
         """Recomputes end effectors, the global state and the errors to this step's target (returned, (2,))."""
         self.ee_pos, self.pos_error, self._state = np.empty((2, 3)), np.empty(2), np.empty(STATE_DIM)
         _views(self.q, self.fk.frames, self.target_pos[self.t], self.current_target(), self.clearance,
-               1.0 - self.t / self.config.max_steps, self.ee_pos, self.pos_error, self._state)
+               1.0 - self.t / self.config.max_steps, self.separation, self.ee_pos, self.pos_error, self._state)
         return self.pos_error
 
     # ------------------------------------------------------------------ views
@@ -238,9 +300,14 @@ class DualArmSim:
         return self.target_pos[min(self.t + 1, self.config.max_steps)]
 
     def observations(self) -> np.ndarray:
-        """Per-agent observations (see the env card), gathered from :meth:`state`. Shape: (2, 31)."""
-        return self._state[OBSERVATION_INDEX]
+        """Per-agent observations (see the env card): an affine map of :meth:`state`, then the fine error.
+
+        Returns:
+            Shape: (2, 34).
+        """
+        affine = self._obs_matrix @ self._state + self._obs_offset
+        return np.concatenate([affine, fine_error(affine[:, 23:26])], 1)
 
     def state(self) -> np.ndarray:
-        """The global state for a centralised critic (see the env card). Shape: (34,)."""
+        """The global state for a centralised critic (see the env card). Shape: (37,)."""
         return self._state.copy()

@@ -11,13 +11,14 @@ from marl_arms.collision import CoalCollisionChecker
 from marl_arms.config import EnvConfig
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
 from marl_arms.parallel_env import DualArmParallelEnv
+from marl_arms.simulator import OBS_DIM, STATE_DIM
 from marl_arms.tasks import is_collision_free
 
 MAX_STEPS, NUM_ENVS, EPISODES = 20, 3, 2
 
 
 def _reference(env: DualArmParallelEnv, episode, actions: np.ndarray) -> dict[str, np.ndarray]:
-    """One ParallelEnv episode: observations (T+1, 2, 31), rewards (T, 2), clearance (T,), done flags (T,)."""
+    """One ParallelEnv episode: observations (T+1, 2, 37), rewards (T, 2), clearance (T,), done flags (T,)."""
     agents = env.possible_agents
     obs, _ = env.reset(options={"episode": episode})
     out = {"obs": [np.stack([obs[a] for a in agents])], "reward": [], "clearance": [], "done": [], "state": []}
@@ -116,7 +117,7 @@ def test_auto_reset_and_episode_length() -> None:
     assert truncated[1][:4].all() and not truncated[1][4:].any()
     assert truncated[4][4:].all() and not truncated[4][:4].any()
     obs = env.observations()
-    assert obs.shape == (8, 2, 31) and env.state().shape == (8, 34)
+    assert obs.shape == (8, 2, OBS_DIM) and env.state().shape == (8, STATE_DIM)
     torch.testing.assert_close(obs[4:, :, 30], torch.ones(4, 2))  # fresh episodes: all of the episode left
 
 

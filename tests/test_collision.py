@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from marl_arms.collision import INTER_PAIRS, CoalCollisionChecker, link_segments
+from marl_arms.collision import INTER_PAIRS, CoalCollisionChecker, capsule_poses, link_segments
 from marl_arms.config import EnvConfig
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
 
@@ -90,6 +90,26 @@ def test_touching_and_penetrating_configs():
         assert checker.distances(deep).clearance < 0  # signed: penetration is negative
         np.testing.assert_allclose(checker.distances(deep).clearance, reference_clearance(deep)[0], atol=1e-7)
         checked += 1
+
+
+def test_separation_direction_is_the_clearance_gradient():
+    """Moving arm 1 by ε along the direction opens the clearance by ε; a sideways move changes it only to 2nd order."""
+    checker = CoalCollisionChecker(RADII)
+    base = EnvConfig().resolved_base_poses()
+    rng = np.random.default_rng(3)
+    eps = 1e-5
+    for _ in range(60):
+        q = rng.uniform(JOINT_LOWER, JOINT_UPPER, (2, 7))
+        frames = world_frames(q, base)
+        checker.set_poses(*capsule_poses(frames))
+        clearance, s0, s1, direction = checker.clearance_self_and_direction()
+        assert (clearance, s0, s1) == checker.clearance_and_self()
+        assert abs(np.linalg.norm(direction) - 1.0) < 1e-9
+        along = checker.distances(shifted_frames(q, base, direction, eps)).clearance
+        assert abs((along - clearance) / eps - 1.0) < 1e-3
+        side = np.cross(direction, rng.normal(size=3))
+        sideways = checker.distances(shifted_frames(q, base, side / np.linalg.norm(side), eps)).clearance
+        assert abs(sideways - clearance) / eps < 1e-2
 
 
 def test_self_distance_matches_geometry():

@@ -10,6 +10,7 @@ import pytest
 
 from marl_arms.export import onnx_controller, read_metadata
 from marl_arms.parallel_env import DualArmParallelEnv
+from marl_arms.simulator import OBS_DIM, STATE_DIM
 from tests.test_cli import make_run, run_cli
 from trainers.policy import load_run, make_controller
 
@@ -25,7 +26,7 @@ def exported(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFa
 
 
 def env_batch(episodes: int = 8) -> tuple[np.ndarray, np.ndarray]:
-    """Observations (E, 2, 31) and states (E, 34) of freshly reset envs."""
+    """Observations (E, 2, 37) and states (E, 37) of freshly reset envs."""
     envs = [DualArmParallelEnv(max_steps=10) for _ in range(episodes)]
     for k, env in enumerate(envs):
         env.reset(seed=k)
@@ -39,7 +40,7 @@ def test_onnx_matches_torch(exported: Path) -> None:
     obs, state = env_batch()
     np.testing.assert_allclose(onnx_ctl(obs, state), torch_ctl(obs, state), atol=1e-5, rtol=0)
     rng = np.random.default_rng(1)
-    obs, state = rng.normal(size=(33, 2, 31)), rng.normal(size=(33, 34))  # another batch size: dynamic axis
+    obs, state = rng.normal(size=(33, 2, OBS_DIM)), rng.normal(size=(33, STATE_DIM))  # another batch size: dynamic axis
     np.testing.assert_allclose(onnx_ctl(obs, state), torch_ctl(obs, state), atol=1e-5, rtol=0)
 
 

@@ -9,8 +9,7 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 
 from marl_arms import env, parallel_env
-from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
-from marl_arms.simulator import OBSERVATION_INDEX
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, end_effector_position
 
 TASKS = ["reach", "track"]
 
@@ -49,7 +48,8 @@ def test_metadata_and_spaces():
     assert e.possible_agents == ["arm_0", "arm_1"]
     assert e.observation_space("arm_0") is e.observation_space("arm_0")
     assert e.action_space("arm_1").shape == (7,)
-    assert e.state_space.shape == (34,)
+    assert e.observation_space("arm_0").shape == (37,)
+    assert e.state_space.shape == (37,)
     assert set(e.base_poses) == {"arm_0", "arm_1"} and e.base_poses["arm_0"].shape == (4, 4)
 
 
@@ -66,14 +66,29 @@ def test_infos_have_the_documented_keys(small_env):
     assert shared[0] == shared[1]
 
 
-def test_observation_matches_state_layout(small_env):
+def test_observation_is_in_own_base_frame(small_env):
     small_env.reset(seed=3)
-    obs, *_ = small_env.step({a: np.full(7, 0.3, np.float32) for a in small_env.agents})
-    state = small_env.state()
+    obs, _, _, _, infos = small_env.step({a: np.full(7, 0.3, np.float32) for a in small_env.agents})
+    poses = small_env.sim.base_poses
+    to_base = lambda i, p: poses[i, :3, :3].T @ (p - poses[i, :3, 3])  # noqa: E731
+    target = small_env.sim.current_target()
     for i, agent in enumerate(small_env.possible_agents):
-        np.testing.assert_array_equal(obs[agent], state[OBSERVATION_INDEX[i]])
-    np.testing.assert_allclose(obs["arm_0"][23:26], obs["arm_0"][14:17] - obs["arm_0"][20:23])
-    np.testing.assert_array_equal(obs["arm_0"][0:7], obs["arm_1"][7:14])
+        j = 1 - i
+        o, q = obs[agent], infos[agent]["q"]
+        np.testing.assert_array_equal(o[0:7], q)
+        np.testing.assert_array_equal(o[7:14], infos[small_env.possible_agents[j]]["q"])
+        np.testing.assert_allclose(o[14:17], to_base(i, target[i]), atol=1e-12)
+        np.testing.assert_allclose(o[17:20], to_base(i, target[j]), atol=1e-12)
+        np.testing.assert_allclose(o[20:23], end_effector_position(q), atol=1e-12)  # FK in the arm's own frame
+        np.testing.assert_allclose(o[23:26], o[14:17] - o[20:23], atol=1e-12)
+        np.testing.assert_allclose(o[26:29], to_base(i, infos[small_env.possible_agents[j]]["ee_pos"]), atol=1e-12)
+        assert o[29] == infos[agent]["clearance"] and 0.0 < o[30] < 1.0
+        towards_other = small_env.sim.separation * (1.0 if i == 0 else -1.0)
+        np.testing.assert_allclose(o[31:34], poses[i, :3, :3].T @ towards_other, atol=1e-12)
+        error = np.linalg.norm(o[23:26])
+        np.testing.assert_allclose(o[34:37], o[23:26] / max(error, 0.01), atol=1e-12)
+    np.testing.assert_array_equal(small_env.state()[:7], obs["arm_0"][0:7])  # the state stays in the world frame
+    np.testing.assert_allclose(small_env.state()[20:23], infos["arm_0"]["ee_pos"])
 
 
 def test_reward_is_sum_of_reported_terms(small_env):
@@ -98,7 +113,7 @@ def test_start_and_targets_are_collision_free():
 def test_track_targets_move_and_state_holds_next_point():
     e = parallel_env(task="track", max_steps=40)
     obs, _ = e.reset(seed=0)
-    np.testing.assert_allclose(obs["arm_0"][14:17], e.sim.target_pos[1][0])  # l_{t+1} at t = 0
+    np.testing.assert_allclose(e.state()[14:17], e.sim.target_pos[1][0])  # l_{t+1} at t = 0
     assert np.linalg.norm(e.sim.target_pos[-1] - e.sim.target_pos[0]) > 1e-3
     step_sizes = np.linalg.norm(np.diff(e.sim.target_pos, axis=0), axis=-1)
     assert step_sizes.max() < 0.05  # smooth: below 5 cm per step

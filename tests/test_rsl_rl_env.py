@@ -19,6 +19,7 @@ from marl_arms.rsl_rl_env import (
     joint_to_agent_actions,
     repeat_per_agent,
 )
+from marl_arms.simulator import OBS_DIM, STATE_DIM
 
 NUM_ENVS, MAX_STEPS = 8, 6
 
@@ -51,24 +52,24 @@ def test_mapping_round_trips() -> None:
     torch.testing.assert_close(repeat_per_agent(torch.arange(3)), torch.tensor([0, 0, 1, 1, 2, 2]))
 
 
-@pytest.mark.parametrize("critic, critic_dim", [("global", 36), ("local", 33)])
+@pytest.mark.parametrize("critic, critic_dim", [("global", STATE_DIM + OBS_DIM + 2), ("local", OBS_DIM + 2)])
 def test_multi_agent_shapes_and_rows(critic: str, critic_dim: int) -> None:
     env = _env()
     vec = MultiAgentVecEnv(env, critic=critic)
     obs = vec.get_observations()
     assert vec.num_envs == 2 * NUM_ENVS and vec.num_actions == 7
-    assert obs["policy"].shape == (2 * NUM_ENVS, 33) and obs["critic"].shape == (2 * NUM_ENVS, critic_dim)
+    assert obs["policy"].shape == (2 * NUM_ENVS, OBS_DIM + 2) and obs["critic"].shape == (2 * NUM_ENVS, critic_dim)
     torch.testing.assert_close(obs["policy"][1::2, -2:], torch.tensor([[0.0, 1.0]]).expand(NUM_ENVS, 2))
-    torch.testing.assert_close(agent_rows_to_env(obs["policy"][:, :31]), env.observations())
+    torch.testing.assert_close(agent_rows_to_env(obs["policy"][:, :OBS_DIM]), env.observations())
     if critic == "global":
-        torch.testing.assert_close(obs["critic"][0::2, :34], env.state())
+        torch.testing.assert_close(obs["critic"][0::2, :STATE_DIM], env.state())
     actions = torch.rand(2 * NUM_ENVS, 7) * 2 - 1
     reference = copy.deepcopy(env)
     obs, rewards, dones, extras = vec.step(actions)
     expected = reference.step(agent_rows_to_env(actions))
     assert rewards.shape == dones.shape == extras["time_outs"].shape == (2 * NUM_ENVS,)
     torch.testing.assert_close(agent_rows_to_env(rewards), expected.reward)  # per-agent rewards, env-major
-    torch.testing.assert_close(agent_rows_to_env(obs["policy"][:, :31]), expected.observations)
+    torch.testing.assert_close(agent_rows_to_env(obs["policy"][:, :OBS_DIM]), expected.observations)
     assert {"Metrics/pos_error_mm", "Metrics/collision_rate", "Metrics/clearance_mean_m"} <= set(extras["log"])
     assert all(f"Reward/{name}" in extras["log"] for name in env.rewards.names)
 
@@ -92,7 +93,8 @@ def test_joint_shapes() -> None:
     vec = JointVecEnv(env)
     obs = vec.get_observations()
     assert vec.num_envs == NUM_ENVS and vec.num_actions == 14
-    assert obs["policy"].shape == obs["critic"].shape == (NUM_ENVS, 34)
+    assert obs["policy"].shape == obs["critic"].shape == (NUM_ENVS, 2 * OBS_DIM)
+    torch.testing.assert_close(obs["policy"], env.observations().reshape(NUM_ENVS, 2 * OBS_DIM))
     reference = copy.deepcopy(env)
     actions = torch.rand(NUM_ENVS, 14) * 2 - 1
     _, rewards, dones, extras = vec.step(actions)

@@ -2,8 +2,8 @@
 
 All three trainers share the network sizes (parameter-matched up to the input/output layers), PPO settings and the
 env-step budget (``num_envs × num_steps_per_env × iterations``), so the comparison is fair. They differ only in what
-the actor and critic see: MAPPO — local observation + agent one-hot for the actor, global state + one-hot for the
-critic; IPPO — the local observation for both; joint — the global state for both and one 14-D action.
+the actor and critic see: MAPPO — local observation + agent one-hot for the actor, global state + the actor's input
+for the critic; IPPO — the local observation for both; joint — both observations for both and one 14-D action.
 """
 
 from __future__ import annotations

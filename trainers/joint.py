@@ -1,4 +1,7 @@
-"""The single joint-policy agent: one actor for all 14 joints on the global state, one critic, team reward.
+"""The single joint-policy agent: one actor for all 14 joints on both agents' observations, one critic, team reward.
+
+Its input is both observations side by side (everything in the global state, in each arm's own frame, plus both
+fine errors), so it sees whatever either MAPPO actor sees.
 
 It is the baseline MAPPO is compared against: the same network sizes (up to the input and output layers), PPO
 settings and env-step budget, but one centralised decision instead of two cooperating agents.
@@ -20,9 +23,12 @@ def make_vec_env(env: BatchedDualArmEnv) -> JointVecEnv:
 
 
 def policy_observations(obs: np.ndarray | torch.Tensor, state: np.ndarray | torch.Tensor) -> TensorDict:
-    """The actor's input for ParallelEnv states: ``{"policy": state}``, batch size E. ``obs`` is unused."""
-    state = torch.as_tensor(state, dtype=torch.float32)
-    return TensorDict({"policy": state}, batch_size=[state.shape[0]])
+    """The actor's input for ParallelEnv observations: ``{"policy": both observations}`` (E, 2 · 37), batch size E.
+
+    ``state`` is unused.
+    """
+    obs = torch.as_tensor(obs, dtype=torch.float32)
+    return TensorDict({"policy": obs.reshape(obs.shape[0], -1)}, batch_size=[obs.shape[0]])
 
 
 def env_actions(actions: torch.Tensor, num_envs: int) -> torch.Tensor:

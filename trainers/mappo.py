@@ -1,7 +1,8 @@
 """MAPPO: decentralised actors, a centralised critic on the global state (Yu et al., 2022).
 
 Both arms are agent-rows of one batch. The actor (one network shared by both arms) sees the agent's local
-observation + agent one-hot; the critic sees the global state + the same one-hot (agent-specific input). Observation
+observation (in its own base frame) + agent one-hot; the critic sees the agent-specific global state (the global
+state + the actor's input). Observation
 normalisation (``obs_normalization``) is on for both models; large batches (4096 envs × 2 agents × 24 steps) and
 5 epochs follow the paper's recipe. rsl-rl's ``PPO`` and ``MLPModel`` do the learning.
 """
@@ -27,8 +28,8 @@ def policy_observations(obs: np.ndarray | torch.Tensor, state: np.ndarray | torc
     """The actor's input for ParallelEnv observations, laid out as :class:`MultiAgentVecEnv` lays it out.
 
     Args:
-        obs: Per-agent observations. Shape: (E, 2, 31).
-        state: Global states. Shape: (E, 34).
+        obs: Per-agent observations. Shape: (E, 2, 37).
+        state: Global states. Shape: (E, 37).
 
     Returns:
         ``{"policy": local observation + one-hot}`` with batch size 2E (env-major rows).
