@@ -215,6 +215,7 @@ class BatchedDualArmEnv:
         self.clearance = torch.zeros(n, **kw)
         """Signed inter-arm clearance at the current configurations (m). Shape: (N,)."""
         self._self_d = torch.zeros(2, n, **kw)
+        self._sep = torch.zeros(3, n, **kw)  # separation direction, arm 0 -> arm 1
 
     @property
     def q(self) -> torch.Tensor:
@@ -246,33 +247,47 @@ class BatchedDualArmEnv:
         Returns:
             ``(ee_pos (B, 2, 3), clearance (B,), self_distance (B, 2))``.
         """
-        ee, clearance, self_d = self._geometry(q.permute(2, 1, 0))
+        ee, clearance, self_d, _ = self._geometry(q.permute(2, 1, 0))
         return ee.permute(2, 1, 0), clearance, self_d.T
 
-    def _geometry(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """:meth:`geometry` joint/xyz first: ``q`` (7, 2, B) -> ``(ee (3, 2, B), clearance (B,), self (2, B))``."""
+    def _geometry(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`geometry` joint/xyz first, with the separation direction.
+
+        Args:
+            q: Joint angles, joint first. Shape: (7, 2, B).
+
+        Returns:
+            ``(ee (3, 2, B), clearance (B,), self distance (2, B), separation direction (3, B))``; the direction is
+            the unit vector from arm 0's closest link point to arm 1's (zero where the two link axes meet).
+        """
         if self._checker is not None:
-            ee, clearance, self_d = self._coal_geometry(q.permute(2, 1, 0))
-            return ee.permute(2, 1, 0), clearance, self_d.T
+            ee, clearance, self_d, separation = self._coal_geometry(q.permute(2, 1, 0))
+            return ee.permute(2, 1, 0), clearance, self_d.T, separation.T
         o = self.fk.origins_joint_first(q)
         starts, ends = torch.stack([o[2], o[4], o[6]], 2), torch.stack([o[3], o[5], o[7]], 2)  # (3, arm, link, B)
-        # arm-0 link i against arm-1 link j by broadcasting: (3, 3, 1, B) with (3, 1, 3, B) -> (3, 3, B)
-        inter = segment_distance_xyz_first(starts[:, 0, :, None], ends[:, 0, :, None],
-                                           starts[:, 1, None], ends[:, 1, None])
+        # arm-0 link i against arm-1 link j by broadcasting: (3, 3, 1, B) with (3, 1, 3, B) -> (3, 3, 3, B)
+        gap = segment_gap_xyz_first(starts[:, 0, :, None], ends[:, 0, :, None], starts[:, 1, None], ends[:, 1, None])
+        gap = gap.flatten(1, 2)  # (3, 9, B): arm 0's closest point minus arm 1's
+        axis = (gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]).sqrt()  # (9, B)
+        clearance, k = (axis - self._inter_radii.flatten(0, 1)).min(0)
+        best = torch.gather(gap, 1, k[None, None].expand(3, 1, -1))[:, 0]  # (3, B)
+        norm = torch.gather(axis, 0, k[None])
+        separation = torch.where(norm > AXIS_CONTACT, -best / norm.clamp_min(AXIS_CONTACT), 0.0)
         (i, j), = SELF_PAIRS
         own = segment_distance_xyz_first(starts[:, :, i], ends[:, :, i], starts[:, :, j], ends[:, :, j])  # (2, B)
-        return o[7], (inter - self._inter_radii).flatten(0, 1).amin(0), own - self._self_radii
+        return o[7], clearance, own - self._self_radii, separation
 
-    def _coal_geometry(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _coal_geometry(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         frames = forward_kinematics(q.detach().to("cpu", torch.float64), torch.as_tensor(self.base_poses)).numpy()
         rotations, centres = capsule_poses(frames)  # vectorised over all links: (B, 2, 3, 3, 3), (B, 2, 3, 3)
-        out = np.empty((len(q), 3))
+        out = np.empty((len(q), 6))
         for k in range(len(q)):
             self._checker.set_poses(rotations[k], centres[k])
-            out[k] = self._checker.clearance_and_self()
+            clearance, s0, s1, direction = self._checker.clearance_self_and_direction()
+            out[k, :3], out[k, 3:] = (clearance, s0, s1), direction
         out_t = torch.as_tensor(out, dtype=self.dtype, device=self.device)
         ee = torch.as_tensor(frames[:, :, -1, :3, 3], dtype=self.dtype, device=self.device)
-        return ee, out_t[:, 0], out_t[:, 1:]
+        return ee, out_t[:, 0], out_t[:, 1:3], out_t[:, 3:]
 
     # ------------------------------------------------------------------ episodes
     def reset(self, seed: int | None = None) -> torch.Tensor:
@@ -326,7 +341,7 @@ class BatchedDualArmEnv:
         for _ in range(self.config.max_sampling_tries):
             cand = draw(len(pending))
             m, steps = cand.shape[:2]
-            ee, clearance, self_d = self._geometry(cand.reshape(m * steps, 2, NUM_JOINTS).permute(2, 1, 0))
+            ee, clearance, self_d, _ = self._geometry(cand.reshape(m * steps, 2, NUM_JOINTS).permute(2, 1, 0))
             free = is_collision_free(clearance, self_d.T, self.config.collision_threshold).reshape(m, steps).all(1)
             if out_q is None:
                 out_q, out_ee = cand.new_zeros(k, *cand.shape[1:]), cand.new_zeros(3, 2, k, steps)
@@ -367,20 +382,21 @@ class BatchedDualArmEnv:
             raise ValueError(f"need q0 of shape {(k, 2, NUM_JOINTS)} and target_q of shape "
                              f"{(k, steps, 2, NUM_JOINTS)}, got {tuple(q0.shape)} and {tuple(target_q.shape)}")
         target_q = target_q.to(self.device, self.dtype)[:, : self._num_targets].reshape(-1, 2, NUM_JOINTS)
-        ee, _, _ = self._geometry(target_q.permute(2, 1, 0))
+        ee, _, _, _ = self._geometry(target_q.permute(2, 1, 0))
         targets = ee.reshape(3, 2, k, self._num_targets).permute(0, 1, 3, 2)
         self._start(env_ids.to(self.device), q0.to(self.device, self.dtype), targets)
 
     def _start(self, env_ids: torch.Tensor, q0: torch.Tensor, targets: torch.Tensor) -> None:
         """Writes new episodes into rows ``env_ids``: ``q0`` (k, 2, 7), ``targets`` (3, 2, S, k)."""
         q0 = q0.permute(2, 1, 0)
-        self._q, self.t, self._ee, self.clearance, self._self_d = (
-            _writable(v) for v in (self._q, self.t, self._ee, self.clearance, self._self_d))
+        self._q, self.t, self._ee, self.clearance, self._self_d, self._sep = (
+            _writable(v) for v in (self._q, self.t, self._ee, self.clearance, self._self_d, self._sep))
         self._q[:, :, env_ids] = q0
         self.t[env_ids] = 0
         self._targets[..., env_ids] = targets
-        ee, clearance, self_d = self._geometry(q0)
+        ee, clearance, self_d, sep = self._geometry(q0)
         self._ee[:, :, env_ids], self.clearance[env_ids], self._self_d[:, env_ids] = ee, clearance, self_d
+        self._sep[:, env_ids] = sep
 
     # ------------------------------------------------------------------ transition
     def check_actions(self, actions: torch.Tensor | np.ndarray) -> torch.Tensor:
@@ -429,23 +445,24 @@ class BatchedDualArmEnv:
         """The pure part of a step (compiled when asked): next joints, geometry, errors and rewards.
 
         Returns:
-            ``(q (7, 2, N), t (N,), ee (3, 2, N), clearance (N,), self distance (2, N), pos_error (N, 2),
-            reward (N, 2), weighted terms [(N, 2)], clipped (2, N))``.
+            ``(q (7, 2, N), t (N,), ee (3, 2, N), clearance (N,), self distance (2, N), separation (3, N),
+            pos_error (N, 2), reward (N, 2), weighted terms [(N, 2)], clipped (2, N))``.
         """
         q, clipped = self.next_q(actions)
         t = self.t + 1
-        ee, clearance, self_d = self._geometry(q)
+        ee, clearance, self_d, sep = self._geometry(q)
         diff = self._target(t) - ee
         pos_error = (diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]).sqrt().T  # (N, 2)
         quantities = StepQuantities(pos_error, (q - self._q).permute(2, 1, 0), clearance[:, None].expand(-1, 2),
+                                    self.clearance[:, None].expand(-1, 2),
                                     self_d.T, self.config.collision_threshold)
         reward, terms = self.rewards(quantities)
-        return q, t, ee, clearance, self_d, pos_error, reward, terms, clipped
+        return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped
 
     def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
         """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""
         actions = self.check_actions(actions)
-        self._q, self.t, self._ee, self.clearance, self._self_d, pos_error, reward, terms, clipped = (
+        self._q, self.t, self._ee, self.clearance, self._self_d, self._sep, pos_error, reward, terms, clipped = (
             self._transition_fn(actions))
         truncated = self.t >= self.max_steps
         info = {"pos_error": pos_error, "clearance": self.clearance,
@@ -455,7 +472,8 @@ class BatchedDualArmEnv:
         if len(done_ids):
             info["final_observation"], info["final_state"] = self._observe_fn()
             # the reset writes rows in place: keep the step's tensors in ``info`` intact
-            self._ee, self.clearance, self._self_d = self._ee.clone(), self.clearance.clone(), self._self_d.clone()
+            self._ee, self.clearance, self._self_d, self._sep = (
+                v.clone() for v in (self._ee, self.clearance, self._self_d, self._sep))
             self.reset_envs(done_ids)
         obs, info["state"] = self._observe_fn()
         return BatchedStep(obs, reward, torch.zeros_like(truncated), truncated, info)
@@ -475,23 +493,8 @@ class BatchedDualArmEnv:
         rows = lambda v: v.permute(1, 0, 2).reshape(-1, n)  # noqa: E731 - (k, 2, N) -> (2k, N), arm-major
         time_left = 1.0 - self.t.to(self.dtype) / self.max_steps
         parts = [rows(self._q), rows(target), rows(self._ee), rows(target - self._ee), self.clearance[None],
-                 time_left[None], self._separation()]
+                 time_left[None], self._sep]
         return torch.cat(parts, 0)
-
-    def _separation(self) -> torch.Tensor:
-        """Unit vector from arm 0's closest link point to arm 1's (closest capsule pair; zero where the axes meet).
-
-        Computed with the torch segment formula for both collision backends. Shape: (3, N).
-        """
-        o = self.fk.origins_joint_first(self._q)
-        starts, ends = torch.stack([o[2], o[4], o[6]], 2), torch.stack([o[3], o[5], o[7]], 2)  # (3, arm, link, N)
-        gap = segment_gap_xyz_first(starts[:, 0, :, None], ends[:, 0, :, None], starts[:, 1, None], ends[:, 1, None])
-        gap = gap.flatten(1, 2)  # (3, 9, N), arm 0 minus arm 1
-        length = gap.norm(dim=0)  # (9, N)
-        k = (length - self._inter_radii.flatten(0, 1)).argmin(0)  # (N,)
-        best = torch.gather(gap, 1, k[None, None].expand(3, 1, -1))[:, 0]  # (3, N)
-        norm = best.norm(dim=0)
-        return torch.where(norm > AXIS_CONTACT, -best / norm.clamp_min(AXIS_CONTACT), 0.0)
 
     def state(self) -> torch.Tensor:
         """The global state of each env (the ParallelEnv's layout). Shape: (N, 37)."""

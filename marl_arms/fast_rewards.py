@@ -16,12 +16,12 @@ import numpy as np
 from marl_arms.rewards import RewardTerms
 
 KERNEL_IDS = {"position_error_l2": 0, "position_error_tanh": 1, "motion_l1": 2, "collision": 3,
-              "clearance_hinge": 4, "self_collision": 5}
-PARAM_NAMES = {"position_error_tanh": "std", "clearance_hinge": "margin"}
+              "clearance_hinge": 4, "self_collision": 5, "clearance_closing": 6}
+PARAM_NAMES = {"position_error_tanh": "std", "clearance_hinge": "margin", "clearance_closing": "margin"}
 
 
 @numba.njit(cache=True)
-def _reward_kernel(ids, weights, params, pos_error, dq, clearance, self_distance, threshold, values,
+def _reward_kernel(ids, weights, params, pos_error, dq, clearance, prev_clearance, self_distance, threshold, values,
                    total):  # pragma: no cover - compiled
     total[:] = 0.0
     for k in range(ids.shape[0]):
@@ -40,6 +40,9 @@ def _reward_kernel(ids, weights, params, pos_error, dq, clearance, self_distance
             elif term == 4:
                 gap = (threshold + params[k]) - clearance
                 v = gap if gap > 0.0 else 0.0
+            elif term == 6:
+                closing = prev_clearance - clearance
+                v = closing if closing > 0.0 and clearance < threshold + params[k] else 0.0
             else:
                 v = 1.0 if self_distance[arm] < threshold else 0.0
             values[k, arm] = weights[k] * v
@@ -65,10 +68,10 @@ class CompiledRewardTerms:
         """True when every term of ``terms`` has a compiled twin."""
         return all(name in KERNEL_IDS for name, _, _ in terms.resolved)
 
-    def __call__(self, pos_error: np.ndarray, dq: np.ndarray, clearance: float, self_distance: np.ndarray,
-                 threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(self, pos_error: np.ndarray, dq: np.ndarray, clearance: float, prev_clearance: float,
+                 self_distance: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
         """``(reward (2,), weighted value of each term (K, 2))`` for one environment."""
         values, total = np.empty((len(self._ids), 2)), np.empty(2)
-        _reward_kernel(self._ids, self._weights, self._params, pos_error, dq, clearance, self_distance, threshold,
-                       values, total)
+        _reward_kernel(self._ids, self._weights, self._params, pos_error, dq, clearance, prev_clearance, self_distance,
+                       threshold, values, total)
         return total, values

@@ -26,6 +26,7 @@ class StepQuantities:
         dq: Joint change of the step, after clipping (rad). Shape: (..., 2, 7).
         clearance: Signed minimum inter-arm link-surface distance (m), one value shared by the pair and repeated for
             each agent. Shape: (..., 2).
+        prev_clearance: The clearance before the step (m). Shape: (..., 2).
         self_distance: Signed distance between non-adjacent links of each arm (m). Shape: (..., 2).
         threshold: The collision threshold D (m).
     """
@@ -33,6 +34,7 @@ class StepQuantities:
     pos_error: Array
     dq: Array
     clearance: Array
+    prev_clearance: Array
     self_distance: Array
     threshold: float
 
@@ -63,6 +65,16 @@ def clearance_hinge(s: StepQuantities, margin: float) -> Array:
     return gap * (gap > 0)
 
 
+def clearance_closing(s: StepQuantities, margin: float) -> Array:
+    """Shared: how much the clearance fell in this step (m) while it is below ``D + margin``, else 0.
+
+    A velocity barrier: it discourages approaching the other arm fast, but not resting near it (a target may lie
+    close to the other arm). Shape: (..., 2).
+    """
+    closing = s.prev_clearance - s.clearance
+    return closing * (closing > 0) * (s.clearance < s.threshold + margin)
+
+
 def self_collision(s: StepQuantities) -> Array:
     """Own arm: 1 when its non-adjacent links are closer than D, else 0. Shape: (..., 2)."""
     return (s.self_distance < s.threshold) * 1.0
@@ -70,7 +82,8 @@ def self_collision(s: StepQuantities) -> Array:
 
 TERMS: dict[str, Callable[..., Array]] = {
     f.__name__: f
-    for f in (position_error_l2, position_error_tanh, motion_l1, collision, clearance_hinge, self_collision)
+    for f in (position_error_l2, position_error_tanh, motion_l1, collision, clearance_hinge, clearance_closing,
+              self_collision)
 }
 """Every reward function by name."""
 

@@ -273,18 +273,20 @@ class DualArmSim:
         q, dq, clipped = self.next_q(action)
         self.q = q
         self.t += 1
+        prev_clearance = self.clearance
         self._measure(q)
         pos_error = self._refresh()
-        reward, terms = self._rewards(pos_error, dq)
+        reward, terms = self._rewards(pos_error, dq, prev_clearance)
         return StepResult(reward, terms, pos_error, self.clearance, self.self_distance, clipped)
 
-    def _rewards(self, pos_error: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _rewards(self, pos_error: np.ndarray, dq: np.ndarray, prev_clearance: float) -> tuple[np.ndarray, np.ndarray]:
         """The configured reward terms (compiled when every term has a compiled twin)."""
         d = self.config.collision_threshold
         if self._compiled_rewards is not None:
-            return self._compiled_rewards(pos_error, dq, self.clearance, self.self_distance, d)
+            return self._compiled_rewards(pos_error, dq, self.clearance, prev_clearance, self.self_distance, d)
         self._clearance2.fill(self.clearance)
-        reward, terms = self.rewards(StepQuantities(pos_error, dq, self._clearance2, self.self_distance, d))
+        quantities = StepQuantities(pos_error, dq, self._clearance2, np.full(2, prev_clearance), self.self_distance, d)
+        reward, terms = self.rewards(quantities)
         return reward, np.array(terms).reshape(len(terms), 2)
 
     def _refresh(self) -> np.ndarray:

@@ -13,6 +13,7 @@ ALL_TERMS = {
     **default_rewards(),
     "coarse": {"term": "position_error_tanh", "weight": 0.3, "std": 0.2},
     "wide_hinge": {"term": "clearance_hinge", "weight": -3.0, "margin": 0.2},
+    "closing": {"term": "clearance_closing", "weight": -40.0, "margin": 0.1},
 }
 
 
@@ -25,9 +26,11 @@ def test_kernel_equals_reward_terms(seed):
         pos_error = rng.uniform(0, 0.5, 2) * rng.choice([1e-3, 1.0])
         dq = rng.uniform(-0.1, 0.1, (2, 7))
         clearance = float(rng.uniform(-0.05, 0.2))
+        prev = clearance + float(rng.uniform(-0.05, 0.05))
         self_d = rng.uniform(-0.02, 0.2, 2)
-        expected_total, expected = terms(StepQuantities(pos_error, dq, np.full(2, clearance), self_d, 0.02))
-        total, values = compiled(pos_error, dq, clearance, self_d, 0.02)
+        quantities = StepQuantities(pos_error, dq, np.full(2, clearance), np.full(2, prev), self_d, 0.02)
+        expected_total, expected = terms(quantities)
+        total, values = compiled(pos_error, dq, clearance, prev, self_d, 0.02)
         np.testing.assert_allclose(values, np.array(expected), rtol=0, atol=1e-14)
         np.testing.assert_allclose(total, expected_total, rtol=0, atol=1e-13)
 

@@ -14,12 +14,12 @@ from marl_arms import rewards as R
 def hand_built(to_torch: bool = False) -> R.StepQuantities:
     """Arm 0 is 1 cm off its target and moved joint 0 by +0.1 and joint 3 by -0.2; arm 1 sits on its target.
 
-    The arms are 1 cm apart (below D = 2 cm); arm 1's own links are 5 cm apart.
+    The arms are 1 cm apart (below D = 2 cm), 4 cm closer than before the step; arm 1's own links are 5 cm apart.
     """
     dq = np.zeros((2, 7))
     dq[0, 0], dq[0, 3] = 0.1, -0.2
     values = dict(pos_error=np.array([0.01, 0.0]), dq=dq, clearance=np.array([0.01, 0.01]),
-                  self_distance=np.array([0.3, 0.05]))
+                  prev_clearance=np.array([0.05, 0.05]), self_distance=np.array([0.3, 0.05]))
     if to_torch:
         values = {k: torch.tensor(v) for k, v in values.items()}
     return R.StepQuantities(threshold=0.02, **values)
@@ -34,14 +34,25 @@ def test_terms_on_hand_built_state(to_torch):
     np.testing.assert_allclose(as_list(R.motion_l1(s)), [0.3, 0.0])
     assert as_list(R.collision(s)) == [1.0, 1.0]  # shared: both agents pay
     np.testing.assert_allclose(as_list(R.clearance_hinge(s, margin=0.05)), [0.06, 0.06])
+    np.testing.assert_allclose(as_list(R.clearance_closing(s, margin=0.05)), [0.04, 0.04])  # shared
     assert as_list(R.self_collision(s)) == [0.0, 0.0]
 
 
 def test_hinge_is_zero_beyond_margin_and_collision_off_when_clear():
     s = hand_built()
     s.clearance = np.array([0.2, 0.2])
+    s.prev_clearance = np.array([0.3, 0.3])  # closing by 10 cm, but beyond D + margin
     assert R.clearance_hinge(s, margin=0.05).tolist() == [0.0, 0.0]
+    assert R.clearance_closing(s, margin=0.05).tolist() == [0.0, 0.0]
     assert R.collision(s).tolist() == [0.0, 0.0]
+
+
+def test_closing_term_ignores_resting_and_moving_apart():
+    s = hand_built()
+    s.prev_clearance = s.clearance.copy()  # resting close to the other arm (a target may lie there)
+    assert R.clearance_closing(s, margin=0.1).tolist() == [0.0, 0.0]
+    s.prev_clearance = s.clearance - 0.01  # moving apart
+    assert R.clearance_closing(s, margin=0.1).tolist() == [0.0, 0.0]
 
 
 def test_weighted_sum_and_names():
