@@ -151,11 +151,7 @@ class CoalCollisionChecker:
 
     def clearance_and_self(self) -> tuple[float, float, float]:
         """Distances at the poses of the last :meth:`set_poses`: ``(clearance, self distance arm 0, arm 1)``."""
-        t0, t1 = self._transforms
-        req, res = self._request, self._result
-        clearance = min(f(t0[i], t1[j], req, res) for f, (i, j) in zip(self._inter, INTER_PAIRS))
-        (i, j), f = SELF_PAIRS[0], self._self[0]
-        return clearance, f(t0[i], t0[j], req, res), f(t1[i], t1[j], req, res)
+        return self.clearance_self_and_direction()[:3]
 
     def clearance_self_and_direction(self) -> tuple[float, float, float, np.ndarray]:
         """:meth:`clearance_and_self` and the separation direction (world, unit, arm 0 -> arm 1; shape (3,))."""
