@@ -43,10 +43,10 @@ env:
       weight: -10.0
     clearance_hinge:
       weight: -20.0
-      margin: 0.02
-    clearance_closing:
-      weight: -50.0
-      margin: 0.08
+      margin: 0.05
+    clearance_barrier:
+      weight: -100.0
+      rate: 0.3
     self_collision:
       weight: -5.0
 runner:

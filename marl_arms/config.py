@@ -25,8 +25,8 @@ def default_rewards() -> dict[str, dict[str, float]]:
         "position_error_fine_tanh": {"term": "position_error_tanh", "weight": 1.0, "std": 0.002},
         "motion_l1": {"weight": -0.02},
         "collision": {"weight": -10.0},
-        "clearance_hinge": {"weight": -20.0, "margin": 0.02},
-        "clearance_closing": {"weight": -50.0, "margin": 0.08},
+        "clearance_hinge": {"weight": -20.0, "margin": 0.05},
+        "clearance_barrier": {"weight": -100.0, "rate": 0.3},
         "self_collision": {"weight": -5.0},
     }
 

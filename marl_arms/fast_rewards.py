@@ -16,8 +16,8 @@ import numpy as np
 from marl_arms.rewards import RewardTerms
 
 KERNEL_IDS = {"position_error_l2": 0, "position_error_tanh": 1, "motion_l1": 2, "collision": 3,
-              "clearance_hinge": 4, "self_collision": 5, "clearance_closing": 6}
-PARAM_NAMES = {"position_error_tanh": "std", "clearance_hinge": "margin", "clearance_closing": "margin"}
+              "clearance_hinge": 4, "self_collision": 5, "clearance_barrier": 6}
+PARAM_NAMES = {"position_error_tanh": "std", "clearance_hinge": "margin", "clearance_barrier": "rate"}
 
 
 @numba.njit(cache=True)
@@ -41,8 +41,8 @@ def _reward_kernel(ids, weights, params, pos_error, dq, clearance, prev_clearanc
                 gap = (threshold + params[k]) - clearance
                 v = gap if gap > 0.0 else 0.0
             elif term == 6:
-                closing = prev_clearance - clearance
-                v = closing if closing > 0.0 and clearance < threshold + params[k] else 0.0
+                violation = (1.0 - params[k]) * (prev_clearance - threshold) - (clearance - threshold)
+                v = violation if violation > 0.0 else 0.0
             else:
                 v = 1.0 if self_distance[arm] < threshold else 0.0
             values[k, arm] = weights[k] * v

@@ -49,7 +49,7 @@ separation direction from arm 0 to arm 1 (34-36; the axis of the closest capsule
 
 **Reward of agent i**: the weighted terms of ``config.rewards`` (:mod:`marl_arms.rewards`): its own position error
 (``position_error_l2``, ``position_error_tanh``), its own motion cost ``sum |Δq|`` (``motion_l1``), the *shared*
-collision penalty (``collision``, ``clearance_hinge`` near D, ``clearance_closing`` for approaching the other arm
+collision penalty (``collision``, ``clearance_hinge`` near D, ``clearance_barrier`` for closing in on the other arm
 fast: both agents get the same value) and its own self-collision.
 ``infos[agent]["reward_terms"]`` holds each weighted term.
 

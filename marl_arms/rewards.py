@@ -65,14 +65,15 @@ def clearance_hinge(s: StepQuantities, margin: float) -> Array:
     return gap * (gap > 0)
 
 
-def clearance_closing(s: StepQuantities, margin: float) -> Array:
-    """Shared: how much the clearance fell in this step (m) while it is below ``D + margin``, else 0.
+def clearance_barrier(s: StepQuantities, rate: float) -> Array:
+    """Shared: violation of a discrete control-barrier condition on ``h = clearance - D`` (m).
 
-    A velocity barrier: it discourages approaching the other arm fast, but not resting near it (a target may lie
-    close to the other arm). Shape: (..., 2).
+    ``max(0, (1 - rate) h_prev - h)``: the clearance may shrink by at most the share ``rate`` (in (0, 1]) of its
+    margin to D per step. Approaching the other arm slowly, resting near it (a target may lie close to it) and moving
+    away cost nothing; closing in fast when already close does. Shape: (..., 2).
     """
-    closing = s.prev_clearance - s.clearance
-    return closing * (closing > 0) * (s.clearance < s.threshold + margin)
+    violation = (1.0 - rate) * (s.prev_clearance - s.threshold) - (s.clearance - s.threshold)
+    return violation * (violation > 0)
 
 
 def self_collision(s: StepQuantities) -> Array:
@@ -82,7 +83,7 @@ def self_collision(s: StepQuantities) -> Array:
 
 TERMS: dict[str, Callable[..., Array]] = {
     f.__name__: f
-    for f in (position_error_l2, position_error_tanh, motion_l1, collision, clearance_hinge, clearance_closing,
+    for f in (position_error_l2, position_error_tanh, motion_l1, collision, clearance_hinge, clearance_barrier,
               self_collision)
 }
 """Every reward function by name."""

@@ -13,7 +13,7 @@ ALL_TERMS = {
     **default_rewards(),
     "coarse": {"term": "position_error_tanh", "weight": 0.3, "std": 0.2},
     "wide_hinge": {"term": "clearance_hinge", "weight": -3.0, "margin": 0.2},
-    "closing": {"term": "clearance_closing", "weight": -40.0, "margin": 0.1},
+    "slow_barrier": {"term": "clearance_barrier", "weight": -40.0, "rate": 0.1},
 }
 
 

@@ -34,25 +34,27 @@ def test_terms_on_hand_built_state(to_torch):
     np.testing.assert_allclose(as_list(R.motion_l1(s)), [0.3, 0.0])
     assert as_list(R.collision(s)) == [1.0, 1.0]  # shared: both agents pay
     np.testing.assert_allclose(as_list(R.clearance_hinge(s, margin=0.05)), [0.06, 0.06])
-    np.testing.assert_allclose(as_list(R.clearance_closing(s, margin=0.05)), [0.04, 0.04])  # shared
+    # h went from 3 cm to -1 cm; with rate 0.5 it may only shrink to 1.5 cm: violation 2.5 cm, shared
+    np.testing.assert_allclose(as_list(R.clearance_barrier(s, rate=0.5)), [0.025, 0.025])
     assert as_list(R.self_collision(s)) == [0.0, 0.0]
 
 
 def test_hinge_is_zero_beyond_margin_and_collision_off_when_clear():
     s = hand_built()
     s.clearance = np.array([0.2, 0.2])
-    s.prev_clearance = np.array([0.3, 0.3])  # closing by 10 cm, but beyond D + margin
     assert R.clearance_hinge(s, margin=0.05).tolist() == [0.0, 0.0]
-    assert R.clearance_closing(s, margin=0.05).tolist() == [0.0, 0.0]
     assert R.collision(s).tolist() == [0.0, 0.0]
 
 
-def test_closing_term_ignores_resting_and_moving_apart():
+def test_barrier_allows_slow_approach_resting_and_moving_apart():
     s = hand_built()
+    s.prev_clearance, s.clearance = np.array([0.12, 0.12]), np.array([0.10, 0.10])  # h: 10 cm -> 8 cm
+    assert R.clearance_barrier(s, rate=0.3).tolist() == [0.0, 0.0]  # 20 % of h: within the allowed 30 %
+    np.testing.assert_allclose(R.clearance_barrier(s, rate=0.1), [0.01, 0.01])  # 10 % allowed: 1 cm too fast
     s.prev_clearance = s.clearance.copy()  # resting close to the other arm (a target may lie there)
-    assert R.clearance_closing(s, margin=0.1).tolist() == [0.0, 0.0]
+    assert R.clearance_barrier(s, rate=0.3).tolist() == [0.0, 0.0]
     s.prev_clearance = s.clearance - 0.01  # moving apart
-    assert R.clearance_closing(s, margin=0.1).tolist() == [0.0, 0.0]
+    assert R.clearance_barrier(s, rate=0.3).tolist() == [0.0, 0.0]
 
 
 def test_weighted_sum_and_names():
