@@ -54,11 +54,7 @@ def segment_distance_xyz_first(p1: torch.Tensor, q1: torch.Tensor, p2: torch.Ten
 def segment_gap_xyz_first(p1: torch.Tensor, q1: torch.Tensor, p2: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
     """The vector between the closest points of two segments, from the second to the first, xyz first.
 
-    Args:
-        p1: Start of the first segments. Shape: (3, ...).
-        q1: End of the first segments. Shape: (3, ...).
-        p2: Start of the second segments. Shape: (3, ...).
-        q2: End of the second segments. Shape: (3, ...).
+    Arguments as :func:`segment_distance_xyz_first` (shapes (3, ...)).
 
     Returns:
         ``(p1 + s d1) - (p2 + t d2)`` at the closest pair of points. Shape: (3, ...) (the broadcast batch shape).
