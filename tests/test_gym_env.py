@@ -9,12 +9,13 @@ from gymnasium.utils.env_checker import check_env
 
 import marl_arms  # noqa: F401 - registers the id
 from marl_arms.gym_env import ENV_ID
+from marl_arms.simulator import STATE_DIM
 
 
 def test_registered_and_passes_check_env():
     env = gym.make(ENV_ID, max_steps=10)
     check_env(env.unwrapped)
-    assert env.action_space.shape == (14,) and env.observation_space.shape == (34,)
+    assert env.action_space.shape == (14,) and env.observation_space.shape == (STATE_DIM,)
 
 
 def test_reward_is_the_sum_of_both_agents():
