@@ -26,7 +26,7 @@ AFFINE_OBS_DIM = 34
 OBS_DIM = 37
 STATE_DIM = 37
 FINE_ERROR_RADIUS = 0.01
-"""Radius of the magnified own error (m): slots 31-33 hold ``e / max(|e|, r)``."""
+"""Radius of the magnified own error (m): observation slots 34-36 hold ``e / max(|e|, r)``."""
 
 
 def _observation_index() -> np.ndarray:
@@ -50,13 +50,16 @@ POSITION_SLOTS = (14, 17, 20, 26)
 """First index of each 3-D point of an observation (targets, own and other end effector)."""
 VECTOR_SLOTS = (23,)
 """First index of each 3-D direction of an observation (the own error)."""
+SEPARATION_SLOT = 31
+"""First index of the separation direction; the state holds it from arm 0 to arm 1, so arm 1 sees it reversed."""
 
 
 def observation_map(base_poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Agent observations as an affine map of the global state: ``obs[i] = matrix[i] @ state + offset[i]``.
 
     The map gathers :data:`OBSERVATION_INDEX` and expresses every point and direction in arm i's own base frame
-    (``R_i^T (p - t_i)`` and ``R_i^T e``), so that reaching looks the same to both arms whatever the layout.
+    (``R_i^T (p - t_i)`` and ``R_i^T e``), so that reaching looks the same to both arms whatever the layout; the
+    separation direction is turned to point from arm i towards the other arm.
 
     Args:
         base_poses: Base poses of the two arms in the world. Shape: (2, 4, 4).
@@ -74,7 +77,7 @@ def observation_map(base_poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             matrix[i, rows][:, OBSERVATION_INDEX[i, rows]] = rot_t  # a view: rows of slot, columns of its source
             if slot in POSITION_SLOTS:
                 offset[i, rows] = -rot_t @ base_poses[i, :3, 3]
-        rows = slice(31, 34)
+        rows = slice(SEPARATION_SLOT, SEPARATION_SLOT + 3)  # towards the other arm
         matrix[i, rows] = 0.0
         matrix[i, rows][:, OBSERVATION_INDEX[i, rows]] = rot_t if i == 0 else -rot_t
     return matrix, offset
