@@ -7,6 +7,7 @@ generates the target at every step (constant for ``reach``), so the batched env 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numba
@@ -131,6 +132,21 @@ def _views(q, frames, target, target_next, clearance, time_left, separation, ee,
     state[33] = time_left
     for k in range(3):
         state[34 + k] = separation[k]
+
+
+@numba.njit(cache=True)
+def _observe(matrix, offset, state, radius, out):  # pragma: no cover - compiled
+    """Compiled :meth:`DualArmSim.observations`: the affine map, then the fine error, into ``out`` (2, 37)."""
+    for i in range(2):
+        for r in range(matrix.shape[1]):
+            acc = offset[i, r]
+            for c in range(matrix.shape[2]):
+                acc += matrix[i, r, c] * state[c]
+            out[i, r] = acc
+        e0, e1, e2 = out[i, 23], out[i, 24], out[i, 25]
+        scale = max(math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), radius)
+        base = matrix.shape[1]
+        out[i, base], out[i, base + 1], out[i, base + 2] = e0 / scale, e1 / scale, e2 / scale
 
 
 @dataclass
@@ -310,8 +326,9 @@ class DualArmSim:
         Returns:
             Shape: (2, 34).
         """
-        affine = self._obs_matrix @ self._state + self._obs_offset
-        return np.concatenate([affine, fine_error(affine[:, 23:26])], 1)
+        out = np.empty((2, OBS_DIM))
+        _observe(self._obs_matrix, self._obs_offset, self._state, FINE_ERROR_RADIUS, out)
+        return out
 
     def state(self) -> np.ndarray:
         """The global state for a centralised critic (see the env card). Shape: (37,)."""
