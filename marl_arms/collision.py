@@ -108,6 +108,11 @@ class CoalCollisionChecker:
         self._result = coal.DistanceResult()
         self._pairs = np.zeros(len(INTER_PAIRS))
         self._bound: tuple | None = None
+        t0, t1 = self._transforms  # long-lived transforms, updated in place: bind each call's arguments once
+        self._inter_calls = [(f, t0[i], t1[j], self.link_radii[i] + self.link_radii[j])
+                             for f, (i, j) in zip(self._inter, INTER_PAIRS)]
+        (i, j), f = SELF_PAIRS[0], self._self[0]
+        self._self_calls = [(f, t[i], t[j]) for t in self._transforms]
 
     def __getstate__(self) -> dict:
         return {"link_radii": self.link_radii}
@@ -155,14 +160,16 @@ class CoalCollisionChecker:
 
     def clearance_self_and_direction(self) -> tuple[float, float, float, np.ndarray]:
         """:meth:`clearance_and_self` and the separation direction (world, unit, arm 0 -> arm 1; shape (3,))."""
-        t0, t1 = self._transforms
         req, res = self._request, self._result
-        clearance, direction = np.inf, np.zeros(3)
-        for f, (i, j) in zip(self._inter, INTER_PAIRS):
-            d = f(t0[i], t1[j], req, res)
+        clearance, best = np.inf, self._inter_calls[0]
+        for call in self._inter_calls:
+            d = call[0](call[1], call[2], req, res)
             if d < clearance:
-                clearance, direction = d, np.array(res.normal)  # a copy: the result's vector is overwritten
-                if d + self.link_radii[i] + self.link_radii[j] < AXIS_CONTACT:
-                    direction = np.zeros(3)  # the link axes meet: no direction
-        (i, j), f = SELF_PAIRS[0], self._self[0]
-        return clearance, f(t0[i], t0[j], req, res), f(t1[i], t1[j], req, res), direction
+                clearance, best = d, call
+        if clearance + best[3] < AXIS_CONTACT:
+            direction = np.zeros(3)  # the link axes meet: no direction
+        else:
+            best[0](best[1], best[2], req, res)  # the closest pair once more: the result holds the last call only
+            direction = np.array(res.normal)  # a copy: the result's vector is overwritten by the next call
+        (f, a, b), (g, c, e) = self._self_calls
+        return clearance, f(a, b, req, res), g(c, e, req, res), direction
