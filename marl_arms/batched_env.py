@@ -43,7 +43,7 @@ from marl_arms.kinematics import (
 )
 from marl_arms.rewards import RewardTerms, StepQuantities
 from marl_arms.segment_distance import segment_distance_xyz_first, segment_gap_xyz_first
-from marl_arms.simulator import AFFINE_OBS_DIM, Episode, fine_error, observation_map
+from marl_arms.simulator import AFFINE_OBS_DIM, ERROR_SLOT, Episode, fine_error, observation_map
 from marl_arms.tasks import TrajectoryParams, is_collision_free, trajectory_from_uniform, trajectory_q, uniform_configs
 
 COLLISION_BACKENDS = ("torch", "coal")
@@ -201,8 +201,8 @@ class BatchedDualArmEnv:
         self._self_radii = radii[i] + radii[j]
         self._checker = CoalCollisionChecker(c.link_radii) if self.collision_backend == "coal" else None
         matrix, offset = observation_map(self.base_poses)
-        self._obs_matrix = torch.as_tensor(matrix.reshape(2 * AFFINE_OBS_DIM, -1), **kw)  # (62, 34)
-        self._obs_offset = torch.as_tensor(offset.reshape(-1, 1), **kw)  # (62, 1)
+        self._obs_matrix = torch.as_tensor(matrix.reshape(2 * AFFINE_OBS_DIM, -1), **kw)  # (68, 37)
+        self._obs_offset = torch.as_tensor(offset.reshape(-1, 1), **kw)  # (68, 1)
         self._rows = torch.arange(self.num_envs, device=self.device)
         self._times = torch.arange(c.max_steps + 1, **kw) * c.dt
         n, self._num_targets = self.num_envs, 1 if c.task == "reach" else c.max_steps + 1
@@ -504,7 +504,7 @@ class BatchedDualArmEnv:
         """``(observations (N, 2, 37), state (N, 37))``; observations: an affine map of the state + the fine error."""
         s = self._state_feature_first()
         affine = (self._obs_matrix @ s + self._obs_offset).T.reshape(self.num_envs, 2, AFFINE_OBS_DIM)
-        return torch.cat([affine, fine_error(affine[..., 23:26])], -1), s.T
+        return torch.cat([affine, fine_error(affine[..., ERROR_SLOT:ERROR_SLOT + 3])], -1), s.T
 
     def observations(self) -> torch.Tensor:
         """Per-agent observations. Shape: (N, 2, 37)."""

@@ -49,7 +49,9 @@ OBSERVATION_INDEX = _observation_index()
 
 POSITION_SLOTS = (14, 17, 20, 26)
 """First index of each 3-D point of an observation (targets, own and other end effector)."""
-VECTOR_SLOTS = (23,)
+ERROR_SLOT = 23
+"""First index of the own error target - end effector in an observation."""
+VECTOR_SLOTS = (ERROR_SLOT,)
 """First index of each 3-D direction of an observation (the own error)."""
 SEPARATION_SLOT = 31
 """First index of the separation direction; the state holds it from arm 0 to arm 1, so arm 1 sees it reversed."""
@@ -135,15 +137,15 @@ def _views(q, frames, target, target_next, clearance, time_left, separation, ee,
 
 
 @numba.njit(cache=True)
-def _observe(matrix, offset, state, radius, out):  # pragma: no cover - compiled
-    """Compiled :meth:`DualArmSim.observations`: the affine map, then the fine error, into ``out`` (2, 37)."""
+def _observe(matrix, offset, state, error_slot, radius, out):  # pragma: no cover - compiled
+    """Compiled :meth:`DualArmSim.observations`: the affine map, then :func:`fine_error`, into ``out`` (2, 37)."""
     for i in range(2):
         for r in range(matrix.shape[1]):
             acc = offset[i, r]
             for c in range(matrix.shape[2]):
                 acc += matrix[i, r, c] * state[c]
             out[i, r] = acc
-        e0, e1, e2 = out[i, 23], out[i, 24], out[i, 25]
+        e0, e1, e2 = out[i, error_slot], out[i, error_slot + 1], out[i, error_slot + 2]
         scale = max(math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), radius)
         base = matrix.shape[1]
         out[i, base], out[i, base + 1], out[i, base + 2] = e0 / scale, e1 / scale, e2 / scale
@@ -211,14 +213,17 @@ class DualArmSim:
     # ------------------------------------------------------------------ distances
     def geometry(self, q: np.ndarray) -> tuple[float, float, float]:
         """Moves the arms to ``q`` (shape (2, 7)) and returns ``(clearance, self distance arm 0, arm 1)`` (m)."""
+        self._place(q)
+        return self.checker.clearance_and_self()
+
+    def _place(self, q: np.ndarray) -> None:
+        """Moves the kinematics and the coal capsules to ``q`` (shape (2, 7))."""
         self.fk.update(q)
         self.checker.set_poses(self.fk.rotations, self.fk.centres)
-        return self.checker.clearance_and_self()
 
     def _measure(self, q: np.ndarray) -> None:
         """Moves the arms to ``q`` (shape (2, 7)) and stores the clearance, self distances and separation direction."""
-        self.fk.update(q)
-        self.checker.set_poses(self.fk.rotations, self.fk.centres)
+        self._place(q)
         self.clearance, s0, s1, self.separation = self.checker.clearance_self_and_direction()
         self.self_distance = np.array([s0, s1])
 
@@ -327,7 +332,7 @@ class DualArmSim:
             Shape: (2, 34).
         """
         out = np.empty((2, OBS_DIM))
-        _observe(self._obs_matrix, self._obs_offset, self._state, FINE_ERROR_RADIUS, out)
+        _observe(self._obs_matrix, self._obs_offset, self._state, ERROR_SLOT, FINE_ERROR_RADIUS, out)
         return out
 
     def state(self) -> np.ndarray:
