@@ -65,6 +65,22 @@ def reuse_freed_memory(threshold_bytes: int = 32 << 20) -> bool:
         libc.mallopt(m_trim_threshold, 4 * threshold_bytes))
 
 
+SAMPLING_BATCH = 1 << 15
+"""Most candidate configurations one rejection-sampling round draws (bounds memory; small resets stay one call)."""
+
+
+def check_close_starts(config: EnvConfig, share: float, clearance: float) -> None:
+    """Raises ``ValueError`` naming a bad close-start curriculum setting (see :class:`BatchedDualArmEnv`)."""
+    if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0.0 <= share <= 1.0:
+        raise ValueError(f"close_start_share must be a number in [0, 1], got {share!r}")
+    if share and config.task != "reach":
+        raise ValueError(f"close_start_share applies to the reach task only (track episodes start on their "
+                         f"trajectory), got {share!r} with task={config.task!r}")
+    d = config.collision_threshold
+    if isinstance(clearance, bool) or not isinstance(clearance, (int, float)) or not clearance > d:
+        raise ValueError(f"close_start_clearance must be a number > collision_threshold={d} m, got {clearance!r}")
+
+
 def _exact(value: float) -> float:
     """Rounds cos/sin of Table 1's right angles (e.g. ``cos(pi/2) = 6e-17``) to exact 0 so their terms drop out."""
     return 0.0 if abs(value) < 1e-12 else float(value)
@@ -164,12 +180,18 @@ class BatchedDualArmEnv:
         seed: Seed of the env's torch generator (reset distribution).
         compile: ``torch.compile`` the step's pure part and the observations (torch backend only; the first step
             then takes ~20-60 s on CPU, later ones run fused kernels; results agree with eager to float rounding).
+        close_start_share: Training curriculum (``reach`` only): the share of episodes whose start is drawn with the
+            arms close, i.e. inter-arm clearance at most ``close_start_clearance`` (still collision-free). The rest
+            start as in the ParallelEnv's ρ0. 0 (default) keeps ρ0 exactly; evaluation always uses ρ0.
+        close_start_clearance: Largest start clearance of a close start (m); must exceed the threshold D.
     """
 
     def __init__(self, config: EnvConfig | dict | None, num_envs: int, device: str | torch.device = "cpu",
                  dtype: torch.dtype = torch.float32, collision_backend: str = "torch", seed: int = 0,
-                 compile: bool = False) -> None:
+                 compile: bool = False, close_start_share: float = 0.0, close_start_clearance: float = 0.1) -> None:
         self.config = config if isinstance(config, EnvConfig) else EnvConfig.from_dict(config)
+        check_close_starts(self.config, close_start_share, close_start_clearance)
+        self.close_start_share, self.close_start_clearance = float(close_start_share), float(close_start_clearance)
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if dtype not in (torch.float32, torch.float64):
@@ -308,12 +330,21 @@ class BatchedDualArmEnv:
         k, c = len(env_ids), self.config
         if c.task == "reach":
             target_q, targets = self._sample_free(k, lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS)))
-            q0, _ = self._sample_free(k, lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS)))
+            q0, _ = self._sample_free(k, lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS)),
+                                      self._start_clearance_bounds(k))
             q0 = q0[:, 0]
         else:
             target_q, targets = self._sample_free(k, self._draw_trajectories)
             q0 = target_q[:, 0]
         self._start(env_ids, q0, targets)
+
+    def _start_clearance_bounds(self, k: int) -> torch.Tensor | None:
+        """Largest allowed start clearance per new episode (m; inf for ρ0 starts), None without the curriculum."""
+        if self.close_start_share == 0.0:
+            return None
+        u = self._rand(k)
+        return torch.where(u < self.close_start_share, torch.full_like(u, self.close_start_clearance),
+                           torch.full_like(u, math.inf))
 
     def _rand(self, *shape: int) -> torch.Tensor:
         return torch.rand(shape, generator=self._generator, dtype=self.dtype, device=self.device)
@@ -326,28 +357,40 @@ class BatchedDualArmEnv:
         p = TrajectoryParams(p.centre[:, None], p.amplitude[:, None], p.omega[:, None], p.phase[:, None])
         return trajectory_q(p, self._times)
 
-    def _sample_free(self, k: int, draw: Callable[[int], torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        """Vectorised rejection sampling: redraws only the rejected rows, at most ``max_sampling_tries`` times.
+    def _sample_free(self, k: int, draw: Callable[[int], torch.Tensor], max_clearance: torch.Tensor | None = None
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Vectorised rejection sampling, at most ``max_sampling_tries`` candidates per row.
+
+        Each round draws several candidates for every pending row in one batch (up to ``SAMPLING_BATCH``
+        configurations) and keeps each row's first acceptable one, so a small reset costs one or two geometry calls.
 
         Args:
             k: Number of samples.
             draw: ``m -> candidate configurations`` of shape (m, S, 2, 7); a row is kept when all S are free.
+            max_clearance: Optional upper bound on each row's inter-arm clearance (m). Shape: (k,).
 
         Returns:
             ``(configurations (k, S, 2, 7), end-effector positions (3, 2, S, k))``.
         """
         pending = torch.arange(k, device=self.device)
         out_q = out_ee = None
-        for _ in range(self.config.max_sampling_tries):
-            cand = draw(len(pending))
-            m, steps = cand.shape[:2]
-            ee, clearance, self_d, _ = self._geometry(cand.reshape(m * steps, 2, NUM_JOINTS).permute(2, 1, 0))
-            free = is_collision_free(clearance, self_d.T, self.config.collision_threshold).reshape(m, steps).all(1)
+        tries, steps = 0, 1 if self.config.task == "reach" else self.config.max_steps + 1
+        while tries < self.config.max_sampling_tries:
+            p = len(pending)
+            per_row = max(1, min(16, SAMPLING_BATCH // (p * steps), self.config.max_sampling_tries - tries))
+            cand = draw(per_row * p)  # candidate c of pending row r at c * p + r
+            ee, clearance, self_d, _ = self._geometry(cand.reshape(-1, 2, NUM_JOINTS).permute(2, 1, 0))
+            free = is_collision_free(clearance, self_d.T, self.config.collision_threshold).reshape(per_row, p, steps)
+            if max_clearance is not None:
+                free &= clearance.reshape(per_row, p, steps) <= max_clearance[pending, None]
+            free = free.all(2)  # (per_row, p)
+            found = free.any(0)
+            pick = (free.to(torch.uint8).argmax(0) * p + torch.arange(p, device=self.device))[found]
             if out_q is None:
                 out_q, out_ee = cand.new_zeros(k, *cand.shape[1:]), cand.new_zeros(3, 2, k, steps)
-            out_q[pending[free]] = cand[free]
-            out_ee[:, :, pending[free]] = ee.reshape(3, 2, m, steps)[:, :, free]
-            pending = pending[~free]
+            out_q[pending[found]] = cand[pick]
+            out_ee[:, :, pending[found]] = ee.reshape(3, 2, -1, steps)[:, :, pick]
+            pending, tries = pending[~found], tries + per_row
             if len(pending) == 0:
                 return out_q, out_ee.permute(0, 1, 3, 2)
         raise RuntimeError(

@@ -109,6 +109,38 @@ def test_reset_samples_collision_free_episodes(task: str) -> None:
         torch.testing.assert_close(env.target_pos[:, 0], env.ee_pos)  # the arms start on the trajectory
 
 
+def test_close_start_curriculum_draws_close_collision_free_starts() -> None:
+    env = BatchedDualArmEnv(None, 256, dtype=torch.float64, seed=3, close_start_share=1.0, close_start_clearance=0.06)
+    _, clearance, self_d = env.geometry(env.q)
+    assert is_collision_free(clearance, self_d, env.config.collision_threshold).all()
+    assert (clearance <= 0.06).all()
+    plain = BatchedDualArmEnv(None, 256, dtype=torch.float64, seed=3)
+    assert (plain.clearance > 0.06).float().mean() > 0.5  # rho0 mostly starts farther apart
+    half = BatchedDualArmEnv(None, 2000, seed=3, close_start_share=0.5, close_start_clearance=0.06)
+    share = float((half.clearance <= 0.06).float().mean())
+    rho0_share = float((plain.clearance <= 0.06).float().mean())
+    assert abs(share - (0.5 + 0.5 * rho0_share)) < 0.05
+
+
+def test_close_start_share_zero_keeps_rho0() -> None:
+    off = BatchedDualArmEnv(None, 64, dtype=torch.float64, seed=4, close_start_share=0.0, close_start_clearance=0.3)
+    plain = BatchedDualArmEnv(None, 64, dtype=torch.float64, seed=4)
+    torch.testing.assert_close(off.q, plain.q)
+    torch.testing.assert_close(off.target_pos, plain.target_pos)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"close_start_share": 1.5}, r"close_start_share must be a number in \[0, 1\], got 1.5"),
+    ({"close_start_share": 0.2, "close_start_clearance": 0.01}, "close_start_clearance must be a number > "
+                                                               "collision_threshold=0.02 m, got 0.01"),
+    ({"close_start_share": 0.2, "config": EnvConfig(task="track")}, "reach task only"),
+])
+def test_bad_close_start_arguments(kwargs, message: str) -> None:
+    config = kwargs.pop("config", None)
+    with pytest.raises(ValueError, match=message):
+        BatchedDualArmEnv(config, 4, **kwargs)
+
+
 def test_auto_reset_and_episode_length() -> None:
     env = BatchedDualArmEnv(EnvConfig(max_steps=5), 8, seed=0)
     env.t[:4] = 3  # rows at different points of their episodes

@@ -40,6 +40,8 @@ def test_env_yaml_equals_env_defaults():
     ("runner.actor.distribution_cfg.init_sd=1", "distribution_cfg: unknown key 'init_sd'"),
     ("runner.critic.class_name=NoSuchModel", "runner.critic.class_name: cannot resolve"),
     ("runner.num_steps_per_env=0", "num_steps_per_env must be an integer >= 1"),
+    ("close_start_share=2.0", "close_start_share must be a number in"),
+    ("close_start_clearance=0.0", "close_start_clearance must be a number >"),
 ])
 def test_bad_values_name_the_key(override, message):
     with pytest.raises(ValueError, match=message):

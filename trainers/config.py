@@ -17,6 +17,7 @@ from typing import Any
 import yaml
 from rsl_rl.utils import resolve_callable
 
+from marl_arms.batched_env import check_close_starts
 from marl_arms.config import EnvConfig
 
 TRAINERS = ("mappo", "ippo", "joint")
@@ -44,6 +45,10 @@ class TrainConfig:
     """Stop learning after the iteration that crosses this wall-clock budget (0: no limit); checkpoint kept."""
     collision_backend: str = "torch"
     """Batched env's distance kernel during training: ``torch`` (closed form) or ``coal``."""
+    close_start_share: float = 0.0
+    """Training curriculum (reach): share of episodes started with the arms close (see ``BatchedDualArmEnv``)."""
+    close_start_clearance: float = 0.1
+    """Largest inter-arm clearance of a close start (m)."""
     eval_episodes: int = 1000
     """Episodes of the final evaluation on the coal ParallelEnv (0 skips it)."""
     eval_seed: int = 10_000
@@ -97,7 +102,7 @@ class TrainConfig:
             raise ValueError(f"time_limit_minutes must be >= 0, got {self.time_limit_minutes!r}")
         if self.eval_episodes < 0:
             raise ValueError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
-        self.env_config()
+        check_close_starts(self.env_config(), self.close_start_share, self.close_start_clearance)
         validate_runner(self.runner)
 
 

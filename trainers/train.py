@@ -93,7 +93,9 @@ class ProgressPrinter:
 def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: int) -> SafeOnPolicyRunner:
     """The batched env, its rsl-rl adapter and the runner for ``config``."""
     env = BatchedDualArmEnv(config.env_config(), config.num_envs, device=device,
-                            collision_backend=config.collision_backend, seed=seed)
+                            collision_backend=config.collision_backend, seed=seed,
+                            close_start_share=config.close_start_share,
+                            close_start_clearance=config.close_start_clearance)
     vec_env = trainer_module(config.trainer).make_vec_env(env)
     runner_cfg = json.loads(json.dumps(config.runner))  # rsl-rl mutates its config: hand it a deep copy
     runner_cfg.setdefault("run_name", run_dir.name if run_dir else None)
