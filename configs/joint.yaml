@@ -13,7 +13,7 @@ env:
   max_steps: 100
   dt: 0.05
   action_mode: delta
-  max_joint_speed: 2.0
+  max_joint_speed: 1.0
   collision_threshold: 0.02
   link_radii:
   - 0.04
@@ -25,7 +25,7 @@ env:
   base_poses: null
   success_threshold: 0.01
   track_max_amplitude: 0.6
-  track_speed_fraction: 0.25
+  track_speed_fraction: 0.5
   max_sampling_tries: 1000
   rewards:
     position_error_l2:

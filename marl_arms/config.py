@@ -43,8 +43,8 @@ class EnvConfig:
     """Control period (s)."""
     action_mode: str = "delta"
     """``delta``: q += a * max_joint_speed * dt; ``absolute``: a in [-1, 1] maps linearly onto the joint range."""
-    max_joint_speed: float = 2.0
-    """Largest joint speed of the ``delta`` action (rad/s)."""
+    max_joint_speed: float = 1.0
+    """Largest joint speed of the ``delta`` action (rad/s): 0.05 rad per step at the default ``dt``."""
     collision_threshold: float = 0.02
     """The paper's D: a collision is a link-surface distance below it (m)."""
     link_radii: tuple[float, float, float] = (0.04, 0.035, 0.03)
@@ -61,7 +61,7 @@ class EnvConfig:
     """Position error counted as a success in ``infos`` (m)."""
     track_max_amplitude: float = 0.6
     """Largest joint amplitude of a tracking trajectory, as a share of the room to the nearer joint limit."""
-    track_speed_fraction: float = 0.25
+    track_speed_fraction: float = 0.5
     """Peak joint speed of a trajectory as a share of ``max_joint_speed``."""
     max_sampling_tries: int = 1000
     """Rejection-sampling budget for collision-free targets and starts."""
