@@ -9,7 +9,7 @@ ones in ``info["final_observation"]``.
 
 =====================  ==================================================================
 ``step(actions)``      actions ``(N, 2, 7)`` in [-1, 1] (finite values outside are clipped)
-observations           ``(N, 2, 37)``: per agent, the ParallelEnv's observation layout
+observations           ``(N, 2, 38)``: per agent, the ParallelEnv's observation layout
 state                  ``(N, 37)``: the global state
 reward                 ``(N, 2)``: per agent, shared collision penalty included
 terminated/truncated   ``(N,)`` bool; no terminations, truncation at ``max_steps``
@@ -43,7 +43,15 @@ from marl_arms.kinematics import (
 )
 from marl_arms.rewards import RewardTerms, StepQuantities
 from marl_arms.segment_distance import segment_distance_xyz_first, segment_gap_xyz_first
-from marl_arms.simulator import AFFINE_OBS_DIM, ERROR_SLOT, Episode, fine_error, observation_map
+from marl_arms.simulator import (
+    AFFINE_OBS_DIM,
+    CLEARANCE_SLOT,
+    ERROR_SLOT,
+    Episode,
+    fine_error,
+    near_contact,
+    observation_map,
+)
 from marl_arms.tasks import TrajectoryParams, is_collision_free, trajectory_from_uniform, trajectory_q, uniform_configs
 
 COLLISION_BACKENDS = ("torch", "coal")
@@ -152,13 +160,13 @@ class BatchedStep:
     """What :meth:`BatchedDualArmEnv.step` returns (all on the env's device).
 
     Attributes:
-        observations: Per-agent observations after the step (reset ones for finished envs). Shape: (N, 2, 37).
+        observations: Per-agent observations after the step (reset ones for finished envs). Shape: (N, 2, 38).
         reward: Per-agent reward. Shape: (N, 2).
         terminated: Always False. Shape: (N,).
         truncated: True where the episode reached ``max_steps`` (and was reset). Shape: (N,).
         info: ``pos_error`` (N, 2), ``clearance`` (N,), ``collision`` (N,), ``self_distance`` (N, 2),
             ``joints_clipped`` (N, 2), ``reward_terms`` (name -> (N, 2) weighted), ``state`` (N, 37); when an env
-            finished, also ``final_observation`` (N, 2, 37) and ``final_state`` (N, 37) from before the reset.
+            finished, also ``final_observation`` (N, 2, 38) and ``final_state`` (N, 37) from before the reset.
     """
 
     observations: torch.Tensor
@@ -316,7 +324,7 @@ class BatchedDualArmEnv:
         """Samples new episodes for all envs (reseeding first when ``seed`` is given).
 
         Returns:
-            The observations. Shape: (N, 2, 37).
+            The observations. Shape: (N, 2, 38).
         """
         if seed is not None:
             self._generator.manual_seed(int(seed))
@@ -544,11 +552,13 @@ class BatchedDualArmEnv:
         return self._state_feature_first().T
 
     def observe(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(observations (N, 2, 37), state (N, 37))``; observations: an affine map of the state + the fine error."""
+        """``(observations (N, 2, 38), state (N, 37))``; observations: an affine map of the state, the fine error and
+        the near-contact clearance."""
         s = self._state_feature_first()
         affine = (self._obs_matrix @ s + self._obs_offset).T.reshape(self.num_envs, 2, AFFINE_OBS_DIM)
-        return torch.cat([affine, fine_error(affine[..., ERROR_SLOT:ERROR_SLOT + 3])], -1), s.T
+        contact = near_contact(affine[..., CLEARANCE_SLOT:CLEARANCE_SLOT + 1], self.config.collision_threshold)
+        return torch.cat([affine, fine_error(affine[..., ERROR_SLOT:ERROR_SLOT + 3]), contact], -1), s.T
 
     def observations(self) -> torch.Tensor:
-        """Per-agent observations. Shape: (N, 2, 37)."""
+        """Per-agent observations. Shape: (N, 2, 38)."""
         return self.observe()[0]

@@ -1,6 +1,6 @@
 """Controller factories for the evaluation: rsl-rl runs, ONNX exports, the paper's supervised model, an IK reference.
 
-Every factory returns a :class:`LoadedController`: the controller ``controller(obs (E, 2, 37), state (E, 37)) ->
+Every factory returns a :class:`LoadedController`: the controller ``controller(obs (E, 2, 38), state (E, 37)) ->
 actions (E, 2, 7)`` of :mod:`marl_arms.evaluation`, the env config it was made for, and a label. Factories live in
 :data:`FACTORIES` (``register_factory`` adds one), so new kinds join the CLI and the comparison without changes there.
 
@@ -45,7 +45,7 @@ class LoadedController:
 
     Attributes:
         name: Label for tables (``mappo``, ``joint``, ``ik``, ``fk_supervised``, ...).
-        controller: ``controller(obs (E, 2, 37), state (E, 37)) -> actions (E, 2, 7)``.
+        controller: ``controller(obs (E, 2, 38), state (E, 37)) -> actions (E, 2, 7)``.
         env_config: The env it was trained (or set up) for.
         source: The file or folder it came from ("" for the IK reference).
     """

@@ -1,7 +1,7 @@
 """Deterministic evaluation of a controller on the coal ParallelEnv (the referee).
 
 A *controller* maps a batch of observations to actions: ``controller(obs, state) -> actions`` with ``obs`` of shape
-(E, 2, 37), ``state`` of shape (E, 37) and ``actions`` of shape (E, 2, 7) (numpy). ``E`` ParallelEnvs run in lockstep,
+(E, 2, 38), ``state`` of shape (E, 37) and ``actions`` of shape (E, 2, 7) (numpy). ``E`` ParallelEnvs run in lockstep,
 each episode seeded with ``seed + k``, so every controller meets the same targets.
 """
 

@@ -2,7 +2,7 @@
 
 The exported graph is rsl-rl's deterministic actor (``MLPModel.as_onnx``: observation normaliser, MLP, mean of the
 Gaussian) with a dynamic batch axis: input ``obs`` of shape (B, D), output ``actions`` of shape (B, A), where the rows
-are laid out as the trainer lays them out (MAPPO/IPPO: B = 2E agent-rows, D = 37 + 2, A = 7; joint: B = E, D = 37,
+are laid out as the trainer lays them out (MAPPO/IPPO: B = 2E agent-rows, D = 38 + 2, A = 7; joint: B = E, D = 2 · 38,
 A = 14). The trainer's name and the run's resolved config are stored in the model's ``metadata_props``
 (``marl_arms.trainer``, ``marl_arms.config``), so ``marl-arms eval --onnx policy.onnx`` needs nothing else.
 """
@@ -104,7 +104,7 @@ def onnx_controller(path: str | Path, trainer: str) -> Controller:
         trainer: ``mappo``, ``ippo`` or ``joint`` (how rows are laid out).
 
     Returns:
-        ``controller(obs (E, 2, 37), state (E, 37)) -> actions (E, 2, 7)``.
+        ``controller(obs (E, 2, 38), state (E, 37)) -> actions (E, 2, 7)``.
     """
     module = trainer_module(trainer)
     session = onnx_session(path)

@@ -4,7 +4,7 @@
 Import             ``from marl_arms import parallel_env, env, raw_env``
 Agents             ``arm_0`` (right shoulder), ``arm_1`` (left shoulder)
 Action (each)      ``Box(-1, 1, (7,), float32)``
-Observation        ``Box((37,), float64)``
+Observation        ``Box((38,), float64)``
 State              ``Box((37,), float64)``
 =================  ==========================================================================================
 
@@ -41,6 +41,9 @@ index    meaning                             unit   range
 34-36    fine error: ``e / max(|e|, 1 cm)``  1      [-1, 1]
          (``e`` = slots 23-25: the error
          magnified within 1 cm)
+37       near contact: ``clip((clearance     1      [-1, 1]
+         - D) / 2 cm, -1, 1)`` (slot 29
+         magnified around D)
 =======  ==================================  =====  ===================
 
 **State** (``state()``, for a centralised critic): ``q_0, q_1`` (0-13), targets of arm 0 and 1 (14-19), end
@@ -95,6 +98,7 @@ def _observation_bounds() -> tuple[np.ndarray, np.ndarray]:
     low[7:14], high[7:14] = JOINT_LOWER, JOINT_UPPER
     low[29], high[29] = -1.0, 3.0
     low[30], high[30] = 0.0, 1.0
+    low[37], high[37] = -1.0, 1.0
     return low, high
 
 
@@ -161,7 +165,7 @@ class DualArmParallelEnv(ParallelEnv):
     # PettingZoo checks that these return the same object every call
     @functools.cache  # noqa: B019 - two agents, lives as long as the env
     def observation_space(self, agent: str) -> spaces.Box:
-        """Observation space of ``agent`` (shape (37,))."""
+        """Observation space of ``agent`` (shape (38,))."""
         self._check_agent(agent)
         low, high = _observation_bounds()
         return spaces.Box(low, high, dtype=np.float64)

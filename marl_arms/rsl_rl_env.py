@@ -3,9 +3,9 @@
 =====================  ===========  ==========  ===========================================  =======================
 adapter                rows         action      ``policy`` group                             ``critic`` group
 =====================  ===========  ==========  ===========================================  =======================
-``MultiAgentVecEnv``   2 N agents   (2N, 7)     local observation (37) + agent one-hot (2)   global state (37) + policy
+``MultiAgentVecEnv``   2 N agents   (2N, 7)     local observation (38) + agent one-hot (2)   global state (37) + policy
 ``  critic="local"``   2 N agents   (2N, 7)     local observation + one-hot                  the same as ``policy``
-``JointVecEnv``        N envs       (N, 14)     both observations (2 · 37)                   the same as ``policy``
+``JointVecEnv``        N envs       (N, 14)     both observations (2 · 38)                   the same as ``policy``
 =====================  ===========  ==========  ===========================================  =======================
 
 Multi-agent rows are env-major (``[e0/arm_0, e0/arm_1, e1/arm_0, ...]``): each agent-row gets its own reward (the

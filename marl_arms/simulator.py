@@ -24,10 +24,12 @@ from marl_arms.tasks import trajectory_from_uniform, trajectory_q, uniform_confi
 
 AFFINE_OBS_DIM = 34
 """Observation slots that are an affine map of the state (see :func:`observation_map`)."""
-OBS_DIM = 37
+OBS_DIM = 38
 STATE_DIM = 37
 FINE_ERROR_RADIUS = 0.01
 """Radius of the magnified own error (m): observation slots 34-36 hold ``e / max(|e|, r)``."""
+NEAR_CONTACT_SCALE = 0.02
+"""Width of the magnified clearance (m): observation slot 37 holds ``clip((clearance - D) / w, -1, 1)``."""
 
 
 def _observation_index() -> np.ndarray:
@@ -53,6 +55,8 @@ ERROR_SLOT = 23
 """First index of the own error target - end effector in an observation."""
 VECTOR_SLOTS = (ERROR_SLOT,)
 """First index of each 3-D direction of an observation (the own error)."""
+CLEARANCE_SLOT = 29
+"""Index of the signed inter-arm clearance in an observation."""
 SEPARATION_SLOT = 31
 """First index of the separation direction; the state holds it from arm 0 to arm 1, so arm 1 sees it reversed."""
 
@@ -100,6 +104,22 @@ def fine_error(error: Array, radius: float = FINE_ERROR_RADIUS) -> Array:
     return error / norm.clip(min=radius)
 
 
+def near_contact(clearance: Array, threshold: float, scale: float = NEAR_CONTACT_SCALE) -> Array:
+    """The clearance magnified near the collision threshold: ``clip((clearance - D) / scale, -1, 1)`` (numpy or
+    torch): -1 at ``scale`` inside D, 0 at D, 1 from ``scale`` beyond D on. Keeps millimetres of clearance visible
+    after observation normalisation, where the raw clearance (spread over decimetres) hides them.
+
+    Args:
+        clearance: Signed inter-arm clearance (m). Shape: (...,).
+        threshold: The collision threshold D (m).
+        scale: Width of the linear zone (m).
+
+    Returns:
+        Shape: (...,), entries in [-1, 1].
+    """
+    return ((clearance - threshold) / scale).clip(-1.0, 1.0)
+
+
 @numba.njit(cache=True)
 def _advance(q, action, delta_mode, scale, mid, half_range, lo, hi, out_q, out_dq, out_clipped):  # pragma: no cover
     """Compiled :meth:`DualArmSim.next_q`: writes the new q, Δq and per-arm clip counts."""
@@ -137,8 +157,10 @@ def _views(q, frames, target, target_next, clearance, time_left, separation, ee,
 
 
 @numba.njit(cache=True)
-def _observe(matrix, offset, state, error_slot, radius, out):  # pragma: no cover - compiled
-    """Compiled :meth:`DualArmSim.observations`: the affine map, then :func:`fine_error`, into ``out`` (2, 37)."""
+def _observe(matrix, offset, state, error_slot, radius, clearance_slot, threshold, contact_scale,
+             out):  # pragma: no cover - compiled
+    """Compiled :meth:`DualArmSim.observations`: the affine map, :func:`fine_error` and :func:`near_contact`,
+    into ``out`` (2, 38)."""
     for i in range(2):
         for r in range(matrix.shape[1]):
             acc = offset[i, r]
@@ -149,6 +171,7 @@ def _observe(matrix, offset, state, error_slot, radius, out):  # pragma: no cove
         scale = max(math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), radius)
         base = matrix.shape[1]
         out[i, base], out[i, base + 1], out[i, base + 2] = e0 / scale, e1 / scale, e2 / scale
+        out[i, base + 3] = min(max((out[i, clearance_slot] - threshold) / contact_scale, -1.0), 1.0)
 
 
 @dataclass
@@ -326,13 +349,15 @@ class DualArmSim:
         return self.target_pos[min(self.t + 1, self.config.max_steps)]
 
     def observations(self) -> np.ndarray:
-        """Per-agent observations (see the env card): an affine map of :meth:`state`, then the fine error.
+        """Per-agent observations (see the env card): an affine map of :meth:`state`, the fine error and the
+        near-contact clearance.
 
         Returns:
-            Shape: (2, 34).
+            Shape: (2, 38).
         """
         out = np.empty((2, OBS_DIM))
-        _observe(self._obs_matrix, self._obs_offset, self._state, ERROR_SLOT, FINE_ERROR_RADIUS, out)
+        _observe(self._obs_matrix, self._obs_offset, self._state, ERROR_SLOT, FINE_ERROR_RADIUS, CLEARANCE_SLOT,
+                 self.config.collision_threshold, NEAR_CONTACT_SCALE, out)
         return out
 
     def state(self) -> np.ndarray:

@@ -48,7 +48,7 @@ def test_metadata_and_spaces():
     assert e.possible_agents == ["arm_0", "arm_1"]
     assert e.observation_space("arm_0") is e.observation_space("arm_0")
     assert e.action_space("arm_1").shape == (7,)
-    assert e.observation_space("arm_0").shape == (37,)
+    assert e.observation_space("arm_0").shape == (38,)
     assert e.state_space.shape == (37,)
     assert set(e.base_poses) == {"arm_0", "arm_1"} and e.base_poses["arm_0"].shape == (4, 4)
 
@@ -87,6 +87,8 @@ def test_observation_is_in_own_base_frame(small_env):
         np.testing.assert_allclose(o[31:34], poses[i, :3, :3].T @ towards_other, atol=1e-12)
         error = np.linalg.norm(o[23:26])
         np.testing.assert_allclose(o[34:37], o[23:26] / max(error, 0.01), atol=1e-12)
+        d = small_env.config.collision_threshold
+        assert o[37] == pytest.approx(min(max((infos[agent]["clearance"] - d) / 0.02, -1.0), 1.0), abs=1e-12)
     np.testing.assert_array_equal(small_env.state()[:7], obs["arm_0"][0:7])  # the state stays in the world frame
     np.testing.assert_allclose(small_env.state()[20:23], infos["arm_0"]["ee_pos"])
 

@@ -6,7 +6,14 @@ import numpy as np
 import torch
 
 from marl_arms.config import EnvConfig
-from marl_arms.simulator import AFFINE_OBS_DIM, STATE_DIM, fine_error, observation_map
+from marl_arms.simulator import AFFINE_OBS_DIM, STATE_DIM, fine_error, near_contact, observation_map
+
+
+def test_near_contact_is_linear_around_the_threshold_and_saturates() -> None:
+    clearance = np.array([-0.5, 0.0, 0.01, 0.02, 0.025, 0.04, 0.3])
+    out = near_contact(clearance, threshold=0.02, scale=0.02)
+    np.testing.assert_allclose(out, [-1.0, -1.0, -0.5, 0.0, 0.25, 1.0, 1.0], atol=1e-12)
+    torch.testing.assert_close(near_contact(torch.as_tensor(clearance), 0.02, 0.02), torch.as_tensor(out))
 
 
 def test_fine_error_magnifies_within_radius_and_is_a_direction_beyond() -> None:
