@@ -6,6 +6,8 @@ num_envs: 1024
 iterations: 600
 time_limit_minutes: 13.0
 collision_backend: torch
+close_start_share: 0.0
+close_start_clearance: 0.1
 eval_episodes: 1000
 eval_seed: 10000
 env:

@@ -13,7 +13,10 @@ from pathlib import Path
 import pytest
 import torch
 
+from trainers.config import TrainConfig, apply_overrides
+from trainers.defaults import default_config
 from trainers.runner import latest_checkpoint, safe_load_checkpoint
+from trainers.train import build_runner
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ["--num-envs", "16", "--set", "runner.num_steps_per_env=8", "--set", "runner.actor.hidden_dims=[32, 32]",
@@ -92,3 +95,10 @@ def test_sigkill_loses_only_steps_since_last_checkpoint(tmp_path):
     resumed = run_script("--resume", str(tmp_path), "--iterations", str(last + 3), "--no-eval")
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     assert f"iteration {last + 1} of {last + 3}" in resumed.stdout
+
+
+def test_close_start_curriculum_reaches_the_training_env():
+    values = apply_overrides(default_config(), ["num_envs=8", "close_start_share=0.5", "close_start_clearance=0.08"])
+    env = build_runner(TrainConfig.from_dict(values), None, "cpu", 0).env.env
+    assert (env.close_start_share, env.close_start_clearance) == (0.5, 0.08)
+    assert default_config(task="track")["close_start_share"] == 0.0  # the track task starts on its trajectory

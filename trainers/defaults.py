@@ -24,6 +24,9 @@ OBS_GROUPS = {
 TASK_BUDGETS = {"reach": {"iterations": 600, "max_steps": 100}, "track": {"iterations": 600, "max_steps": 100}}
 """Per-task default budgets (the track task has its own)."""
 
+CLOSE_START_SHARE = {"reach": 0.3, "track": 0.0}
+"""Share of training episodes started with the arms close (reach only: track episodes start on their trajectory)."""
+
 
 def _model(stochastic: bool) -> dict[str, Any]:
     model: dict[str, Any] = {"class_name": "MLPModel", "hidden_dims": list(HIDDEN_DIMS), "activation": "elu",
@@ -71,6 +74,8 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "iterations": TASK_BUDGETS[task]["iterations"],
         "time_limit_minutes": 13.0,
         "collision_backend": "torch",
+        "close_start_share": CLOSE_START_SHARE[task],
+        "close_start_clearance": 0.1,
         "eval_episodes": 1000,
         "eval_seed": 10_000,
         "env": env,
