@@ -10,6 +10,7 @@ close_start_share: 0.0
 close_start_clearance: 0.1
 eval_episodes: 1000
 eval_seed: 10000
+eval_safety_filter: true
 env:
   task: track
   max_steps: 100

@@ -2,6 +2,7 @@
 
     marl-arms eval RUN_DIR_OR_CHECKPOINT [--episodes 1000] [--task reach|track] [--seed S] [--json out.json]
         [--render out.gif --render-episodes 3] [--device cpu] [--onnx policy.onnx] [--kind ...]
+        [--safety-filter [--safety-margin 0.003]]
     marl-arms eval --kind ik [--task ...]          # the IK reference
     marl-arms eval model.pt                        # an fk_supervised model file is detected by its format tag
     marl-arms export RUN_DIR [--out policy.onnx]
@@ -35,6 +36,10 @@ def _eval_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device", default="cpu", help="torch device of the policy (default cpu)")
     p.add_argument("--onnx", metavar="FILE", help="evaluate this exported policy with onnxruntime")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: small batches)")
+    p.add_argument("--safety-filter", action="store_true",
+                   help="put the safety filter (marl_arms.safety) between the controller and the env")
+    p.add_argument("--safety-margin", type=float, default=0.003,
+                   help="clearance the safety filter keeps above D, m (default 0.003)")
     p.add_argument("--kind", choices=sorted([*FACTORIES, "ik", "ik_plain"]),
                    help="controller kind (default: detected from the path)")
 
@@ -87,14 +92,20 @@ def _check_onnx_matches_run(path: str | None, loaded: LoadedController) -> None:
         raise ValueError(f"--onnx {loaded.source} holds a {loaded.name!r} policy but {config_path} is {trainer!r}")
 
 
-def evaluate_loaded(loaded: LoadedController, episodes: int, seed: int) -> dict:
-    """Runs the evaluation and adds ``controller``, ``source``, ``seed`` and ``eval_seconds``."""
+def evaluate_loaded(loaded: LoadedController, episodes: int, seed: int,
+                    safety_margin: float | None = None) -> dict:
+    """Runs the evaluation (behind the safety filter with ``safety_margin``, m, unless None) and adds
+    ``controller``, ``source``, ``seed`` and ``eval_seconds``."""
     from marl_arms.evaluation import evaluate
+    from marl_arms.safety import evaluate_with_filter
 
     if episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
     start = time.perf_counter()
-    metrics = evaluate(loaded.controller, loaded.env_config, episodes, seed)
+    if safety_margin is None:
+        metrics = evaluate(loaded.controller, loaded.env_config, episodes, seed)
+    else:
+        metrics = evaluate_with_filter(loaded.controller, loaded.env_config, episodes, seed, safety_margin)
     metrics.update(controller=loaded.name, source=loaded.source, seed=seed,
                    eval_seconds=time.perf_counter() - start)
     return metrics
@@ -109,8 +120,9 @@ def run_eval(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(max(1, args.threads))
     loaded = resolve_controller(args)
-    metrics = evaluate_loaded(loaded, args.episodes, args.seed)
-    print(f"{loaded.name} ({loaded.source or 'reference'}) on {metrics['task']}, seeds {args.seed}.."
+    metrics = evaluate_loaded(loaded, args.episodes, args.seed, args.safety_margin if args.safety_filter else None)
+    behind = " behind the safety filter" if args.safety_filter else ""
+    print(f"{loaded.name} ({loaded.source or 'reference'}){behind} on {metrics['task']}, seeds {args.seed}.."
           f"{args.seed + args.episodes - 1}, coal ParallelEnv")
     print(format_table(metrics))
     if args.json:

@@ -162,5 +162,7 @@ def format_table(metrics: dict) -> str:
         lines.append(f"{label:<30}" + "".join(f"{fmt.format(v):>12}" for v in values))
     lines.append(f"{'collision rate (episodes)':<30}{metrics['collision_rate']:>12.2%}")
     lines.append(f"{'min clearance (mm)':<30}{metrics['min_clearance_m'] * 1000:>12.1f}")
+    if "safety_filter_interventions" in metrics:
+        lines.append(f"{'safety filter: steps changed':<30}{metrics['safety_filter_interventions']:>12.2%}")
     lines.append(f"{'episodes':<30}{metrics['episodes']:>12d}")
     return "\n".join(lines)

@@ -51,6 +51,8 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
         values = default_config(args.trainer or "mappo", args.task or "reach")
     if args.task:
         values["env"]["task"] = args.task
+        if args.task != "reach":
+            values["close_start_share"] = 0.0  # the curriculum is for reach; track episodes start on their trajectory
     for flag, key in (("seed", "seed"), ("device", "device"), ("num_envs", "num_envs"), ("iterations", "iterations")):
         if getattr(args, flag) is not None:
             values[key] = getattr(args, flag)

@@ -150,6 +150,19 @@ def test_ik_reference_reaches_targets() -> None:
     assert status == 0 and "final error mean" in out
 
 
+def test_safety_filter_flag_removes_the_ik_references_collisions(tmp_path: Path) -> None:
+    plain, filtered = tmp_path / "plain.json", tmp_path / "filtered.json"
+    assert run_cli("eval", "--kind", "ik_plain", "--episodes", "40", "--json", str(plain))[0] == 0
+    status, out, _ = run_cli("eval", "--kind", "ik_plain", "--episodes", "40", "--safety-filter", "--json",
+                             str(filtered))
+    assert status == 0 and "behind the safety filter" in out and "safety filter: steps changed" in out
+    before, after = json.loads(plain.read_text()), json.loads(filtered.read_text())
+    assert before["collision_rate"] > 0.0  # the plain IK ignores the other arm
+    assert after["collision_rate"] == 0.0 and after["safety_filter_interventions"] > 0.0
+    status, _, err = run_cli("eval", "--kind", "ik", "--episodes", "2", "--safety-filter", "--safety-margin", "-1")
+    assert status == 2 and "margin must be a number in [0, 0.1] m, got -1.0" in err
+
+
 def test_one_shot_delta_steps_respect_speed() -> None:
     from marl_arms.config import EnvConfig
     from marl_arms.controllers import actions_towards

@@ -50,7 +50,7 @@ def test_bad_values_name_the_key(override, message):
 
 def test_overrides_parse_yaml_values():
     values = apply_overrides(default_config(), ["runner.algorithm.learning_rate=3e-4", "env.task=track",
-                                                "runner.actor.hidden_dims=[64, 64]"])
+                                                "close_start_share=0", "runner.actor.hidden_dims=[64, 64]"])
     config = TrainConfig.from_dict(values)
     assert config.runner["algorithm"]["learning_rate"] == 3e-4
     assert config.env_config().task == "track"

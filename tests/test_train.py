@@ -38,6 +38,8 @@ def test_trainer_smoke_run(trainer, tmp_path):
     assert (tmp_path / "config.yaml").is_file() and latest_checkpoint(tmp_path) is not None
     metrics = json.loads((tmp_path / "eval.json").read_text())
     assert metrics["trainer"] == trainer and metrics["episodes"] == 4
+    filtered = metrics["with_safety_filter"]
+    assert filtered["episodes"] == 4 and "safety_filter_interventions" in filtered
     assert list(tmp_path.glob("events.out.tfevents*")), "TensorBoard logs missing"
 
 

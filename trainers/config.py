@@ -53,6 +53,9 @@ class TrainConfig:
     """Episodes of the final evaluation on the coal ParallelEnv (0 skips it)."""
     eval_seed: int = 10_000
     """Seed of the first evaluation episode."""
+    eval_safety_filter: bool = True
+    """Also evaluate the policy behind the safety filter (:mod:`marl_arms.safety`); ``eval.json`` gets it as
+    ``with_safety_filter``."""
     env: dict[str, Any] = field(default_factory=dict)
     """Environment fields (:class:`marl_arms.config.EnvConfig`)."""
     runner: dict[str, Any] = field(default_factory=dict)

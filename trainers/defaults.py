@@ -78,6 +78,7 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "close_start_clearance": 0.1,
         "eval_episodes": 1000,
         "eval_seed": 10_000,
+        "eval_safety_filter": True,
         "env": env,
         "runner": default_runner(trainer),
     }

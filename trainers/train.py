@@ -19,6 +19,7 @@ import yaml
 from marl_arms.batched_env import BatchedDualArmEnv, reuse_freed_memory
 from marl_arms.evaluation import evaluate, format_table
 from marl_arms.metrics import jsonable
+from marl_arms.safety import evaluate_with_filter
 from trainers.config import TrainConfig
 from trainers.policy import make_controller, trainer_module
 from trainers.runner import SafeOnPolicyRunner, atomic_write_text, latest_checkpoint, safe_load_checkpoint
@@ -155,10 +156,16 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evalua
     torch.set_num_threads(1)  # the evaluation's batches are small: one thread is ~3x faster than fighting over two
     try:
         metrics = evaluate(controller, config.env_config(), config.eval_episodes, config.eval_seed)
+        filtered = (evaluate_with_filter(controller, config.env_config(), config.eval_episodes, config.eval_seed)
+                    if config.eval_safety_filter else None)
     finally:
         torch.set_num_threads(threads)
     metrics.update(trainer=config.trainer, seed=config.seed, iterations=done + iterations_run,
                    env_steps=(done + iterations_run) * per_iteration, train_seconds=train_seconds)
+    print("[marl_arms] the policy alone, coal ParallelEnv:\n" + format_table(metrics), flush=True)
+    if filtered is not None:
+        metrics["with_safety_filter"] = filtered
+        print("[marl_arms] the policy behind the safety filter (marl_arms.safety):\n" + format_table(filtered),
+              flush=True)
     atomic_write_text(json.dumps(jsonable(metrics), indent=2, allow_nan=False), run_dir / "eval.json")
-    print(format_table(metrics), flush=True)
     return metrics
