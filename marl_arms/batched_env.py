@@ -85,7 +85,7 @@ def check_close_starts(config: EnvConfig, share: float, clearance: float) -> Non
         raise ValueError(f"close_start_share applies to the reach task only (track episodes start on their "
                          f"trajectory), got {share!r} with task={config.task!r}; set close_start_share=0")
     d = config.collision_threshold
-    if isinstance(clearance, bool) or not isinstance(clearance, (int, float)) or not clearance > d:
+    if isinstance(clearance, bool) or not isinstance(clearance, (int, float)) or (share and not clearance > d):
         raise ValueError(f"close_start_clearance must be a number > collision_threshold={d} m, got {clearance!r}")
 
 

@@ -122,6 +122,12 @@ def test_close_start_curriculum_draws_close_collision_free_starts() -> None:
     assert abs(share - (0.5 + 0.5 * rho0_share)) < 0.05
 
 
+def test_close_start_clearance_is_not_checked_without_the_curriculum() -> None:
+    BatchedDualArmEnv(EnvConfig(collision_threshold=0.12), 2, close_start_share=0.0, close_start_clearance=0.1)
+    with pytest.raises(ValueError, match="close_start_clearance must be a number > collision_threshold=0.12"):
+        BatchedDualArmEnv(EnvConfig(collision_threshold=0.12), 2, close_start_share=0.5, close_start_clearance=0.1)
+
+
 def test_close_start_share_zero_keeps_rho0() -> None:
     off = BatchedDualArmEnv(None, 64, dtype=torch.float64, seed=4, close_start_share=0.0, close_start_clearance=0.3)
     plain = BatchedDualArmEnv(None, 64, dtype=torch.float64, seed=4)
