@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from marl_arms.config import EnvConfig
+from marl_arms.controllers import actions_towards
 from marl_arms.evaluation import Controller
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
 
@@ -65,12 +66,6 @@ class SafetyFilter:
         raw = q + a * self._scale if self.config.action_mode == "delta" else self._mid + a * self._half
         return np.clip(raw, self._lo, self._hi)
 
-    def to_actions(self, q: np.ndarray, q_next: np.ndarray) -> np.ndarray:
-        """Actions that step ``q`` to ``q_next`` (inside the joint limits). Shape: (E, 2, 7)."""
-        if self.config.action_mode == "delta":
-            return (q_next - q) / self._scale
-        return (q_next - self._mid) / self._half
-
     def __call__(self, q: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Filters one step of actions.
 
@@ -93,7 +88,7 @@ class SafetyFilter:
         ok = (clearance[1:] >= self._required(clearance[0])) & (self_d[1:] >= self._required(self_d[0])).all(-1)
         ok[-1] = True  # standing still
         pick = ok.argmax(0)  # the first acceptable candidate per env
-        out = np.where((pick == 0)[:, None, None], actions, self.to_actions(q, cand[pick, np.arange(e)]))
+        out = np.where((pick == 0)[:, None, None], actions, actions_towards(cand[pick, np.arange(e)], q, self.config))
         return out, pick > 0
 
     def _required(self, current: np.ndarray) -> np.ndarray:
