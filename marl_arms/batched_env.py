@@ -42,6 +42,7 @@ from marl_arms.kinematics import (
     forward_kinematics,
 )
 from marl_arms.rewards import RewardTerms, StepQuantities
+from marl_arms.safe_motion import DEFAULT_LEVELS, check_safety_filter, safe_speed, speed_pairs
 from marl_arms.segment_distance import segment_distance_xyz_first, segment_gap_xyz_first
 from marl_arms.simulator import (
     AFFINE_OBS_DIM,
@@ -87,6 +88,17 @@ def check_close_starts(config: EnvConfig, share: float, clearance: float) -> Non
     d = config.collision_threshold
     if isinstance(clearance, bool) or not isinstance(clearance, (int, float)) or (share and not clearance > d):
         raise ValueError(f"close_start_clearance must be a number > collision_threshold={d} m, got {clearance!r}")
+
+
+def check_training_filter(margin: float | None, weight: float) -> None:
+    """Raises ``ValueError`` naming a bad in-the-loop safety filter setting (see :class:`BatchedDualArmEnv`)."""
+    if margin is not None:
+        check_safety_filter(margin)
+    if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not math.isfinite(weight):
+        raise ValueError(f"safety_filter_weight must be a finite number, got {weight!r}")
+    if weight and margin is None:
+        raise ValueError(f"safety_filter_weight={weight!r} needs the filter in the loop: set safety_filter_margin "
+                         "(e.g. 0.003) or the weight to 0")
 
 
 def _exact(value: float) -> float:
@@ -166,7 +178,8 @@ class BatchedStep:
         truncated: True where the episode reached ``max_steps`` (and was reset). Shape: (N,).
         info: ``pos_error`` (N, 2), ``clearance`` (N,), ``collision`` (N,), ``self_distance`` (N, 2),
             ``joints_clipped`` (N, 2), ``reward_terms`` (name -> (N, 2) weighted), ``state`` (N, 37); when an env
-            finished, also ``final_observation`` (N, 2, 38) and ``final_state`` (N, 37) from before the reset.
+            finished, also ``final_observation`` (N, 2, 38) and ``final_state`` (N, 37) from before the reset; with
+            the safety filter in the loop, ``safety_filter_slowdown`` (N, 2), the share of motion it took away.
     """
 
     observations: torch.Tensor
@@ -192,13 +205,25 @@ class BatchedDualArmEnv:
             arms close, i.e. inter-arm clearance at most ``close_start_clearance`` (still collision-free). The rest
             start as in the ParallelEnv's ρ0. 0 (default) keeps ρ0 exactly; evaluation always uses ρ0.
         close_start_clearance: Largest start clearance of a close start (m); must exceed the threshold D.
+        safety_filter_margin: Puts the safety filter in the loop (shielded training): each step's actions pass
+            :func:`marl_arms.safe_motion.safe_speed` first, the same choice as :class:`marl_arms.safety.SafetyFilter`
+            makes at evaluation, so no step goes below D (m kept above D; None, the default, steps the actions as
+            given).
+        safety_filter_weight: Reward per step and agent times the share of motion the filter took away, averaged over
+            both arms (a shared term like the collision penalty; the sign lives in the weight, e.g. -2). Reported in
+            ``info["reward_terms"]["safety_filter"]``.
     """
 
     def __init__(self, config: EnvConfig | dict | None, num_envs: int, device: str | torch.device = "cpu",
                  dtype: torch.dtype = torch.float32, collision_backend: str = "torch", seed: int = 0,
-                 compile: bool = False, close_start_share: float = 0.0, close_start_clearance: float = 0.1) -> None:
+                 compile: bool = False, close_start_share: float = 0.0, close_start_clearance: float = 0.1,
+                 safety_filter_margin: float | None = None, safety_filter_weight: float = 0.0) -> None:
         self.config = config if isinstance(config, EnvConfig) else EnvConfig.from_dict(config)
         check_close_starts(self.config, close_start_share, close_start_clearance)
+        check_training_filter(safety_filter_margin, safety_filter_weight)
+        self.safety_filter_margin = None if safety_filter_margin is None else float(safety_filter_margin)
+        self.safety_filter_weight = float(safety_filter_weight)
+        self._pairs = speed_pairs(DEFAULT_LEVELS)
         self.close_start_share, self.close_start_clearance = float(close_start_share), float(close_start_clearance)
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
@@ -510,15 +535,44 @@ class BatchedDualArmEnv:
         reward, terms = self.rewards(quantities)
         return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped
 
+    def filter_actions(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The in-the-loop safety filter: actions slowed per arm where they would come closer than D + margin.
+
+        Args:
+            actions: Validated actions. Shape: (N, 2, 7).
+
+        Returns:
+            ``(actions (N, 2, 7), slowdown (N, 2))``: rows the filter left alone hold the input actions; the slowdown
+            is ``1 - α``, the share of each arm's motion it took away.
+        """
+        q_next, _ = self.next_q(actions)
+        q, step = self.q, (q_next - self._q).permute(2, 1, 0)
+        alpha = safe_speed(q, step, (self.clearance, self._self_d.T), lambda x: self.geometry(x)[1:], self._pairs,
+                           self.config.collision_threshold, self.safety_filter_margin)
+        slowed = alpha[..., None] * step
+        if self.config.action_mode == "delta":
+            new = slowed / self._scale
+        else:
+            new = (q + slowed - self._mid.flatten()) / self._half.flatten()
+        keep = (alpha == 1.0).all(-1)[:, None, None]
+        return torch.where(keep, actions, new.clamp(-1.0, 1.0)), 1.0 - alpha
+
     def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
         """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""
         actions = self.check_actions(actions)
+        slowdown = None
+        if self.safety_filter_margin is not None:
+            actions, slowdown = self.filter_actions(actions)
         self._q, self.t, self._ee, self.clearance, self._self_d, self._sep, pos_error, reward, terms, clipped = (
             self._transition_fn(actions))
         truncated = self.t >= self.max_steps
         info = {"pos_error": pos_error, "clearance": self.clearance,
                 "collision": self.clearance < self.config.collision_threshold, "self_distance": self._self_d.T,
                 "joints_clipped": clipped.T, "reward_terms": dict(zip(self.rewards.names, terms))}
+        if slowdown is not None:
+            penalty = self.safety_filter_weight * slowdown.mean(1, keepdim=True).expand(-1, 2)
+            reward = reward + penalty
+            info["reward_terms"]["safety_filter"], info["safety_filter_slowdown"] = penalty, slowdown
         done_ids = torch.nonzero(truncated).flatten()
         if len(done_ids):
             info["final_observation"], info["final_state"] = self._observe_fn()

@@ -13,7 +13,8 @@ shared collision penalty included in both), and the env's done and time-out flag
 adapter's reward is the sum of both agents' rewards (the team return). Rewards, dones and ``extras["time_outs"]`` are
 1-D; ``dones`` include time-outs (there are no terminations). ``extras["log"]`` holds per-step means of each weighted
 reward term (``Reward/<name>``), the position error (``Metrics/pos_error_mm``; at the last step of the episodes that
-ended: ``Metrics/final_pos_error_mm``), the collision rate and the clearance.
+ended: ``Metrics/final_pos_error_mm``), the collision rate, the clearance and, with the safety filter in the loop,
+the share of env-steps it changed (``Metrics/safety_filter_rate``).
 
 ``OnPolicyRunner.learn(init_at_random_ep_len=True)`` assigns independent random values to ``episode_length_buf``;
 the multi-agent adapter maps that buffer onto the envs (arm 0's row of each env wins), so both agents of an env stay
@@ -65,6 +66,8 @@ def step_log(env: BatchedDualArmEnv, step: BatchedStep) -> dict[str, torch.Tenso
     log["Metrics/pos_error_mm"] = 1000.0 * info["pos_error"].mean()
     log["Metrics/collision_rate"] = info["collision"].to(env.dtype).mean()
     log["Metrics/clearance_mean_m"] = info["clearance"].mean()
+    if "safety_filter_slowdown" in info:  # share of env-steps the in-the-loop safety filter changed
+        log["Metrics/safety_filter_rate"] = (info["safety_filter_slowdown"] > 0).any(1).to(env.dtype).mean()
     if bool(step.truncated.any()):  # the error at the last step of the episodes that just ended
         log["Metrics/final_pos_error_mm"] = 1000.0 * info["pos_error"][step.truncated].mean()
     return log

@@ -5,7 +5,8 @@ Each step the filter takes the controller's actions for both arms and turns them
 from ``levels``, most motion first: both arms as asked, then one arm or both slowed, down to both standing still.
 It keeps the first candidate whose inter-arm clearance and both self distances stay at least ``D + margin``. Where the
 arms are already closer than that, it keeps the first candidate that does not bring them closer. Standing still
-always qualifies, so an episode that starts collision-free never goes below D. The filter's distances are the batched
+always qualifies, so an episode that starts collision-free never goes below D (the choice is
+:func:`marl_arms.safe_motion.safe_speed`, which the batched env uses for shielded training). The filter's distances are the batched
 env's torch capsule kernels, equal to coal's within 1e-6 m (``tests/test_batched_env.py``), far inside the margin.
 
 This is a shield in its simplest form: a verified layer between a learned policy and the robot. The evaluation
@@ -15,8 +16,6 @@ make the policy better: a policy that keeps pushing into the other arm is stoppe
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import torch
 
@@ -24,19 +23,7 @@ from marl_arms.config import EnvConfig
 from marl_arms.controllers import actions_towards
 from marl_arms.evaluation import Controller
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
-
-DEFAULT_LEVELS = (1.0, 0.5, 0.25, 0.0)
-"""Speed factors tried per arm (the filter tries every pair, the largest total motion first)."""
-TOLERANCE = 1e-5
-"""Below ``D + TOLERANCE`` only standing still is accepted (m; covers the kernels' rounding against coal)."""
-
-
-def _check(margin: float, levels: tuple[float, ...]) -> None:
-    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0.0 <= margin <= 0.1:
-        raise ValueError(f"safety filter margin must be a number in [0, 0.1] m, got {margin!r}")
-    bad = [v for v in levels if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 1.0]
-    if bad or 1.0 not in levels or 0.0 not in levels:
-        raise ValueError(f"safety filter levels must be numbers in [0, 1] including 1 and 0, got {list(levels)!r}")
+from marl_arms.safe_motion import DEFAULT_LEVELS, DEFAULT_MARGIN, check_safety_filter, safe_speed, speed_pairs
 
 
 class SafetyFilter:
@@ -48,14 +35,14 @@ class SafetyFilter:
         levels: Speed factors per arm; must include 1 (no change) and 0 (stand still).
     """
 
-    def __init__(self, config: EnvConfig, margin: float = 0.003, levels: tuple[float, ...] = DEFAULT_LEVELS) -> None:
-        _check(margin, tuple(levels))
+    def __init__(self, config: EnvConfig, margin: float = DEFAULT_MARGIN,
+                 levels: tuple[float, ...] = DEFAULT_LEVELS) -> None:
+        check_safety_filter(margin, tuple(levels))
         from marl_arms.batched_env import BatchedDualArmEnv  # the torch distance kernels, as a geometry engine
 
         self.config, self.margin = config, float(margin)
         self._geometry = BatchedDualArmEnv(config, 1, dtype=torch.float64).geometry
-        pairs = sorted(itertools.product(sorted(set(levels), reverse=True), repeat=2), key=lambda p: -sum(p))
-        self._alphas = np.array(pairs)  # (C, 2): (1, 1) first, (0, 0) last
+        self._pairs = speed_pairs(levels)  # (C, 2): (1, 1) first, (0, 0) last
         self._lo, self._hi = np.asarray(JOINT_LOWER), np.asarray(JOINT_UPPER)
         self._mid, self._half = 0.5 * (self._hi + self._lo), 0.5 * (self._hi - self._lo)
         self._scale = config.max_joint_speed * config.dt
@@ -80,21 +67,14 @@ class SafetyFilter:
         if q.shape != actions.shape or q.shape[1:] != (2, NUM_JOINTS):
             raise ValueError(f"q and actions must both have shape (E, 2, {NUM_JOINTS}), got {q.shape} and "
                              f"{actions.shape}")
-        e, c = len(q), len(self._alphas)
-        step = self.next_q(q, actions) - q
-        cand = q[None] + self._alphas[:, None, :, None] * step[None]  # (C, E, 2, 7)
-        _, clearance, self_d = self._geometry(torch.as_tensor(np.concatenate([q[None], cand]).reshape(-1, 2, 7)))
-        clearance, self_d = clearance.numpy().reshape(c + 1, e), self_d.numpy().reshape(c + 1, e, 2)
-        ok = (clearance[1:] >= self._required(clearance[0])) & (self_d[1:] >= self._required(self_d[0])).all(-1)
-        ok[-1] = True  # standing still
-        pick = ok.argmax(0)  # the first acceptable candidate per env
-        out = np.where((pick == 0)[:, None, None], actions, actions_towards(cand[pick, np.arange(e)], q, self.config))
-        return out, pick > 0
-
-    def _required(self, current: np.ndarray) -> np.ndarray:
-        """Smallest acceptable next distance: ``D + margin``, or the current one where closer (m)."""
-        d = self.config.collision_threshold
-        return np.minimum(d + self.margin, np.maximum(current, d + TOLERANCE))
+        q_t = torch.as_tensor(q)
+        step = torch.as_tensor(self.next_q(q, actions)) - q_t
+        _, clearance, self_d = self._geometry(q_t)
+        alpha = safe_speed(q_t, step, (clearance, self_d), lambda x: self._geometry(x)[1:], self._pairs,
+                           self.config.collision_threshold, self.margin).numpy()
+        intervened = (alpha < 1.0).any(-1)
+        slowed = actions_towards(q + alpha[..., None] * step.numpy(), q, self.config)
+        return np.where(intervened[:, None, None], slowed, actions), intervened
 
 
 class FilteredController:
@@ -106,7 +86,7 @@ class FilteredController:
         margin: See :class:`SafetyFilter`.
     """
 
-    def __init__(self, controller: Controller, config: EnvConfig, margin: float = 0.003) -> None:
+    def __init__(self, controller: Controller, config: EnvConfig, margin: float = DEFAULT_MARGIN) -> None:
         self.controller, self.filter = controller, SafetyFilter(config, margin)
         self.steps = self.interventions = 0
 
@@ -124,7 +104,7 @@ class FilteredController:
 
 
 def evaluate_with_filter(controller: Controller, config: EnvConfig, episodes: int = 1000, seed: int = 10_000,
-                         margin: float = 0.003) -> dict:
+                         margin: float = DEFAULT_MARGIN) -> dict:
     """:func:`marl_arms.evaluation.evaluate` of ``controller`` behind a :class:`SafetyFilter`.
 
     Returns:

@@ -42,6 +42,8 @@ def test_env_yaml_equals_env_defaults():
     ("runner.num_steps_per_env=0", "num_steps_per_env must be an integer >= 1"),
     ("close_start_share=2.0", "close_start_share must be a number in"),
     ("close_start_clearance=0.0", "close_start_clearance must be a number >"),
+    ("safety_filter_margin=0.2", r"safety filter margin must be a number in \[0, 0.1\] m, got 0.2"),
+    ("safety_filter_weight=-2", "safety_filter_weight=-2 needs the filter in the loop"),
 ])
 def test_bad_values_name_the_key(override, message):
     with pytest.raises(ValueError, match=message):

@@ -104,3 +104,10 @@ def test_close_start_curriculum_reaches_the_training_env():
     env = build_runner(TrainConfig.from_dict(values), None, "cpu", 0).env.env
     assert (env.close_start_share, env.close_start_clearance) == (0.5, 0.08)
     assert default_config(task="track")["close_start_share"] == 0.0  # the track task starts on its trajectory
+
+
+def test_safety_filter_reaches_the_training_env():
+    values = apply_overrides(default_config(), ["num_envs=8", "train_safety_filter=true", "safety_filter_margin=0.005",
+                                                "safety_filter_weight=-1.5"])
+    env = build_runner(TrainConfig.from_dict(values), None, "cpu", 0).env.env
+    assert (env.safety_filter_margin, env.safety_filter_weight) == (0.005, -1.5)

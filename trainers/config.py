@@ -17,8 +17,9 @@ from typing import Any
 import yaml
 from rsl_rl.utils import resolve_callable
 
-from marl_arms.batched_env import check_close_starts
+from marl_arms.batched_env import check_close_starts, check_training_filter
 from marl_arms.config import EnvConfig
+from marl_arms.safe_motion import check_safety_filter
 
 TRAINERS = ("mappo", "ippo", "joint")
 RUNNER_KEYS = {"num_steps_per_env", "save_interval", "obs_groups", "logger", "check_for_nan", "algorithm", "actor",
@@ -49,6 +50,13 @@ class TrainConfig:
     """Training curriculum (reach): share of episodes started with the arms close (see ``BatchedDualArmEnv``)."""
     close_start_clearance: float = 0.1
     """Largest inter-arm clearance of a close start (m)."""
+    train_safety_filter: bool = False
+    """Shielded training: the safety filter (:mod:`marl_arms.safe_motion`) in the batched env's loop, so no training
+    step goes below D and the policy learns around the filter it is deployed with."""
+    safety_filter_margin: float = 0.003
+    """Clearance the safety filter keeps above D (m), in training and in the filtered evaluation."""
+    safety_filter_weight: float = 0.0
+    """Reward weight of the share of motion the in-the-loop filter took away (shared by both agents; e.g. -2)."""
     eval_episodes: int = 1000
     """Episodes of the final evaluation on the coal ParallelEnv (0 skips it)."""
     eval_seed: int = 10_000
@@ -106,6 +114,9 @@ class TrainConfig:
         if self.eval_episodes < 0:
             raise ValueError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
         check_close_starts(self.env_config(), self.close_start_share, self.close_start_clearance)
+        check_safety_filter(self.safety_filter_margin)
+        check_training_filter(self.safety_filter_margin if self.train_safety_filter else None,
+                              self.safety_filter_weight)
         validate_runner(self.runner)
 
 

@@ -96,7 +96,9 @@ def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: i
     env = BatchedDualArmEnv(config.env_config(), config.num_envs, device=device,
                             collision_backend=config.collision_backend, seed=seed,
                             close_start_share=config.close_start_share,
-                            close_start_clearance=config.close_start_clearance)
+                            close_start_clearance=config.close_start_clearance,
+                            safety_filter_margin=config.safety_filter_margin if config.train_safety_filter else None,
+                            safety_filter_weight=config.safety_filter_weight)
     vec_env = trainer_module(config.trainer).make_vec_env(env)
     runner_cfg = json.loads(json.dumps(config.runner))  # rsl-rl mutates its config: hand it a deep copy
     runner_cfg.setdefault("run_name", run_dir.name if run_dir else None)
@@ -156,8 +158,9 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evalua
     torch.set_num_threads(1)  # the evaluation's batches are small: one thread is ~3x faster than fighting over two
     try:
         metrics = evaluate(controller, config.env_config(), config.eval_episodes, config.eval_seed)
-        filtered = (evaluate_with_filter(controller, config.env_config(), config.eval_episodes, config.eval_seed)
-                    if config.eval_safety_filter else None)
+        filtered = (evaluate_with_filter(controller, config.env_config(), config.eval_episodes, config.eval_seed,
+                                         config.safety_filter_margin)
+                    if config.eval_safety_filter or config.train_safety_filter else None)
     finally:
         torch.set_num_threads(threads)
     metrics.update(trainer=config.trainer, seed=config.seed, iterations=done + iterations_run,

@@ -1,0 +1,83 @@
+"""The safety filter's core choice: candidate order, the required distance, and the in-the-loop (training) filter."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from marl_arms.batched_env import BatchedDualArmEnv
+from marl_arms.config import EnvConfig
+from marl_arms.parallel_env import DualArmParallelEnv
+from marl_arms.safe_motion import required_distance, safe_speed, speed_pairs
+from marl_arms.safety import SafetyFilter
+from marl_arms.simulator import Episode
+
+
+def test_speed_pairs_try_the_most_motion_first() -> None:
+    pairs = speed_pairs((0.0, 1.0, 0.5))
+    assert pairs[0].tolist() == [1.0, 1.0] and pairs[-1].tolist() == [0.0, 0.0]
+    assert (pairs.sum(1)[:-1] >= pairs.sum(1)[1:]).all() and len(pairs) == 9
+
+
+def test_required_distance_is_margin_or_no_closer() -> None:
+    current = torch.tensor([0.5, 0.022, 0.01])
+    np.testing.assert_allclose(required_distance(current, 0.02, 0.003), [0.023, 0.022, 0.02001], atol=1e-9)
+
+
+def test_safe_speed_slows_only_the_rows_that_need_it() -> None:
+    # a toy "distance": clearance = 1 - |q| of arm 0's first joint, self distance far; threshold 0.5, no margin
+    distances = lambda q: (1.0 - q[:, 0, 0].abs(), torch.ones(len(q), 2))  # noqa: E731
+    q = torch.zeros(2, 2, 7, dtype=torch.float64)
+    step = torch.zeros_like(q)
+    step[:, 0, 0] = torch.tensor([0.2, 0.8])  # row 0 stays at 0.8 clearance; row 1 would drop to 0.2
+    alpha = safe_speed(q, step, distances(q), distances, speed_pairs(), 0.5, 0.0)
+    assert alpha[0].tolist() == [1.0, 1.0]
+    assert alpha[1].tolist() == [0.5, 1.0]  # arm 0 at half speed (0.4 -> clearance 0.6) is the most motion allowed
+
+
+def _bang_bang(steps: int, seed: int) -> np.ndarray:
+    return np.sign(np.random.default_rng(seed).normal(size=(steps, 2, 7)))
+
+
+@pytest.mark.parametrize("action_mode", ["delta", "absolute"])
+def test_training_filter_makes_the_evaluation_filters_choice(action_mode: str) -> None:
+    """The batched env's in-the-loop filter steps exactly as the coal ParallelEnv behind :class:`SafetyFilter`."""
+    config = EnvConfig(max_steps=25, action_mode=action_mode)
+    starts = BatchedDualArmEnv(config, 6, dtype=torch.float64, seed=3, close_start_share=1.0,
+                               close_start_clearance=0.05)
+    episodes = [Episode(q0, np.repeat(q0[None], config.max_steps + 1, 0)) for q0 in starts.q.numpy()]
+    batched = BatchedDualArmEnv(config, 1, dtype=torch.float64, safety_filter_margin=0.003, safety_filter_weight=-1.0)
+    reference, shield = DualArmParallelEnv(config), SafetyFilter(config, margin=0.003)
+    slowed = 0
+    for k, episode in enumerate(episodes):
+        batched.reset_to([episode])
+        reference.reset(options={"episode": episode})
+        for a in _bang_bang(config.max_steps - 1, k):
+            out, intervened = shield(reference.sim.q[None], a[None])
+            reference.step({"arm_0": out[0, 0], "arm_1": out[0, 1]})
+            step = batched.step(torch.as_tensor(a[None]))
+            slowdown = step.info["safety_filter_slowdown"]
+            assert bool((slowdown > 0).any()) == bool(intervened[0])
+            np.testing.assert_allclose(batched.q[0].numpy(), reference.sim.q, atol=1e-9)
+            assert reference.sim.clearance >= config.collision_threshold  # coal, the referee
+            np.testing.assert_allclose(step.info["reward_terms"]["safety_filter"].numpy(),
+                                       -slowdown.mean(1, keepdim=True).expand(-1, 2).numpy())
+            slowed += int(intervened[0])
+    assert slowed >= 5  # the test has teeth: the reckless actions were stopped
+
+
+def test_training_filter_off_by_default_leaves_the_step_alone() -> None:
+    env = BatchedDualArmEnv(None, 4, seed=0)
+    step = env.step(torch.zeros(4, 2, 7))
+    assert "safety_filter_slowdown" not in step.info and "safety_filter" not in step.info["reward_terms"]
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"safety_filter_margin": 0.5}, r"margin must be a number in \[0, 0.1\] m, got 0.5"),
+    ({"safety_filter_weight": -1.0}, "safety_filter_weight=-1.0 needs the filter in the loop"),
+    ({"safety_filter_margin": 0.003, "safety_filter_weight": float("nan")}, "safety_filter_weight must be a finite"),
+])
+def test_bad_training_filter_arguments(kwargs: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        BatchedDualArmEnv(None, 2, **kwargs)
