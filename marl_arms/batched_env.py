@@ -42,7 +42,7 @@ from marl_arms.kinematics import (
     forward_kinematics,
 )
 from marl_arms.rewards import RewardTerms, StepQuantities
-from marl_arms.safe_motion import DEFAULT_LEVELS, check_safety_filter, safe_speed, speed_pairs
+from marl_arms.safe_motion import DEFAULT_LEVELS, check_safety_filter, safe_step, speed_pairs
 from marl_arms.segment_distance import segment_distance_xyz_first, segment_gap_xyz_first
 from marl_arms.simulator import (
     AFFINE_OBS_DIM,
@@ -206,7 +206,7 @@ class BatchedDualArmEnv:
             start as in the ParallelEnv's ρ0. 0 (default) keeps ρ0 exactly; evaluation always uses ρ0.
         close_start_clearance: Largest start clearance of a close start (m); must exceed the threshold D.
         safety_filter_margin: Puts the safety filter in the loop (shielded training): each step's actions pass
-            :func:`marl_arms.safe_motion.safe_speed` first, the same choice as :class:`marl_arms.safety.SafetyFilter`
+            :func:`marl_arms.safe_motion.safe_step` first, the same choice as :class:`marl_arms.safety.SafetyFilter`
             makes at evaluation, so no step goes below D (m kept above D; None, the default, steps the actions as
             given).
         safety_filter_weight: Reward per step and agent times the share of motion the filter took away, averaged over
@@ -543,17 +543,17 @@ class BatchedDualArmEnv:
 
         Returns:
             ``(actions (N, 2, 7), slowdown (N, 2))``: rows the filter left alone hold the input actions; the slowdown
-            is ``1 - α``, the share of each arm's motion it took away.
+            is ``1 - α``, the share of each arm's motion it took away (above 1 where the arm backed off).
         """
         q_next, _ = self.next_q(actions)
         q, step = self.q, (q_next - self._q).permute(2, 1, 0)
-        alpha = safe_speed(q, step, (self.clearance, self._self_d.T), lambda x: self.geometry(x)[1:], self._pairs,
-                           self.config.collision_threshold, self.safety_filter_margin)
-        slowed = alpha[..., None] * step
+        q_next, alpha = safe_step(q, step, (self.clearance, self._self_d.T), lambda x: self.geometry(x)[1:],
+                                  self._pairs, (self._lo.flatten(), self._hi.flatten()),
+                                  self.config.collision_threshold, self.safety_filter_margin)
         if self.config.action_mode == "delta":
-            new = slowed / self._scale
+            new = (q_next - q) / self._scale
         else:
-            new = (q + slowed - self._mid.flatten()) / self._half.flatten()
+            new = (q_next - self._mid.flatten()) / self._half.flatten()
         keep = (alpha == 1.0).all(-1)[:, None, None]
         return torch.where(keep, actions, new.clamp(-1.0, 1.0)), 1.0 - alpha
 

@@ -4,10 +4,16 @@ One function, shared by the evaluation-time :class:`marl_arms.safety.SafetyFilte
 ParallelEnv) and the batched env's in-the-loop filter (``BatchedDualArmEnv(safety_filter_margin=...)``, shielded
 training). Both therefore make the same choice on the same step.
 
-Given the joint motion ``Δq`` both arms ask for, the candidates are ``q + (α_0 Δq_0, α_1 Δq_1)`` for every pair of
-speed factors ``α`` from ``levels``, the largest total motion first. The first candidate whose inter-arm clearance and
-both self distances stay at least ``D + margin`` wins; where the arms are already closer than that, the first one that
-does not bring them closer. Standing still (``α = (0, 0)``) always qualifies.
+Given the joint motion ``Δq`` both arms ask for, the candidates are ``q + (α_0 Δq_0, α_1 Δq_1)`` (within the joint
+limits) for pairs of speed factors ``α`` from ``levels``: first every pair that moves both arms forward (``α ≥ 0``),
+the largest total motion first; then the *back-off* pairs, where one arm moves forward and the other backs off along
+its own motion (a negative level), so that the first can pass; standing still (``α = (0, 0)``) last. The first
+candidate whose inter-arm clearance and both self distances stay at least ``D + margin`` wins; where the arms are
+already closer than that, the first one that does not bring them closer. Standing still always qualifies.
+
+Without the back-off pairs two arms that push into each other stop there for good (a deadlock: the deterministic
+policy asks for the same motion again); with them one yields. On the default run's policy behind the filter (1,000
+episodes, seed 20000) the back-off level -0.25 cut the mean error from 6.3 / 5.6 to 5.1 / 4.1 mm per arm.
 """
 
 from __future__ import annotations
@@ -17,8 +23,8 @@ from collections.abc import Callable, Sequence
 
 import torch
 
-DEFAULT_LEVELS = (1.0, 0.5, 0.25, 0.0)
-"""Speed factors tried per arm (every pair is tried, the largest total motion first)."""
+DEFAULT_LEVELS = (1.0, 0.5, 0.25, 0.0, -0.25)
+"""Speed factors tried per arm (see :func:`speed_pairs` for the order; a negative one backs the arm off)."""
 DEFAULT_MARGIN = 0.003
 """Clearance kept above D where the arms are not already closer (m)."""
 TOLERANCE = 1e-5
@@ -32,15 +38,24 @@ def check_safety_filter(margin: float, levels: Sequence[float] = DEFAULT_LEVELS)
     """Raises ``ValueError`` naming a bad margin (a number in [0, 0.1] m) or bad speed levels."""
     if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0.0 <= margin <= 0.1:
         raise ValueError(f"safety filter margin must be a number in [0, 0.1] m, got {margin!r}")
-    bad = [v for v in levels if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 1.0]
+    bad = [v for v in levels if isinstance(v, bool) or not isinstance(v, (int, float)) or not -1.0 <= v <= 1.0]
     if bad or 1.0 not in levels or 0.0 not in levels:
-        raise ValueError(f"safety filter levels must be numbers in [0, 1] including 1 and 0, got {list(levels)!r}")
+        raise ValueError(f"safety filter levels must be numbers in [-1, 1] including 1 and 0, got {list(levels)!r}")
 
 
 def speed_pairs(levels: Sequence[float] = DEFAULT_LEVELS) -> torch.Tensor:
-    """Every pair of per-arm speed factors, the largest total first: (1, 1) first, (0, 0) last. Shape: (C, 2)."""
-    pairs = sorted(itertools.product(sorted(set(levels), reverse=True), repeat=2), key=lambda p: -sum(p))
-    return torch.tensor(pairs, dtype=torch.float64)
+    """The candidate speed factor pairs in the order they are tried. Shape: (C, 2).
+
+    Forward pairs (both ``≥ 0``, not both 0) by decreasing total motion, (1, 1) first; then back-off pairs (one arm
+    ``≥ 0``, the other negative) by decreasing forward motion; then (0, 0). Pairs where both arms back off are not
+    tried.
+    """
+    ordered = sorted(set(levels), reverse=True)
+    forward = sorted(((a, b) for a, b in itertools.product([v for v in ordered if v >= 0], repeat=2) if a + b > 0),
+                     key=lambda p: -sum(p))
+    back_off = sorted(((a, b) for a, b in itertools.product(ordered, repeat=2) if min(a, b) < 0 <= max(a, b)),
+                      key=lambda p: -max(p))
+    return torch.tensor(forward + back_off + [(0.0, 0.0)], dtype=torch.float64)
 
 
 def required_distance(current: torch.Tensor, threshold: float, margin: float) -> torch.Tensor:
@@ -48,9 +63,10 @@ def required_distance(current: torch.Tensor, threshold: float, margin: float) ->
     return torch.clamp(current, min=threshold + TOLERANCE).clamp(max=threshold + margin)
 
 
-def safe_speed(q: torch.Tensor, step: torch.Tensor, current: tuple[torch.Tensor, torch.Tensor],
-               distances: Distances, pairs: torch.Tensor, threshold: float, margin: float) -> torch.Tensor:
-    """Per-arm speed factor of the first acceptable candidate (see the module docstring).
+def safe_step(q: torch.Tensor, step: torch.Tensor, current: tuple[torch.Tensor, torch.Tensor],
+              distances: Distances, pairs: torch.Tensor, limits: tuple[torch.Tensor, torch.Tensor], threshold: float,
+              margin: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The first acceptable candidate configuration and its speed factors (see the module docstring).
 
     Only rows whose full step fails the check evaluate the other candidates, so a step where nothing is near costs one
     distance call.
@@ -61,25 +77,31 @@ def safe_speed(q: torch.Tensor, step: torch.Tensor, current: tuple[torch.Tensor,
         current: ``(clearance (E,), self distance (E, 2))`` at ``q`` (m).
         distances: The distance kernels (see :data:`Distances`).
         pairs: Candidate speed factors from :func:`speed_pairs`, (1, 1) first and (0, 0) last. Shape: (C, 2).
+        limits: Lower and upper joint limits (rad); a backed-off candidate is clipped to them. Shapes: (7,).
         threshold: The collision threshold D (m).
         margin: Clearance kept above D (m).
 
     Returns:
-        ``α`` per env and arm; 1 where the step is safe as asked. Shape: (E, 2).
+        ``(q_next (E, 2, 7), α (E, 2))``: the chosen configuration (``q + step`` where that is safe) and the speed
+        factor per env and arm (1 where the step is safe as asked).
     """
     need_c = required_distance(current[0], threshold, margin)
     need_s = required_distance(current[1], threshold, margin)
-    clearance, self_d = distances(q + step)
+    q_next = q + step
+    clearance, self_d = distances(q_next)
     ok = (clearance >= need_c) & (self_d >= need_s).all(-1)
     alpha = torch.ones(q.shape[0], 2, dtype=q.dtype, device=q.device)
     rows = torch.nonzero(~ok).flatten()
     if len(rows) == 0:
-        return alpha
+        return q_next, alpha
     factors = pairs[1:].to(q)  # (C - 1, 2): the full step is known to fail
-    cand = q[rows][None] + factors[:, None, :, None] * step[rows][None]  # (C - 1, R, 2, 7)
+    lower, upper = (torch.as_tensor(v).to(q) for v in limits)
+    cand = torch.clamp(q[rows][None] + factors[:, None, :, None] * step[rows][None], lower, upper)  # (C - 1, R, 2, 7)
     clearance, self_d = distances(cand.reshape(-1, *q.shape[1:]))
     clearance, self_d = clearance.reshape(len(factors), len(rows)), self_d.reshape(len(factors), len(rows), 2)
     ok = (clearance >= need_c[rows]) & (self_d >= need_s[rows]).all(-1)
     ok[-1] = True  # standing still
-    alpha[rows] = factors[ok.to(torch.uint8).argmax(0)]
-    return alpha
+    pick = ok.to(torch.uint8).argmax(0)
+    q_next, alpha = q_next.clone(), alpha.clone()
+    q_next[rows], alpha[rows] = cand[pick, torch.arange(len(rows), device=q.device)], factors[pick]
+    return q_next, alpha

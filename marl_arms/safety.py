@@ -1,13 +1,14 @@
 """A safety filter for any controller: it never steps the arms into a collision.
 
 Each step the filter takes the controller's actions for both arms and turns them into the joint motion
-``Δq = q_next - q`` they ask for. It then tries slowed-down versions ``q + (α_0 Δq_0, α_1 Δq_1)`` with each ``α``
-from ``levels``, most motion first: both arms as asked, then one arm or both slowed, down to both standing still.
-It keeps the first candidate whose inter-arm clearance and both self distances stay at least ``D + margin``. Where the
-arms are already closer than that, it keeps the first candidate that does not bring them closer. Standing still
-always qualifies, so an episode that starts collision-free never goes below D (the choice is
-:func:`marl_arms.safe_motion.safe_speed`, which the batched env uses for shielded training). The filter's distances are the batched
-env's torch capsule kernels, equal to coal's within 1e-6 m (``tests/test_batched_env.py``), far inside the margin.
+``Δq = q_next - q`` they ask for. It then tries versions ``q + (α_0 Δq_0, α_1 Δq_1)`` with each ``α`` from
+``levels``: both arms as asked, then one arm or both slowed, then one arm backing off so that the other can pass, and
+last both standing still. It keeps the first candidate whose inter-arm clearance and both self distances stay at
+least ``D + margin``. Where the arms are already closer than that, it keeps the first candidate that does not bring
+them closer. Standing still always qualifies, so an episode that starts collision-free never goes below D. The choice
+is :func:`marl_arms.safe_motion.safe_step`, which the batched env also uses for shielded training. The filter's
+distances are the batched env's torch capsule kernels, equal to coal's within 1e-6 m (``tests/test_batched_env.py``),
+far inside the margin.
 
 This is a shield in its simplest form: a verified layer between a learned policy and the robot. The evaluation
 reports how often it stepped in (``safety_filter_interventions``: the share of env-steps it changed). It does not
@@ -23,7 +24,7 @@ from marl_arms.config import EnvConfig
 from marl_arms.controllers import actions_towards
 from marl_arms.evaluation import Controller
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
-from marl_arms.safe_motion import DEFAULT_LEVELS, DEFAULT_MARGIN, check_safety_filter, safe_speed, speed_pairs
+from marl_arms.safe_motion import DEFAULT_LEVELS, DEFAULT_MARGIN, check_safety_filter, safe_step, speed_pairs
 
 
 class SafetyFilter:
@@ -32,7 +33,8 @@ class SafetyFilter:
     Args:
         config: The env the actions are for (action mode, speed, layout, radii, D).
         margin: Clearance kept above D where the arms are not already closer (m).
-        levels: Speed factors per arm; must include 1 (no change) and 0 (stand still).
+        levels: Speed factors per arm in [-1, 1]; must include 1 (no change) and 0 (stand still); negative ones back
+            an arm off (see :func:`marl_arms.safe_motion.speed_pairs`).
     """
 
     def __init__(self, config: EnvConfig, margin: float = DEFAULT_MARGIN,
@@ -70,10 +72,10 @@ class SafetyFilter:
         q_t = torch.as_tensor(q)
         step = torch.as_tensor(self.next_q(q, actions)) - q_t
         _, clearance, self_d = self._geometry(q_t)
-        alpha = safe_speed(q_t, step, (clearance, self_d), lambda x: self._geometry(x)[1:], self._pairs,
-                           self.config.collision_threshold, self.margin).numpy()
-        intervened = (alpha < 1.0).any(-1)
-        slowed = actions_towards(q + alpha[..., None] * step.numpy(), q, self.config)
+        q_next, alpha = safe_step(q_t, step, (clearance, self_d), lambda x: self._geometry(x)[1:], self._pairs,
+                                  (self._lo, self._hi), self.config.collision_threshold, self.margin)
+        intervened = (alpha.numpy() != 1.0).any(-1)
+        slowed = actions_towards(q_next.numpy(), q, self.config)
         return np.where(intervened[:, None, None], slowed, actions), intervened
 
 

@@ -9,15 +9,18 @@ import torch
 from marl_arms.batched_env import BatchedDualArmEnv
 from marl_arms.config import EnvConfig
 from marl_arms.parallel_env import DualArmParallelEnv
-from marl_arms.safe_motion import required_distance, safe_speed, speed_pairs
+from marl_arms.safe_motion import required_distance, safe_step, speed_pairs
 from marl_arms.safety import SafetyFilter
 from marl_arms.simulator import Episode
 
 
-def test_speed_pairs_try_the_most_motion_first() -> None:
+def test_speed_pairs_try_the_most_motion_first_then_back_off() -> None:
     pairs = speed_pairs((0.0, 1.0, 0.5))
     assert pairs[0].tolist() == [1.0, 1.0] and pairs[-1].tolist() == [0.0, 0.0]
     assert (pairs.sum(1)[:-1] >= pairs.sum(1)[1:]).all() and len(pairs) == 9
+    pairs = speed_pairs((1.0, 0.0, -0.5)).tolist()
+    assert pairs == [[1.0, 1.0], [1.0, 0.0], [0.0, 1.0], [1.0, -0.5], [-0.5, 1.0], [0.0, -0.5], [-0.5, 0.0],
+                     [0.0, 0.0]]  # forward first, then one arm yields; never both backing off
 
 
 def test_required_distance_is_margin_or_no_closer() -> None:
@@ -25,15 +28,37 @@ def test_required_distance_is_margin_or_no_closer() -> None:
     np.testing.assert_allclose(required_distance(current, 0.02, 0.003), [0.023, 0.022, 0.02001], atol=1e-9)
 
 
-def test_safe_speed_slows_only_the_rows_that_need_it() -> None:
+LIMITS = (torch.full((7,), -3.0), torch.full((7,), 3.0))
+
+
+def test_safe_step_slows_only_the_rows_that_need_it() -> None:
     # a toy "distance": clearance = 1 - |q| of arm 0's first joint, self distance far; threshold 0.5, no margin
     distances = lambda q: (1.0 - q[:, 0, 0].abs(), torch.ones(len(q), 2))  # noqa: E731
     q = torch.zeros(2, 2, 7, dtype=torch.float64)
     step = torch.zeros_like(q)
     step[:, 0, 0] = torch.tensor([0.2, 0.8])  # row 0 stays at 0.8 clearance; row 1 would drop to 0.2
-    alpha = safe_speed(q, step, distances(q), distances, speed_pairs(), 0.5, 0.0)
-    assert alpha[0].tolist() == [1.0, 1.0]
+    step[:, 1, 0] = 0.1  # arm 1 moves freely
+    q_next, alpha = safe_step(q, step, distances(q), distances, speed_pairs(), LIMITS, 0.5, 0.0)
+    assert alpha[0].tolist() == [1.0, 1.0] and torch.equal(q_next[0], step[0])
     assert alpha[1].tolist() == [0.5, 1.0]  # arm 0 at half speed (0.4 -> clearance 0.6) is the most motion allowed
+    torch.testing.assert_close(q_next[1], torch.tensor([0.5, 1.0], dtype=torch.float64)[:, None] * step[1])
+
+
+def test_safe_step_backs_one_arm_off_within_the_joint_limits() -> None:
+    # clearance = 0.6 - q[arm 0, joint 0] + q[arm 1, joint 1]; at D = 0.5 now, and both arms' steps close in
+    distances = lambda q: (0.6 - q[:, 0, 0] + q[:, 1, 1], torch.ones(len(q), 2))  # noqa: E731
+    q = torch.zeros(1, 2, 7, dtype=torch.float64)
+    q[0, 1, 1] = -0.1
+    step = torch.zeros_like(q)
+    step[0, 0, 0], step[0, 1, 1] = 0.2, -0.2
+    pairs, upper = speed_pairs((1.0, 0.0, -1.0)), torch.full((7,), 3.0)
+    q_next, alpha = safe_step(q, step, distances(q), distances, pairs, (torch.full((7,), -3.0), upper), 0.5, 0.0)
+    assert alpha[0].tolist() == [1.0, -1.0]  # arm 0 goes on while arm 1 backs off its whole step
+    assert q_next[0, 0, 0] == pytest.approx(0.2) and q_next[0, 1, 1] == pytest.approx(0.1)
+    upper = torch.tensor([3, 0.05, 3, 3, 3, 3, 3]).to(q)  # arm 1's back-off now stops at 0.05: clearance 0.45...
+    q_next, alpha = safe_step(q, step, distances(q), distances, pairs, (torch.full((7,), -3.0), upper), 0.5, 0.0)
+    assert alpha[0].tolist() == [-1.0, 1.0]  # ...so the candidate was checked as clipped, and arm 0 yields instead
+    assert q_next[0, 0, 0] == pytest.approx(-0.2) and q_next[0, 1, 1] == pytest.approx(-0.3)
 
 
 def _bang_bang(steps: int, seed: int) -> np.ndarray:

@@ -77,8 +77,9 @@ def test_filtered_controller_counts_interventions() -> None:
 @pytest.mark.parametrize("kwargs, message", [
     ({"margin": -0.01}, r"margin must be a number in \[0, 0.1\] m, got -0.01"),
     ({"margin": "wide"}, "margin must be a number"),
-    ({"levels": (1.0, 0.5)}, r"levels must be numbers in \[0, 1\] including 1 and 0, got \[1.0, 0.5\]"),
+    ({"levels": (1.0, 0.5)}, r"levels must be numbers in \[-1, 1\] including 1 and 0, got \[1.0, 0.5\]"),
     ({"levels": (1.0, 2.0, 0.0)}, "levels must be numbers in"),
+    ({"levels": (1.0, -1.5, 0.0)}, "levels must be numbers in"),
 ])
 def test_bad_settings_are_refused(kwargs, message: str) -> None:
     with pytest.raises(ValueError, match=message):
