@@ -547,9 +547,11 @@ class BatchedDualArmEnv:
         """
         q_next, _ = self.next_q(actions)
         q, step = self.q, (q_next - self._q).permute(2, 1, 0)
+        lo, hi = self._lo.flatten(), self._hi.flatten()
+        if self.config.action_mode == "delta":  # what one step can reach
+            lo, hi = torch.maximum(lo, q - self._scale), torch.minimum(hi, q + self._scale)
         q_next, alpha = safe_step(q, step, (self.clearance, self._self_d.T), lambda x: self.geometry(x)[1:],
-                                  self._pairs, (self._lo.flatten(), self._hi.flatten()),
-                                  self.config.collision_threshold, self.safety_filter_margin)
+                                  self._pairs, (lo, hi), self.config.collision_threshold, self.safety_filter_margin)
         if self.config.action_mode == "delta":
             new = (q_next - q) / self._scale
         else:

@@ -55,6 +55,13 @@ class SafetyFilter:
         raw = q + a * self._scale if self.config.action_mode == "delta" else self._mid + a * self._half
         return np.clip(raw, self._lo, self._hi)
 
+    def _bounds(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """What one step can reach: the joint limits and, in ``delta`` mode, the speed limit. Shapes: (E, 2, 7)."""
+        lo, hi = torch.as_tensor(self._lo), torch.as_tensor(self._hi)
+        if self.config.action_mode == "absolute":
+            return lo.expand_as(q), hi.expand_as(q)
+        return torch.maximum(lo, q - self._scale), torch.minimum(hi, q + self._scale)
+
     def __call__(self, q: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Filters one step of actions.
 
@@ -73,7 +80,7 @@ class SafetyFilter:
         step = torch.as_tensor(self.next_q(q, actions)) - q_t
         _, clearance, self_d = self._geometry(q_t)
         q_next, alpha = safe_step(q_t, step, (clearance, self_d), lambda x: self._geometry(x)[1:], self._pairs,
-                                  (self._lo, self._hi), self.config.collision_threshold, self.margin)
+                                  self._bounds(q_t), self.config.collision_threshold, self.margin)
         intervened = (alpha.numpy() != 1.0).any(-1)
         slowed = actions_towards(q_next.numpy(), q, self.config)
         return np.where(intervened[:, None, None], slowed, actions), intervened

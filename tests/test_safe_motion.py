@@ -40,12 +40,27 @@ def test_safe_step_slows_only_the_rows_that_need_it() -> None:
     step[:, 1, 0] = 0.1  # arm 1 moves freely
     q_next, alpha = safe_step(q, step, distances(q), distances, speed_pairs(), LIMITS, 0.5, 0.0)
     assert alpha[0].tolist() == [1.0, 1.0] and torch.equal(q_next[0], step[0])
-    assert alpha[1].tolist() == [0.5, 1.0]  # arm 0 at half speed (0.4 -> clearance 0.6) is the most motion allowed
-    torch.testing.assert_close(q_next[1], torch.tensor([0.5, 1.0], dtype=torch.float64)[:, None] * step[1])
+    # the slide keeps arm 0 just clear of the limit (0.5 + the 0.5 mm buffer) and leaves arm 1 alone
+    assert q_next[1, 0, 0] == pytest.approx(0.4995) and q_next[1, 1, 0] == 0.1
+    assert alpha[1].tolist() == pytest.approx([0.4995 / 0.8, 1.0])
+
+
+def test_safe_step_slides_along_the_limit() -> None:
+    # clearance = 0.6 - q[arm 0, joint 0] - q[arm 0, joint 1]; at D = 0.5 + 0.1 now; the step closes in along joint 0
+    distances = lambda q: (0.6 - q[:, 0, 0] - q[:, 0, 1], torch.ones(len(q), 2))  # noqa: E731
+    q = torch.zeros(1, 2, 7, dtype=torch.float64)
+    step = torch.zeros_like(q)
+    step[0, 0, :2] = torch.tensor([0.3, -0.1])  # clearance 0.4 as asked
+    q_next, alpha = safe_step(q, step, distances(q), distances, speed_pairs(), LIMITS, 0.5, 0.0)
+    assert distances(q_next)[0] == pytest.approx(0.5005)  # down to the limit (+ the buffer), not further
+    # the projection onto g·u >= -0.0995 with g = (-1, -1): g·s = -0.2, so u = s + (0.1005 / 2) g
+    np.testing.assert_allclose(q_next[0, 0, :2].numpy(), [0.24975, -0.15025], atol=1e-9)
+    assert alpha[0].tolist() == pytest.approx([0.8995, 1.0])  # the share of the asked motion kept
 
 
 def test_safe_step_backs_one_arm_off_within_the_joint_limits() -> None:
-    # clearance = 0.6 - q[arm 0, joint 0] + q[arm 1, joint 1]; at D = 0.5 now, and both arms' steps close in
+    # clearance = 0.6 - q[arm 0, joint 0] + q[arm 1, joint 1]; at D = 0.5 now, and both arms' steps close in head-on,
+    # so the slide would all but stop them and the back-off goes first
     distances = lambda q: (0.6 - q[:, 0, 0] + q[:, 1, 1], torch.ones(len(q), 2))  # noqa: E731
     q = torch.zeros(1, 2, 7, dtype=torch.float64)
     q[0, 1, 1] = -0.1
