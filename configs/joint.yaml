@@ -10,6 +10,9 @@ close_start_share: 0.3
 close_start_clearance: 0.1
 eval_episodes: 1000
 eval_seed: 10000
+train_safety_filter: true
+safety_filter_weight: -5.0
+safety_filter_margin: 0.003
 eval_safety_filter: true
 env:
   task: reach

@@ -43,7 +43,7 @@ def test_env_yaml_equals_env_defaults():
     ("close_start_share=2.0", "close_start_share must be a number in"),
     ("close_start_clearance=0.0", "close_start_clearance must be a number >"),
     ("safety_filter_margin=0.2", r"safety filter margin must be a number in \[0, 0.1\] m, got 0.2"),
-    ("safety_filter_weight=-2", "safety_filter_weight=-2 needs the filter in the loop"),
+    ("safety_filter_weight=inf", "safety_filter_weight must be of type float"),
 ])
 def test_bad_values_name_the_key(override, message):
     with pytest.raises(ValueError, match=message):
@@ -59,3 +59,9 @@ def test_overrides_parse_yaml_values():
     assert config.runner["actor"]["hidden_dims"] == [64, 64]
     with pytest.raises(ValueError, match="key=value"):
         apply_overrides(default_config(), ["novalue"])
+
+
+def test_a_filter_penalty_needs_the_filter_in_the_loop():
+    values = apply_overrides(default_config(), ["train_safety_filter=false", "safety_filter_weight=-2"])
+    with pytest.raises(ValueError, match="safety_filter_weight=-2 needs the filter in the loop"):
+        TrainConfig.from_dict(values)

@@ -28,6 +28,12 @@ CLOSE_START_SHARE = {"reach": 0.3, "track": 0.0}
 """Share of training episodes started with the arms close (reach only: track episodes start on their trajectory)."""
 
 
+SAFETY_FILTER_TRAINING = {"reach": {"train_safety_filter": True, "safety_filter_weight": -5.0},
+                          "track": {"train_safety_filter": False, "safety_filter_weight": 0.0}}
+"""Shielded training (reach): the safety filter in the training loop, a penalty of 5 per unit of motion it takes
+away. The track task has not been tuned with it, so it trains without."""
+
+
 def _model(stochastic: bool) -> dict[str, Any]:
     model: dict[str, Any] = {"class_name": "MLPModel", "hidden_dims": list(HIDDEN_DIMS), "activation": "elu",
                              "obs_normalization": True}
@@ -78,6 +84,8 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "close_start_clearance": 0.1,
         "eval_episodes": 1000,
         "eval_seed": 10_000,
+        **SAFETY_FILTER_TRAINING[task],
+        "safety_filter_margin": 0.003,
         "eval_safety_filter": True,
         "env": env,
         "runner": default_runner(trainer),

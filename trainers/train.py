@@ -71,7 +71,7 @@ class ProgressPrinter:
     def log(self, it: int, start_it: int, total_it: int, **kwargs) -> None:
         extras = {k: float(torch.stack([torch.as_tensor(e[k]).float().mean() for e in self.runner.logger.ep_extras
                                         if k in e]).mean())
-                  for k in ("Metrics/final_pos_error_mm", "Metrics/collision_rate")
+                  for k in ("Metrics/final_pos_error_mm", "Metrics/collision_rate", "Metrics/safety_filter_rate")
                   if any(k in e for e in self.runner.logger.ep_extras)}
         rewards = self.runner.logger.rewbuffer
         self._log(it=it, start_it=start_it, total_it=total_it, **kwargs)
@@ -86,6 +86,8 @@ class ProgressPrinter:
               f"reward {np.mean(rewards) if rewards else float('nan'):.2f}  "
               f"final error {extras.get('Metrics/final_pos_error_mm', float('nan')):.1f} mm  "
               f"collisions {100 * extras.get('Metrics/collision_rate', float('nan')):.2f} %  "
+              + (f"filter {100 * extras['Metrics/safety_filter_rate']:.2f} %  "
+                 if "Metrics/safety_filter_rate" in extras else "") +
               f"ETA {eta / 60:.1f} min", flush=True)
         if self.time_limit_s and elapsed > self.time_limit_s and it + 1 < total_it:
             raise TimeLimitReached(it)
@@ -168,7 +170,7 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evalua
     print("[marl_arms] the policy alone, coal ParallelEnv:\n" + format_table(metrics), flush=True)
     if filtered is not None:
         metrics["with_safety_filter"] = filtered
-        print("[marl_arms] the policy behind the safety filter (marl_arms.safety):\n" + format_table(filtered),
-              flush=True)
+        how = "it was trained with" if config.train_safety_filter else "(marl_arms.safety)"
+        print(f"[marl_arms] the policy behind the safety filter {how}:\n" + format_table(filtered), flush=True)
     atomic_write_text(json.dumps(jsonable(metrics), indent=2, allow_nan=False), run_dir / "eval.json")
     return metrics
