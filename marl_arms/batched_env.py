@@ -550,14 +550,14 @@ class BatchedDualArmEnv:
         lo, hi = self._lo.flatten(), self._hi.flatten()
         if self.config.action_mode == "delta":  # what one step can reach
             lo, hi = torch.maximum(lo, q - self._scale), torch.minimum(hi, q + self._scale)
-        q_next, alpha = safe_step(q, step, (self.clearance, self._self_d.T), lambda x: self.geometry(x)[1:],
-                                  self._pairs, (lo, hi), self.config.collision_threshold, self.safety_filter_margin)
+        q_next, alpha, changed = safe_step(q, step, (self.clearance, self._self_d.T), lambda x: self.geometry(x)[1:],
+                                           self._pairs, (lo, hi), self.config.collision_threshold,
+                                           self.safety_filter_margin)
         if self.config.action_mode == "delta":
             new = (q_next - q) / self._scale
         else:
             new = (q_next - self._mid.flatten()) / self._half.flatten()
-        keep = (alpha == 1.0).all(-1)[:, None, None]
-        return torch.where(keep, actions, new.clamp(-1.0, 1.0)), 1.0 - alpha
+        return torch.where(changed[:, None, None], new.clamp(-1.0, 1.0), actions), 1.0 - alpha
 
     def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
         """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""

@@ -123,7 +123,7 @@ def slide(q: torch.Tensor, step: torch.Tensor, current: tuple[torch.Tensor, torc
 
 def safe_step(q: torch.Tensor, step: torch.Tensor, current: tuple[torch.Tensor, torch.Tensor],
               distances: Distances, pairs: torch.Tensor, bounds: tuple[torch.Tensor, torch.Tensor], threshold: float,
-              margin: float) -> tuple[torch.Tensor, torch.Tensor]:
+              margin: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The first acceptable candidate configuration and its speed factors (see the module docstring).
 
     Only rows whose full step fails the check evaluate the other candidates, so a step where nothing is near costs one
@@ -141,18 +141,19 @@ def safe_step(q: torch.Tensor, step: torch.Tensor, current: tuple[torch.Tensor, 
         margin: Clearance kept above D (m).
 
     Returns:
-        ``(q_next (E, 2, 7), α (E, 2))``: the chosen configuration (``q + step`` where that is safe) and the share of
-        each arm's asked-for motion it keeps (1 where the step is safe as asked, below 0 where the arm backs off).
+        ``(q_next (E, 2, 7), α (E, 2), changed (E,))``: the chosen configuration (``q + step`` where that is safe),
+        the share of each arm's asked-for motion it keeps (1 where the step is safe as asked, below 0 where the arm
+        backs off; a slide may keep a share of 1 and still differ), and whether the step was changed.
     """
     need_c = required_distance(current[0], threshold, margin)
     need_s = required_distance(current[1], threshold, margin)
     q_next = q + step
     clearance, self_d = distances(q_next)
-    ok = (clearance >= need_c) & (self_d >= need_s).all(-1)
+    ok = ok_full = (clearance >= need_c) & (self_d >= need_s).all(-1)
     alpha = torch.ones(q.shape[0], 2, dtype=q.dtype, device=q.device)
     rows = torch.nonzero(~ok).flatten()
     if len(rows) == 0:
-        return q_next, alpha
+        return q_next, alpha, ~ok
     lower, upper = (torch.broadcast_to(torch.as_tensor(v).to(q), q.shape)[rows] for v in bounds)
     q_r, step_r = q[rows], step[rows]
     need = (need_c[rows], need_s[rows])
@@ -171,4 +172,4 @@ def safe_step(q: torch.Tensor, step: torch.Tensor, current: tuple[torch.Tensor, 
     pick, at = ok.to(torch.uint8).argmax(0), torch.arange(len(rows), device=q.device)
     q_next, alpha = q_next.clone(), alpha.clone()
     q_next[rows], alpha[rows] = cand[pick, at], factors[pick, at]
-    return q_next, alpha
+    return q_next, alpha, ~ok_full

@@ -1,18 +1,18 @@
 """A safety filter for any controller: it never steps the arms into a collision.
 
 Each step the filter takes the controller's actions for both arms and turns them into the joint motion
-``Δq = q_next - q`` they ask for. It then tries versions ``q + (α_0 Δq_0, α_1 Δq_1)`` with each ``α`` from
-``levels``: both arms as asked, then one arm or both slowed, then one arm backing off so that the other can pass, and
-last both standing still. It keeps the first candidate whose inter-arm clearance and both self distances stay at
-least ``D + margin``. Where the arms are already closer than that, it keeps the first candidate that does not bring
-them closer. Standing still always qualifies, so an episode that starts collision-free never goes below D. The choice
-is :func:`marl_arms.safe_motion.safe_step`, which the batched env also uses for shielded training. The filter's
-distances are the batched env's torch capsule kernels, equal to coal's within 1e-6 m (``tests/test_batched_env.py``),
-far inside the margin.
+``Δq = q_next - q`` they ask for. It then tries, in order: the motion as asked; the motion slid along the distance
+limits (the part that closes in removed); versions ``q + (α_0 Δq_0, α_1 Δq_1)`` with each ``α`` from ``levels``, one
+arm or both slowed; one arm backing off so that the other can pass; and last both standing still. It keeps the first
+candidate whose inter-arm clearance and both self distances stay at least ``D + margin``. Where the arms are already
+closer than that, it keeps the first candidate that does not bring them closer. Standing still always qualifies, so
+an episode that starts collision-free never goes below D. The choice is :func:`marl_arms.safe_motion.safe_step`,
+which the batched env also uses for shielded training. The filter's distances are the batched env's torch capsule
+kernels, equal to coal's within 1e-6 m (``tests/test_batched_env.py``), far inside the margin.
 
 This is a shield in its simplest form: a verified layer between a learned policy and the robot. The evaluation
 reports how often it stepped in (``safety_filter_interventions``: the share of env-steps it changed). It does not
-make the policy better: a policy that keeps pushing into the other arm is stopped there, and its error stays.
+make the policy better: where no candidate gets past the other arm, the arms stop there, and the error stays.
 """
 
 from __future__ import annotations
@@ -79,9 +79,9 @@ class SafetyFilter:
         q_t = torch.as_tensor(q)
         step = torch.as_tensor(self.next_q(q, actions)) - q_t
         _, clearance, self_d = self._geometry(q_t)
-        q_next, alpha = safe_step(q_t, step, (clearance, self_d), lambda x: self._geometry(x)[1:], self._pairs,
-                                  self._bounds(q_t), self.config.collision_threshold, self.margin)
-        intervened = (alpha.numpy() != 1.0).any(-1)
+        q_next, _, changed = safe_step(q_t, step, (clearance, self_d), lambda x: self._geometry(x)[1:], self._pairs,
+                                       self._bounds(q_t), self.config.collision_threshold, self.margin)
+        intervened = changed.numpy()
         slowed = actions_towards(q_next.numpy(), q, self.config)
         return np.where(intervened[:, None, None], slowed, actions), intervened
 

@@ -38,8 +38,9 @@ def test_safe_step_slows_only_the_rows_that_need_it() -> None:
     step = torch.zeros_like(q)
     step[:, 0, 0] = torch.tensor([0.2, 0.8])  # row 0 stays at 0.8 clearance; row 1 would drop to 0.2
     step[:, 1, 0] = 0.1  # arm 1 moves freely
-    q_next, alpha = safe_step(q, step, distances(q), distances, speed_pairs(), LIMITS, 0.5, 0.0)
+    q_next, alpha, changed = safe_step(q, step, distances(q), distances, speed_pairs(), LIMITS, 0.5, 0.0)
     assert alpha[0].tolist() == [1.0, 1.0] and torch.equal(q_next[0], step[0])
+    assert changed.tolist() == [False, True]
     # the slide keeps arm 0 just clear of the limit (0.5 + the 0.5 mm buffer) and leaves arm 1 alone
     assert q_next[1, 0, 0] == pytest.approx(0.4995) and q_next[1, 1, 0] == 0.1
     assert alpha[1].tolist() == pytest.approx([0.4995 / 0.8, 1.0])
@@ -51,11 +52,21 @@ def test_safe_step_slides_along_the_limit() -> None:
     q = torch.zeros(1, 2, 7, dtype=torch.float64)
     step = torch.zeros_like(q)
     step[0, 0, :2] = torch.tensor([0.3, -0.1])  # clearance 0.4 as asked
-    q_next, alpha = safe_step(q, step, distances(q), distances, speed_pairs(), LIMITS, 0.5, 0.0)
+    q_next, alpha, changed = safe_step(q, step, distances(q), distances, speed_pairs(), LIMITS, 0.5, 0.0)
     assert distances(q_next)[0] == pytest.approx(0.5005)  # down to the limit (+ the buffer), not further
     # the projection onto g·u >= -0.0995 with g = (-1, -1): g·s = -0.2, so u = s + (0.1005 / 2) g
     np.testing.assert_allclose(q_next[0, 0, :2].numpy(), [0.24975, -0.15025], atol=1e-9)
     assert alpha[0].tolist() == pytest.approx([0.8995, 1.0])  # the share of the asked motion kept
+
+
+def test_a_slide_that_keeps_all_the_asked_motion_still_counts_as_a_change() -> None:
+    # clearance = 0.5 + q[arm 0, joint 1], at D now; the step moves joint 0 only, so it keeps the arms at D (too close)
+    distances = lambda q: (0.5 + q[:, 0, 1], torch.ones(len(q), 2))  # noqa: E731
+    q, step = torch.zeros(1, 2, 7, dtype=torch.float64), torch.zeros(1, 2, 7, dtype=torch.float64)
+    step[0, 0, 0] = 0.1
+    q_next, alpha, changed = safe_step(q, step, distances(q), distances, speed_pairs(), LIMITS, 0.5, 0.01)
+    assert alpha[0].tolist() == [1.0, 1.0]  # all of the asked motion is kept...
+    assert changed[0] and q_next[0, 0, 1] > 0.0  # ...and the slide adds a move away, which must not be dropped
 
 
 def test_safe_step_backs_one_arm_off_within_the_joint_limits() -> None:
@@ -67,11 +78,11 @@ def test_safe_step_backs_one_arm_off_within_the_joint_limits() -> None:
     step = torch.zeros_like(q)
     step[0, 0, 0], step[0, 1, 1] = 0.2, -0.2
     pairs, upper = speed_pairs((1.0, 0.0, -1.0)), torch.full((7,), 3.0)
-    q_next, alpha = safe_step(q, step, distances(q), distances, pairs, (torch.full((7,), -3.0), upper), 0.5, 0.0)
+    q_next, alpha, _ = safe_step(q, step, distances(q), distances, pairs, (torch.full((7,), -3.0), upper), 0.5, 0.0)
     assert alpha[0].tolist() == [1.0, -1.0]  # arm 0 goes on while arm 1 backs off its whole step
     assert q_next[0, 0, 0] == pytest.approx(0.2) and q_next[0, 1, 1] == pytest.approx(0.1)
     upper = torch.tensor([3, 0.05, 3, 3, 3, 3, 3]).to(q)  # arm 1's back-off now stops at 0.05: clearance 0.45...
-    q_next, alpha = safe_step(q, step, distances(q), distances, pairs, (torch.full((7,), -3.0), upper), 0.5, 0.0)
+    q_next, alpha, _ = safe_step(q, step, distances(q), distances, pairs, (torch.full((7,), -3.0), upper), 0.5, 0.0)
     assert alpha[0].tolist() == [-1.0, 1.0]  # ...so the candidate was checked as clipped, and arm 0 yields instead
     assert q_next[0, 0, 0] == pytest.approx(-0.2) and q_next[0, 1, 1] == pytest.approx(-0.3)
 
