@@ -42,7 +42,7 @@ from marl_arms.kinematics import (
     forward_kinematics,
 )
 from marl_arms.rewards import RewardTerms, StepQuantities
-from marl_arms.safe_motion import DEFAULT_LEVELS, check_safety_filter, safe_step, speed_pairs
+from marl_arms.safe_motion import DEFAULT_LEVELS, check_safety_filter, reachable_box, safe_step, speed_pairs
 from marl_arms.segment_distance import segment_distance_xyz_first, segment_gap_xyz_first
 from marl_arms.simulator import (
     AFFINE_OBS_DIM,
@@ -547,11 +547,9 @@ class BatchedDualArmEnv:
         """
         q_next, _ = self.next_q(actions)
         q, step = self.q, (q_next - self._q).permute(2, 1, 0)
-        lo, hi = self._lo.flatten(), self._hi.flatten()
-        if self.config.action_mode == "delta":  # what one step can reach
-            lo, hi = torch.maximum(lo, q - self._scale), torch.minimum(hi, q + self._scale)
+        box = reachable_box(q, self._lo.flatten(), self._hi.flatten(), self.config.action_mode, self._scale)
         q_next, alpha, changed = safe_step(q, step, (self.clearance, self._self_d.T), lambda x: self.geometry(x)[1:],
-                                           self._pairs, (lo, hi), self.config.collision_threshold,
+                                           self._pairs, box, self.config.collision_threshold,
                                            self.safety_filter_margin)
         if self.config.action_mode == "delta":
             new = (q_next - q) / self._scale

@@ -71,6 +71,26 @@ def speed_pairs(levels: Sequence[float] = DEFAULT_LEVELS) -> torch.Tensor:
     return torch.tensor(forward + back_off + [(0.0, 0.0)], dtype=torch.float64)
 
 
+def reachable_box(q: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor, action_mode: str,
+                  max_step: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """What one step can reach: the joint limits and, in ``delta`` mode, ``max_step`` either way (rad).
+
+    Args:
+        q: Joint angles now (rad). Shape: (E, 2, 7).
+        lower: Lower joint limits (rad). Shape: (7,).
+        upper: Upper joint limits (rad). Shape: (7,).
+        action_mode: ``delta`` or ``absolute`` (any configuration within the limits is one step away).
+        max_step: Largest joint motion per step in ``delta`` mode (rad).
+
+    Returns:
+        ``(low, high)``, each of shape (E, 2, 7).
+    """
+    lower, upper = lower.to(q).expand_as(q), upper.to(q).expand_as(q)
+    if action_mode == "absolute":
+        return lower, upper
+    return torch.maximum(lower, q - max_step), torch.minimum(upper, q + max_step)
+
+
 def required_distance(current: torch.Tensor, threshold: float, margin: float) -> torch.Tensor:
     """Smallest acceptable next distance: ``D + margin``, or the current one where closer (m). Shape as ``current``."""
     return torch.clamp(current, min=threshold + TOLERANCE).clamp(max=threshold + margin)

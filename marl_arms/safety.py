@@ -24,7 +24,14 @@ from marl_arms.config import EnvConfig
 from marl_arms.controllers import actions_towards
 from marl_arms.evaluation import Controller
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
-from marl_arms.safe_motion import DEFAULT_LEVELS, DEFAULT_MARGIN, check_safety_filter, safe_step, speed_pairs
+from marl_arms.safe_motion import (
+    DEFAULT_LEVELS,
+    DEFAULT_MARGIN,
+    check_safety_filter,
+    reachable_box,
+    safe_step,
+    speed_pairs,
+)
 
 
 class SafetyFilter:
@@ -55,13 +62,6 @@ class SafetyFilter:
         raw = q + a * self._scale if self.config.action_mode == "delta" else self._mid + a * self._half
         return np.clip(raw, self._lo, self._hi)
 
-    def _bounds(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """What one step can reach: the joint limits and, in ``delta`` mode, the speed limit. Shapes: (E, 2, 7)."""
-        lo, hi = torch.as_tensor(self._lo), torch.as_tensor(self._hi)
-        if self.config.action_mode == "absolute":
-            return lo.expand_as(q), hi.expand_as(q)
-        return torch.maximum(lo, q - self._scale), torch.minimum(hi, q + self._scale)
-
     def __call__(self, q: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Filters one step of actions.
 
@@ -80,7 +80,9 @@ class SafetyFilter:
         step = torch.as_tensor(self.next_q(q, actions)) - q_t
         _, clearance, self_d = self._geometry(q_t)
         q_next, _, changed = safe_step(q_t, step, (clearance, self_d), lambda x: self._geometry(x)[1:], self._pairs,
-                                       self._bounds(q_t), self.config.collision_threshold, self.margin)
+                                       reachable_box(q_t, torch.as_tensor(self._lo), torch.as_tensor(self._hi),
+                                                     self.config.action_mode, self._scale),
+                                       self.config.collision_threshold, self.margin)
         intervened = changed.numpy()
         slowed = actions_towards(q_next.numpy(), q, self.config)
         return np.where(intervened[:, None, None], slowed, actions), intervened
