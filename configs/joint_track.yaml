@@ -6,6 +6,8 @@ num_envs: 1024
 iterations: 600
 time_limit_minutes: 13.0
 collision_backend: torch
+compile_env: true
+torch_threads: 0
 close_start_share: 0.0
 close_start_clearance: 0.1
 eval_episodes: 1000
@@ -65,8 +67,9 @@ runner:
     - critic
   logger: tensorboard
   check_for_nan: true
+  torch_compile_mode: max-autotune-no-cudagraphs
   algorithm:
-    class_name: PPO
+    class_name: trainers.ppo:PPO
     num_learning_epochs: 5
     num_mini_batches: 4
     clip_param: 0.2
@@ -78,6 +81,7 @@ runner:
     max_grad_norm: 1.0
     schedule: adaptive
     desired_kl: 0.01
+    use_mixed_precision: true
   actor:
     class_name: MLPModel
     hidden_dims:

@@ -46,6 +46,10 @@ class TrainConfig:
     """Stop learning after the iteration that crosses this wall-clock budget (0: no limit); checkpoint kept."""
     collision_backend: str = "torch"
     """Batched env's distance kernel during training: ``torch`` (closed form) or ``coal``."""
+    compile_env: bool = False
+    """``torch.compile`` the batched env's step (torch backend; the first step compiles for ~20-60 s)."""
+    torch_threads: int = 0
+    """Torch's intra-op threads for training (0: torch's default, one per core); the evaluation uses 1."""
     close_start_share: float = 0.0
     """Training curriculum (reach): share of episodes started with the arms close (see ``BatchedDualArmEnv``)."""
     close_start_clearance: float = 0.1
@@ -109,6 +113,8 @@ class TrainConfig:
         for key in ("num_envs", "iterations"):
             if getattr(self, key) < 1:
                 raise ValueError(f"{key} must be >= 1, got {getattr(self, key)!r}")
+        if self.torch_threads < 0:
+            raise ValueError(f"torch_threads must be >= 0 (0: torch's default), got {self.torch_threads!r}")
         if self.time_limit_minutes < 0:
             raise ValueError(f"time_limit_minutes must be >= 0, got {self.time_limit_minutes!r}")
         if self.eval_episodes < 0:
@@ -137,6 +143,20 @@ def _check_type(key: str, value: Any, default: Any) -> None:
         raise ValueError(f"{key} must be of type {kind}, got {value!r} ({type(value).__name__})")
 
 
+def constructor_parameters(cls: type) -> dict[str, inspect.Parameter]:
+    """The keyword parameters of ``cls(...)``: its ``__init__``'s, and its bases' where it passes ``**kwargs`` on."""
+    params: dict[str, inspect.Parameter] = {}
+    for klass in cls.__mro__:
+        if klass is object or "__init__" not in vars(klass):
+            continue
+        own = inspect.signature(klass.__init__).parameters
+        named = {k: v for k, v in own.items() if v.kind not in (v.VAR_KEYWORD, v.VAR_POSITIONAL)}
+        params.update({k: v for k, v in named.items() if k not in params})
+        if not any(v.kind is v.VAR_KEYWORD for v in own.values()):
+            break
+    return params
+
+
 def _check_component(path: str, spec: Any, kind: str) -> None:
     """Checks a ``{class_name: ..., **kwargs}`` dict against the named class's constructor."""
     if not isinstance(spec, dict) or "class_name" not in spec:
@@ -145,7 +165,7 @@ def _check_component(path: str, spec: Any, kind: str) -> None:
         cls = resolve_callable(spec["class_name"])
     except Exception as exc:  # noqa: BLE001 - rsl-rl raises several kinds
         raise ValueError(f"runner.{path}.class_name: cannot resolve {spec['class_name']!r} ({exc})") from exc
-    params = inspect.signature(cls.__init__).parameters
+    params = constructor_parameters(cls)
     allowed = set(params) - RUNNER_INTERNAL[kind]
     for key, value in spec.items():
         if key == "class_name":

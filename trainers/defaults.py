@@ -34,6 +34,11 @@ SAFETY_FILTER_TRAINING = {"reach": {"train_safety_filter": True, "safety_filter_
 away. The track task has not been tuned with it, so it trains without."""
 
 
+TORCH_COMPILE_MODE = "max-autotune-no-cudagraphs"
+"""The speed levers of ``scripts/bench_train.py`` (with ``use_mixed_precision``, rsl-rl's bf16 autocast of the
+update, and ``compile_env``): ``torch.compile`` of the actor and critic (rsl-rl's ``torch_compile_mode``)."""
+
+
 def _model(stochastic: bool) -> dict[str, Any]:
     model: dict[str, Any] = {"class_name": "MLPModel", "hidden_dims": list(HIDDEN_DIMS), "activation": "elu",
                              "obs_normalization": True}
@@ -50,8 +55,9 @@ def default_runner(trainer: str) -> dict[str, Any]:
         "obs_groups": copy.deepcopy(OBS_GROUPS[trainer]),
         "logger": "tensorboard",
         "check_for_nan": True,
+        "torch_compile_mode": TORCH_COMPILE_MODE,
         "algorithm": {
-            "class_name": "PPO",
+            "class_name": "trainers.ppo:PPO",
             "num_learning_epochs": 5,
             "num_mini_batches": 4,
             "clip_param": 0.2,
@@ -63,6 +69,7 @@ def default_runner(trainer: str) -> dict[str, Any]:
             "max_grad_norm": 1.0,
             "schedule": "adaptive",
             "desired_kl": 0.01,
+            "use_mixed_precision": True,
         },
         "actor": _model(stochastic=True),
         "critic": _model(stochastic=False),
@@ -80,6 +87,8 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "iterations": TASK_BUDGETS[task]["iterations"],
         "time_limit_minutes": 13.0,
         "collision_backend": "torch",
+        "compile_env": True,
+        "torch_threads": 0,
         "close_start_share": CLOSE_START_SHARE[task],
         "close_start_clearance": 0.1,
         "eval_episodes": 1000,

@@ -96,7 +96,7 @@ class ProgressPrinter:
 def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: int) -> SafeOnPolicyRunner:
     """The batched env, its rsl-rl adapter and the runner for ``config``."""
     env = BatchedDualArmEnv(config.env_config(), config.num_envs, device=device,
-                            collision_backend=config.collision_backend, seed=seed,
+                            collision_backend=config.collision_backend, seed=seed, compile=config.compile_env,
                             close_start_share=config.close_start_share,
                             close_start_clearance=config.close_start_clearance,
                             safety_filter_margin=config.safety_filter_margin if config.train_safety_filter else None,
@@ -123,6 +123,8 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evalua
     world, rank, device = distributed_rank(config.device)
     reuse_freed_memory()  # eager env temporaries stay in glibc's pool instead of faulting in fresh pages
     seed_everything(config.seed + rank)
+    if config.torch_threads:
+        torch.set_num_threads(config.torch_threads)
     if rank == 0:
         run_dir.mkdir(parents=True, exist_ok=True)
         atomic_write_text(yaml.safe_dump(config.to_dict(), sort_keys=False), run_dir / "config.yaml")

@@ -1,0 +1,141 @@
+"""Throughput of the whole learning loop (rollout + PPO update) for the main job's config, lever by lever.
+
+Each variant is the embedded default config (``trainers/defaults.py``, what ``python scripts/train_marl.py`` trains)
+with some ``--set``-style overrides. For each variant and thread count it builds the runner ``--repeats`` times
+(seeds 0, 1, ...), runs ``--warmup`` iterations (``torch.compile`` happens there), then times ``--iterations``
+iterations and reports the median over the repeats:
+
+* ``learn_env_steps_per_s``: env-steps (one env-step = both arms stepped once) per second of wall time of the
+  timed iterations (rollout, GAE, update and rsl-rl's book-keeping);
+* ``collect_s`` / ``learn_s``: rsl-rl's own split of an iteration (rollout; GAE + update);
+* ``iterations_13_min``: 780 s divided by the seconds per iteration (the main job's time limit, startup excluded);
+* ``speedup``: against the first variant at the same thread count.
+
+The default variants add the levers one at a time, from rsl-rl's plain ``PPO`` in fp32 (the config before the
+levers) to today's default, and then take each lever out of the default again.
+
+    python scripts/bench_train.py [--iterations 4] [--warmup 2] [--repeats 3] [--threads 2 1]
+        [--variant NAME=KEY=VALUE,KEY=VALUE ...] [--set KEY=VALUE ...] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import statistics
+import time
+
+import torch
+
+from marl_arms.batched_env import reuse_freed_memory
+from trainers.config import TrainConfig, apply_overrides
+from trainers.defaults import default_config
+from trainers.train import build_runner, seed_everything
+
+TIME_LIMIT_S = 780.0
+BEFORE = ["runner.algorithm.class_name=PPO", "runner.algorithm.use_mixed_precision=false",
+          "runner.torch_compile_mode=null", "compile_env=false"]
+"""The levers all off: the main job's config before this benchmark existed (commit 42a96c3)."""
+VARIANTS: dict[str, list[str]] = {
+    "before: rsl-rl PPO, fp32": BEFORE,
+    "+ index_select mini-batches": BEFORE[1:],
+    "+ bf16 update": BEFORE[2:],
+    "+ torch.compile models": BEFORE[3:],
+    "+ torch.compile env = the default": [],
+    "default, fp32 update": ["runner.algorithm.use_mixed_precision=false"],
+    "default, models not compiled": ["runner.torch_compile_mode=null"],
+    "default, rsl-rl PPO": ["runner.algorithm.class_name=PPO"],
+}
+
+
+def parse_variant(text: str) -> tuple[str, list[str]]:
+    """``NAME=KEY=VALUE,KEY=VALUE`` -> ``(NAME, ["KEY=VALUE", ...])``."""
+    name, _, sets = text.partition("=")
+    if not name or not sets:
+        raise argparse.ArgumentTypeError(f"--variant expects NAME=KEY=VALUE[,KEY=VALUE...], got {text!r}")
+    return name, sets.split(",")
+
+
+def time_iterations(config: TrainConfig, seed: int, warmup: int, iterations: int) -> dict[str, float]:
+    """Builds a runner, runs ``warmup`` iterations, then times ``iterations`` more.
+
+    Returns:
+        ``{"seconds_per_iteration", "collect_s", "learn_s"}`` of the timed iterations (medians for the split).
+    """
+    seed_everything(seed)
+    with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the models and each iteration
+        runner = build_runner(config, None, config.device, seed)
+        split: list[tuple[float, float]] = []
+        runner.logger.log = lambda **kw: split.append((kw["collect_time"], kw["learn_time"]))
+        runner.learn(warmup, init_at_random_ep_len=True)
+        split.clear()
+        start = time.perf_counter()
+        runner.learn(iterations)
+        seconds = (time.perf_counter() - start) / iterations
+    return {"seconds_per_iteration": seconds, "collect_s": statistics.median(c for c, _ in split),
+            "learn_s": statistics.median(u for _, u in split)}
+
+
+def measure(overrides: list[str], threads: int, args: argparse.Namespace) -> dict[str, float]:
+    """The median figures of one variant at ``threads`` torch threads."""
+    config = TrainConfig.from_dict(apply_overrides(default_config(), [*args.overrides, *overrides]))
+    torch.set_num_threads(threads)
+    runs = [time_iterations(config, seed, args.warmup, args.iterations) for seed in range(args.repeats)]
+    seconds = statistics.median(r["seconds_per_iteration"] for r in runs)
+    per_iteration = config.num_envs * config.runner["num_steps_per_env"]
+    return {"learn_env_steps_per_s": per_iteration / seconds, "seconds_per_iteration": seconds,
+            "collect_s": statistics.median(r["collect_s"] for r in runs),
+            "learn_s": statistics.median(r["learn_s"] for r in runs),
+            "iterations_13_min": TIME_LIMIT_S / seconds}
+
+
+def markdown(rows: list[dict]) -> str:
+    """The results as a markdown table."""
+    lines = ["| variant | threads | env-steps/s | s / iteration (collect + learn) | iterations in 13 min | speedup |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['variant']} | {r['threads']} | {r['learn_env_steps_per_s']:,.0f} | "
+                     f"{r['seconds_per_iteration']:.3f} ({r['collect_s']:.3f} + {r['learn_s']:.3f}) | "
+                     f"{r['iterations_13_min']:.0f} | {r['speedup']:.2f}x |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--iterations", type=int, default=4, help="timed iterations per run")
+    p.add_argument("--warmup", type=int, default=2, help="untimed iterations first (compilation happens here)")
+    p.add_argument("--repeats", type=int, default=3, help="runs per variant (the median is reported)")
+    p.add_argument("--threads", type=int, nargs="+", default=[2, 1], help="torch thread counts to measure")
+    p.add_argument("--variant", type=parse_variant, action="append", default=None,
+                   help="NAME=KEY=VALUE,... instead of the default variants (repeatable)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override applied to every variant")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    args = p.parse_args(argv)
+    for key in ("iterations", "warmup", "repeats"):
+        if getattr(args, key) < (0 if key == "warmup" else 1):
+            p.error(f"--{key} must be >= {0 if key == 'warmup' else 1}, got {getattr(args, key)}")
+    reuse_freed_memory()
+    variants = dict(args.variant) if args.variant else VARIANTS
+    rows = []
+    for threads in args.threads:
+        first = None
+        for name, overrides in variants.items():
+            row = {"variant": name, "threads": threads, "overrides": overrides, **measure(overrides, threads, args)}
+            first = first or row["learn_env_steps_per_s"]
+            row["speedup"] = row["learn_env_steps_per_s"] / first
+            rows.append(row)
+            if not args.json:
+                print(f"{name} ({threads} threads): {row['learn_env_steps_per_s']:,.0f} env-steps/s", flush=True)
+    default = next((r for r in rows if not r["overrides"]), rows[0])
+    if args.json:
+        print(json.dumps({"learn_env_steps_per_s": default["learn_env_steps_per_s"], "threads": default["threads"],
+                          "variants": rows}, indent=2))
+    else:
+        print(markdown(rows))
+
+
+if __name__ == "__main__":
+    main()
