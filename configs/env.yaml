@@ -16,6 +16,8 @@ base_poses: null
 success_threshold: 0.01
 track_max_amplitude: 0.6
 track_speed_fraction: 0.5
+cost_margin: 0.01
+cross_margin: 0.1
 max_sampling_tries: 1000
 rewards:
   position_error_l2:

@@ -3,7 +3,7 @@ trainer: joint
 seed: 0
 device: cpu
 num_envs: 1024
-iterations: 600
+iterations: 1500
 time_limit_minutes: 13.0
 collision_backend: torch
 compile_env: true
@@ -34,6 +34,8 @@ env:
   success_threshold: 0.01
   track_max_amplitude: 0.6
   track_speed_fraction: 0.5
+  cost_margin: 0.01
+  cross_margin: 0.1
   max_sampling_tries: 1000
   rewards:
     position_error_l2:

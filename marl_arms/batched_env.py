@@ -30,7 +30,8 @@ import numpy as np
 import torch
 
 from marl_arms.collision import AXIS_CONTACT, SELF_PAIRS, CoalCollisionChecker, capsule_poses
-from marl_arms.config import EnvConfig
+from marl_arms.config import STATIC_TASKS, EnvConfig
+from marl_arms.costs import near_collision
 from marl_arms.kinematics import (
     DH_A,
     DH_ALPHA,
@@ -53,7 +54,16 @@ from marl_arms.simulator import (
     near_contact,
     observation_map,
 )
-from marl_arms.tasks import TrajectoryParams, is_collision_free, trajectory_from_uniform, trajectory_q, uniform_configs
+from marl_arms.tasks import (
+    TrajectoryParams,
+    is_collision_free,
+    mid_plane,
+    on_side,
+    past_mid_plane,
+    trajectory_from_uniform,
+    trajectory_q,
+    uniform_configs,
+)
 
 COLLISION_BACKENDS = ("torch", "coal")
 
@@ -84,7 +94,8 @@ def check_close_starts(config: EnvConfig, share: float, clearance: float) -> Non
         raise ValueError(f"close_start_share must be a number in [0, 1], got {share!r}")
     if share and config.task != "reach":
         raise ValueError(f"close_start_share applies to the reach task only (track episodes start on their "
-                         f"trajectory), got {share!r} with task={config.task!r}; set close_start_share=0")
+                         f"trajectory, cross episodes on the own side), got {share!r} with task={config.task!r}; "
+                         f"set close_start_share=0")
     d = config.collision_threshold
     if isinstance(clearance, bool) or not isinstance(clearance, (int, float)) or (share and not clearance > d):
         raise ValueError(f"close_start_clearance must be a number > collision_threshold={d} m, got {clearance!r}")
@@ -176,7 +187,8 @@ class BatchedStep:
         reward: Per-agent reward. Shape: (N, 2).
         terminated: Always False. Shape: (N,).
         truncated: True where the episode reached ``max_steps`` (and was reset). Shape: (N,).
-        info: ``pos_error`` (N, 2), ``clearance`` (N,), ``collision`` (N,), ``self_distance`` (N, 2),
+        info: ``pos_error`` (N, 2), ``clearance`` (N,), ``cost`` (N,) (the shared safety cost of
+            :mod:`marl_arms.costs`), ``collision`` (N,), ``self_distance`` (N, 2),
             ``joints_clipped`` (N, 2), ``reward_terms`` (name -> (N, 2) weighted), ``state`` (N, 37); when an env
             finished, also ``final_observation`` (N, 2, 38) and ``final_state`` (N, 37) from before the reset; with
             the safety filter in the loop, ``safety_filter_slowdown`` (N, 2), the share of motion it took away.
@@ -260,7 +272,8 @@ class BatchedDualArmEnv:
         self._obs_offset = torch.as_tensor(offset.reshape(-1, 1), **kw)  # (68, 1)
         self._rows = torch.arange(self.num_envs, device=self.device)
         self._times = torch.arange(c.max_steps + 1, **kw) * c.dt
-        n, self._num_targets = self.num_envs, 1 if c.task == "reach" else c.max_steps + 1
+        n, self._num_targets = self.num_envs, 1 if c.task in STATIC_TASKS else c.max_steps + 1
+        self._mid_plane = tuple(torch.as_tensor(v, **kw) for v in mid_plane(self.base_poses))
         # internal layouts put the batch last (joint or xyz first): elementwise ops and reductions stay contiguous
         self._q = torch.zeros(NUM_JOINTS, 2, n, **kw)
         self.t = torch.zeros(n, dtype=torch.long, device=self.device)
@@ -361,10 +374,13 @@ class BatchedDualArmEnv:
         if len(env_ids) == 0:
             return
         k, c = len(env_ids), self.config
-        if c.task == "reach":
-            target_q, targets = self._sample_free(k, lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS)))
-            q0, _ = self._sample_free(k, lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS)),
-                                      self._start_clearance_bounds(k))
+        if c.task in STATIC_TASKS:
+            if c.task == "reach":
+                draw_target = draw_start = lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS))  # noqa: E731
+            else:
+                draw_target, draw_start = (lambda m: self._draw_sided(m, True)), (lambda m: self._draw_sided(m, False))
+            target_q, targets = self._sample_free(k, draw_target)
+            q0, _ = self._sample_free(k, draw_start, self._start_clearance_bounds(k))
             q0 = q0[:, 0]
         else:
             target_q, targets = self._sample_free(k, self._draw_trajectories)
@@ -381,6 +397,23 @@ class BatchedDualArmEnv:
 
     def _rand(self, *shape: int) -> torch.Tensor:
         return torch.rand(shape, generator=self._generator, dtype=self.dtype, device=self.device)
+
+    def _draw_sided(self, m: int, beyond: bool) -> torch.Tensor:
+        """Task ``cross``: per arm, uniform configurations with the end effector past the mid-plane (``beyond``) or
+        on the own side, each row and arm drawn until it is. Shape: (m, 1, 2, 7)."""
+        out = self._rand(m, 2, NUM_JOINTS)
+        need = torch.ones(m, 2, dtype=torch.bool, device=self.device)
+        for _ in range(self.config.max_sampling_tries):
+            q = uniform_configs(self._rand(m, 2, NUM_JOINTS))
+            ee = self.fk.origins_joint_first(q.permute(2, 1, 0))[-1].permute(2, 1, 0)  # (m, 2, 3)
+            ok = on_side(past_mid_plane(ee, *self._mid_plane), self.config.cross_margin, beyond) & need
+            out = torch.where(ok[..., None], q, out)
+            need &= ~ok
+            if not bool(need.any()):
+                return out[:, None]
+        raise RuntimeError(f"no configuration with the end effector {'past' if beyond else 'on the own side of'} "
+                           f"the mid-plane by cross_margin={self.config.cross_margin} m for {int(need.sum())} "
+                           f"arm(s) in max_sampling_tries={self.config.max_sampling_tries} rounds")
 
     def _draw_trajectories(self, m: int) -> torch.Tensor:
         """Joint trajectories of ``m`` new tracking episodes. Shape: (m, max_steps + 1, 2, 7)."""
@@ -407,7 +440,7 @@ class BatchedDualArmEnv:
         """
         pending = torch.arange(k, device=self.device)
         out_q = out_ee = None
-        tries, steps = 0, 1 if self.config.task == "reach" else self.config.max_steps + 1
+        tries, steps = 0, 1 if self.config.task in STATIC_TASKS else self.config.max_steps + 1
         while tries < self.config.max_sampling_tries:
             p = len(pending)
             per_row = max(1, min(16, SAMPLING_BATCH // (p * steps), self.config.max_sampling_tries - tries))
@@ -567,6 +600,8 @@ class BatchedDualArmEnv:
             self._transition_fn(actions))
         truncated = self.t >= self.max_steps
         info = {"pos_error": pos_error, "clearance": self.clearance,
+                "cost": near_collision(self.clearance, self._self_d.T, self.config.collision_threshold,
+                                       self.config.cost_margin),
                 "collision": self.clearance < self.config.collision_threshold, "self_distance": self._self_d.T,
                 "joints_clipped": clipped.T, "reward_terms": dict(zip(self.rewards.names, terms))}
         if slowdown is not None:

@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+from marl_arms.config import TASKS
 from marl_arms.controllers import FACTORIES, LoadedController, ik_reference, load_controller
 from marl_arms.metrics import jsonable
 
@@ -28,7 +29,7 @@ def _eval_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="evaluate a run, checkpoint, ONNX file, fk_supervised model or the IK reference")
     p.add_argument("path", nargs="?", help="run folder (latest checkpoint), model_<it>.pt, .onnx or fk model file")
     p.add_argument("--episodes", type=int, default=1000, help="evaluation episodes (default 1000)")
-    p.add_argument("--task", choices=("reach", "track"), help="task (default: the one it was trained on)")
+    p.add_argument("--task", choices=TASKS, help="task (default: the one it was trained on)")
     p.add_argument("--seed", type=int, default=10_000, help="seed of the first episode (default 10000)")
     p.add_argument("--json", metavar="FILE", help="write the metrics as JSON")
     p.add_argument("--render", metavar="GIF", help="write an animated GIF of the first episodes")

@@ -13,7 +13,9 @@ from typing import Any
 
 import numpy as np
 
-TASKS = ("reach", "track")
+TASKS = ("reach", "cross", "track")
+STATIC_TASKS = ("reach", "cross")
+"""Tasks with one static target per arm (the others follow a target trajectory)."""
 ACTION_MODES = ("delta", "absolute")
 
 
@@ -36,7 +38,8 @@ class EnvConfig:
     """Every setting of the dual-arm environment (SI units: metres, radians, seconds)."""
 
     task: str = "reach"
-    """``reach`` (one static target per arm) or ``track`` (a target trajectory l(t) per arm)."""
+    """``reach`` (one static target per arm), ``cross`` (reach, each target past the shoulders' mid-plane on the
+    other arm's side, each start on the own side) or ``track`` (a target trajectory l(t) per arm)."""
     max_steps: int = 100
     """Episode length; the episode is truncated after this many steps."""
     dt: float = 0.05
@@ -63,6 +66,10 @@ class EnvConfig:
     """Largest joint amplitude of a tracking trajectory, as a share of the room to the nearer joint limit."""
     track_speed_fraction: float = 0.5
     """Peak joint speed of a trajectory as a share of ``max_joint_speed``."""
+    cost_margin: float = 0.01
+    """Safety cost (:mod:`marl_arms.costs`): a step costs 1 when a distance is below D + this margin (m)."""
+    cross_margin: float = 0.1
+    """Task ``cross``: how far past the shoulders' mid-plane each target lies, and each start on the own side (m)."""
     max_sampling_tries: int = 1000
     """Rejection-sampling budget for collision-free targets and starts."""
     rewards: dict[str, dict[str, float]] = field(default_factory=default_rewards)
@@ -97,6 +104,8 @@ class EnvConfig:
         _number("collision_threshold", self.collision_threshold, low=0.0)
         _number("shoulder_yaw_deg", self.shoulder_yaw_deg)
         _number("shoulder_height", self.shoulder_height)
+        _number("cross_margin", self.cross_margin, low=0.0)
+        _number("cost_margin", self.cost_margin, low=0.0)
         _number("track_max_amplitude", self.track_max_amplitude, low=0.0, strict=True)
         if self.track_max_amplitude > 1.0:
             raise ValueError(f"track_max_amplitude must be in (0, 1], got {self.track_max_amplitude!r}")

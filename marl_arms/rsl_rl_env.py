@@ -11,10 +11,12 @@ adapter                rows         action      ``policy`` group                
 Multi-agent rows are env-major (``[e0/arm_0, e0/arm_1, e1/arm_0, ...]``): each agent-row gets its own reward (the
 shared collision penalty included in both), and the env's done and time-out flags repeated per agent. The joint
 adapter's reward is the sum of both agents' rewards (the team return). Rewards, dones and ``extras["time_outs"]`` are
-1-D; ``dones`` include time-outs (there are no terminations). ``extras["log"]`` holds per-step means of each weighted
-reward term (``Reward/<name>``), the position error (``Metrics/pos_error_mm``; at the last step of the episodes that
-ended: ``Metrics/final_pos_error_mm``), the collision rate, the clearance and, with the safety filter in the loop,
-the share of env-steps it changed (``Metrics/safety_filter_rate``).
+1-D; ``dones`` include time-outs (there are no terminations). ``extras["costs"]`` (1-D) holds each row's shared
+safety cost (:mod:`marl_arms.costs`; both agents of an env get the same), which the constrained trainer reads.
+``extras["log"]`` holds per-step means of each weighted reward term (``Reward/<name>``), the position error
+(``Metrics/pos_error_mm``; at the last step of the episodes that ended: ``Metrics/final_pos_error_mm``), the
+collision rate, the mean safety cost (``Metrics/cost``), the clearance and, with the safety filter in the loop, the
+share of env-steps it changed (``Metrics/safety_filter_rate``).
 
 ``OnPolicyRunner.learn(init_at_random_ep_len=True)`` assigns independent random values to ``episode_length_buf``;
 the multi-agent adapter maps that buffer onto the envs (arm 0's row of each env wins), so both agents of an env stay
@@ -65,6 +67,7 @@ def step_log(env: BatchedDualArmEnv, step: BatchedStep) -> dict[str, torch.Tenso
     log = {f"Reward/{name}": value.mean() for name, value in info["reward_terms"].items()}
     log["Metrics/pos_error_mm"] = 1000.0 * info["pos_error"].mean()
     log["Metrics/collision_rate"] = info["collision"].to(env.dtype).mean()
+    log["Metrics/cost"] = info["cost"].mean()
     log["Metrics/clearance_mean_m"] = info["clearance"].mean()
     if "safety_filter_slowdown" in info:  # share of env-steps the in-the-loop safety filter changed
         log["Metrics/safety_filter_rate"] = (info["safety_filter_slowdown"] > 0).any(1).to(env.dtype).mean()
@@ -136,6 +139,7 @@ class MultiAgentVecEnv(_BatchedVecEnv):
         step, extras = self._step(agent_rows_to_env(actions))
         dones = repeat_per_agent(step.truncated | step.terminated)
         extras["time_outs"] = repeat_per_agent(step.truncated)
+        extras["costs"] = repeat_per_agent(step.info["cost"])
         return self._obs, env_to_agent_rows(step.reward), dones, extras
 
 
@@ -169,4 +173,5 @@ class JointVecEnv(_BatchedVecEnv):
                              f"joints), got shape {tuple(actions.shape)}")
         step, extras = self._step(joint_to_agent_actions(actions))
         extras["time_outs"] = step.truncated
+        extras["costs"] = step.info["cost"]
         return self._obs, step.reward.sum(1), step.truncated | step.terminated, extras

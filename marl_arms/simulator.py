@@ -15,12 +15,12 @@ import numpy as np
 
 from marl_arms.backend import Array
 from marl_arms.collision import CoalCollisionChecker
-from marl_arms.config import EnvConfig
+from marl_arms.config import STATIC_TASKS, EnvConfig
 from marl_arms.fast_fk import DualArmFK
 from marl_arms.fast_rewards import CompiledRewardTerms
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
 from marl_arms.rewards import RewardTerms, StepQuantities
-from marl_arms.tasks import trajectory_from_uniform, trajectory_q, uniform_configs
+from marl_arms.tasks import mid_plane, on_side, past_mid_plane, trajectory_from_uniform, trajectory_q, uniform_configs
 
 AFFINE_OBS_DIM = 34
 """Observation slots that are an affine map of the state (see :func:`observation_map`)."""
@@ -28,6 +28,8 @@ OBS_DIM = 38
 STATE_DIM = 37
 FINE_ERROR_RADIUS = 0.01
 """Radius of the magnified own error (m): observation slots 34-36 hold ``e / max(|e|, r)``."""
+SIDE_BATCH = 64
+"""Configurations one round of the per-arm side sampling of the ``cross`` task draws."""
 NEAR_CONTACT_SCALE = 0.02
 """Width of the magnified clearance (m): observation slot 37 holds ``clip((clearance - D) / w, -1, 1)``."""
 
@@ -232,6 +234,7 @@ class DualArmSim:
         self._half_range = 0.5 * (JOINT_UPPER - JOINT_LOWER)
         self._mid = 0.5 * (JOINT_UPPER + JOINT_LOWER)
         self._obs_matrix, self._obs_offset = observation_map(self.base_poses)
+        self._mid_plane = mid_plane(self.base_poses)
 
     # ------------------------------------------------------------------ distances
     def geometry(self, q: np.ndarray) -> tuple[float, float, float]:
@@ -267,12 +270,34 @@ class DualArmSim:
             "the layout, link_radii or collision_threshold leave too little free space"
         )
 
+    def _draw_sided(self, rng: np.random.Generator, beyond: bool) -> np.ndarray:
+        """Per arm, a uniform configuration whose end effector is past the mid-plane (``beyond``) or on the own side
+        (task ``cross``, see :mod:`marl_arms.tasks`). Shape: (2, 7)."""
+        out, need = np.empty((2, NUM_JOINTS)), np.ones(2, dtype=bool)
+        for _ in range(self.config.max_sampling_tries):
+            q = uniform_configs(rng.random((SIDE_BATCH, 2, NUM_JOINTS)))
+            past = past_mid_plane(forward_kinematics(q, self.base_poses)[..., -1, :3, 3], *self._mid_plane)
+            ok = on_side(past, self.config.cross_margin, beyond) & need
+            for arm in np.flatnonzero(ok.any(0)):
+                out[arm] = q[np.argmax(ok[:, arm]), arm]
+            need &= ~ok.any(0)
+            if not need.any():
+                return out
+        raise RuntimeError(f"no configuration of arm(s) {np.flatnonzero(need).tolist()} with the end effector "
+                           f"{'past' if beyond else 'on the own side of'} the mid-plane by cross_margin="
+                           f"{self.config.cross_margin} m in max_sampling_tries={self.config.max_sampling_tries} "
+                           f"rounds")
+
     def sample_episode(self, rng: np.random.Generator) -> Episode:
         """Draws a collision-free episode for the configured task."""
         c = self.config
-        if c.task == "reach":
-            target = self._sample_free(rng, lambda: uniform_configs(rng.random((2, NUM_JOINTS))))
-            q0 = self._sample_free(rng, lambda: uniform_configs(rng.random((2, NUM_JOINTS))))
+        if c.task in STATIC_TASKS:
+            if c.task == "reach":
+                draw_target = draw_start = lambda: uniform_configs(rng.random((2, NUM_JOINTS)))  # noqa: E731
+            else:
+                draw_target, draw_start = (lambda: self._draw_sided(rng, True)), (lambda: self._draw_sided(rng, False))
+            target = self._sample_free(rng, draw_target)
+            q0 = self._sample_free(rng, draw_start)
             return Episode(q0, np.repeat(target[None], c.max_steps + 1, axis=0))
         times = np.arange(c.max_steps + 1) * c.dt
         peak = c.track_speed_fraction * c.max_joint_speed
@@ -289,7 +314,7 @@ class DualArmSim:
         self.episode = episode
         self.t = 0
         self.q = np.array(episode.q0, dtype=np.float64)
-        unique = episode.target_q[:1] if self.config.task == "reach" else episode.target_q
+        unique = episode.target_q[:1] if self.config.task in STATIC_TASKS else episode.target_q
         tips = forward_kinematics(unique, self.base_poses)[..., -1, :, :]
         tips = np.broadcast_to(tips, (len(episode.target_q), *tips.shape[1:]))
         self.target_pos = tips[..., :3, 3]

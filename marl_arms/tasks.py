@@ -5,6 +5,12 @@ kinematics. Only collision-free pairs are kept (inter-arm clearance and both sel
 is solvable.
 
 * ``reach``: one static target configuration per arm; the start is another collision-free configuration.
+* ``cross``: ``reach`` where the arms must pass each other. The mid-plane is the plane that bisects the two
+  shoulder origins (``y = 0`` in the default layout). Each arm's target end effector lies at least ``cross_margin``
+  past it, on the other arm's side, and each arm starts with its end effector at least ``cross_margin`` on its own
+  side. Each arm's target and start configurations are drawn per arm (uniform within the ranges, kept when the end
+  effector is on the asked side), then paired and kept when collision-free, so no episode is wasted on a rejected
+  partner.
 * ``track``: each arm follows ``q*(t) = c + A sin(ω t + φ)`` per joint — smooth, inside the joint limits, with peak
   joint speed at most ``track_speed_fraction * max_joint_speed`` — and its target trajectory is
   ``l(t) = FK(q*(t))``; the whole trajectory pair is collision-free. The arms start on it, at ``q*(0)``.
@@ -73,6 +79,34 @@ def uniform_configs(u: Array) -> Array:
 
 def _limits_like(u: Array) -> tuple[Array, Array]:
     return as_like(JOINT_LOWER, u), as_like(JOINT_UPPER, u)
+
+
+def mid_plane(base_poses: Array) -> tuple[Array, Array]:
+    """The plane bisecting the two shoulder origins: ``(unit normal from arm 0 towards arm 1 (3,), point (3,))``."""
+    xp = namespace(base_poses)
+    p0, p1 = base_poses[0, :3, 3], base_poses[1, :3, 3]
+    axis = p1 - p0
+    return axis / xp.sqrt((axis * axis).sum()), 0.5 * (p0 + p1)
+
+
+def past_mid_plane(ee: Array, normal: Array, point: Array) -> Array:
+    """How far each arm's end effector lies past the mid-plane on the other arm's side (m; negative: own side).
+
+    Args:
+        ee: End-effector positions (world). Shape: (..., 2, 3).
+        normal: Unit normal from arm 0 towards arm 1. Shape: (3,).
+        point: A point of the plane. Shape: (3,).
+
+    Returns:
+        Signed distances. Shape: (..., 2).
+    """
+    towards_arm_1 = ((ee - as_like(point, ee)) * as_like(normal, ee)).sum(-1)
+    return towards_arm_1 * as_like([1.0, -1.0], ee)
+
+
+def on_side(past: Array, margin: float, beyond: bool) -> Array:
+    """``past >= margin`` (the other arm's side) when ``beyond``, else ``past <= -margin`` (the own side)."""
+    return past >= margin if beyond else past <= -margin
 
 
 def is_collision_free(clearance: Array, self_distance: Array, threshold: float) -> Array:

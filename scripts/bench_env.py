@@ -126,6 +126,7 @@ def measure(args: argparse.Namespace) -> dict[str, float]:
     figures["parallel_env_steps_per_s"] = statistics.median(
         [parallel_env_rate(args.seconds, seed=k) for k in range(args.repeats)])
     figures["naive_motion_collision_share"] = naive_motion_collision_share(episodes=args.episodes)
+    figures["naive_motion_collision_share_cross"] = naive_motion_collision_share(episodes=args.episodes, task="cross")
     for n in sizes:
         for backend in BACKENDS:
             figures[f"batched_{backend}_{n}_env_steps_per_s"] = batched_rate(n, backend, args.seconds, args.repeats)
@@ -148,7 +149,7 @@ def report(figures: dict[str, float], args: argparse.Namespace) -> None:
           f"medians of {args.repeats} x {args.seconds:g} s")
     print(f"ParallelEnv, random actions: {figures['parallel_env_steps_per_s']:,.0f} env-steps/s")
     print(f"naive joint-space motion through a collision: {100 * figures['naive_motion_collision_share']:.1f} % "
-          f"of {args.episodes} episodes")
+          f"of {args.episodes} reach episodes, {100 * figures['naive_motion_collision_share_cross']:.1f} % of cross")
     for key, value in figures.items():
         if key.startswith(("batched_", "rsl_rl_")):
             print(f"{key.removesuffix('_env_steps_per_s'):>40}: {value:>12,.0f} env-steps/s")

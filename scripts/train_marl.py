@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+from marl_arms.config import TASKS
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
 from trainers.train import train
@@ -25,8 +26,8 @@ from trainers.train import train
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", help="YAML train config (default: the embedded config of --trainer)")
-    p.add_argument("--trainer", choices=TRAINERS, help="mappo (default), ippo or joint")
-    p.add_argument("--task", choices=("reach", "track"), help="reach (default) or track")
+    p.add_argument("--trainer", choices=TRAINERS, help="mappo (default), ippo, joint or mappo_lagrangian")
+    p.add_argument("--task", choices=TASKS, help="reach (default), cross or track")
     p.add_argument("--seed", type=int)
     p.add_argument("--device", help="cpu (default) or cuda[:k]")
     p.add_argument("--num-envs", type=int)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import yaml
 
-from marl_arms.config import EnvConfig
+from marl_arms.config import TASKS, EnvConfig
 from trainers.config import TRAINERS
 from trainers.defaults import default_config
 
@@ -21,8 +21,8 @@ def main() -> None:
     out.mkdir(exist_ok=True)
     (out / "env.yaml").write_text(HEADER + yaml.safe_dump(EnvConfig().to_dict(), sort_keys=False))
     for trainer in TRAINERS:
-        for task in ("reach", "track"):
-            name = trainer if task == "reach" else f"{trainer}_track"
+        for task in TASKS:
+            name = trainer if task == "reach" else f"{trainer}_{task}"
             (out / f"{name}.yaml").write_text(HEADER + yaml.safe_dump(default_config(trainer, task), sort_keys=False))
 
 

@@ -11,10 +11,12 @@ from marl_arms.collision import CoalCollisionChecker
 from marl_arms.config import EnvConfig
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
 from marl_arms.parallel_env import DualArmParallelEnv
-from marl_arms.simulator import OBS_DIM, STATE_DIM
-from marl_arms.tasks import is_collision_free
+from marl_arms.simulator import OBS_DIM, SEPARATION_SLOT, STATE_DIM
+from marl_arms.tasks import is_collision_free, mid_plane, past_mid_plane
 
 MAX_STEPS, NUM_ENVS, EPISODES = 20, 3, 2
+SEPARATION = {"obs": np.arange(SEPARATION_SLOT, SEPARATION_SLOT + 3), "state": np.arange(STATE_DIM - 3, STATE_DIM)}
+"""The separation-direction slots of the observation and of the state."""
 
 
 def _reference(env: DualArmParallelEnv, episode, actions: np.ndarray) -> dict[str, np.ndarray]:
@@ -33,13 +35,13 @@ def _reference(env: DualArmParallelEnv, episode, actions: np.ndarray) -> dict[st
 
 
 @pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
-@pytest.mark.parametrize("task", ["reach", "track"])
+@pytest.mark.parametrize("task", ["reach", "cross", "track"])
 @pytest.mark.parametrize("action_mode", ["delta", "absolute"])
 def test_equal_to_parallel_env(task: str, action_mode: str, dtype: torch.dtype, tol: float) -> None:
     _check_equal(task, action_mode, dtype, tol, "torch")
 
 
-@pytest.mark.parametrize("task", ["reach", "track"])
+@pytest.mark.parametrize("task", ["reach", "cross", "track"])
 def test_equal_to_parallel_env_with_coal_backend(task: str) -> None:
     _check_equal(task, "delta", torch.float64, 1e-9, "coal")
 
@@ -55,8 +57,15 @@ def _check_equal(task: str, action_mode: str, dtype: torch.dtype, tol: float, ba
         actions = rng.uniform(-1.3, 1.3, (MAX_STEPS, NUM_ENVS, 2, 7)).astype(np.float32)
         ref = [_reference(reference_env, e, actions[:, k]) for k, e in enumerate(episodes)]
         env.reset_to(episodes)
-        close = lambda ours, key, k, ref=ref: np.testing.assert_allclose(  # noqa: E731
-            ours.double().cpu().numpy(), np.stack([r[key][k] for r in ref]), atol=tol, rtol=0, err_msg=key)
+        def close(ours: torch.Tensor, key: str, k: int, ref=ref) -> None:
+            ours, theirs = ours.double().cpu().numpy(), np.stack([r[key][k] for r in ref])
+            if key in SEPARATION and dtype == torch.float32:  # the direction of a short gap vector: float32
+                # rounding of the link points is magnified (seen 1.8e-4 at a 1e-4 tolerance on the cross task)
+                s = SEPARATION[key]
+                np.testing.assert_allclose(ours[..., s], theirs[..., s], atol=10 * tol, rtol=0, err_msg=key)
+                ours, theirs = np.delete(ours, s, -1), np.delete(theirs, s, -1)
+            np.testing.assert_allclose(ours, theirs, atol=tol, rtol=0, err_msg=key)
+
         close(env.observations(), "obs", 0)
         for k in range(MAX_STEPS):
             step = env.step(torch.as_tensor(actions[k]))
@@ -96,7 +105,7 @@ def test_torch_and_coal_backends_agree_on_10000_configurations() -> None:
     np.testing.assert_allclose(clearance[:200].numpy(), [checker.distances(f).clearance for f in frames], atol=1e-6)
 
 
-@pytest.mark.parametrize("task", ["reach", "track"])
+@pytest.mark.parametrize("task", ["reach", "cross", "track"])
 def test_reset_samples_collision_free_episodes(task: str) -> None:
     env = BatchedDualArmEnv(EnvConfig(task=task, max_steps=10), 64, dtype=torch.float64, seed=5)
     _, clearance, self_d = env.geometry(env.q)
@@ -107,6 +116,10 @@ def test_reset_samples_collision_free_episodes(task: str) -> None:
     torch.testing.assert_close(again.target_pos, env.target_pos)
     if task == "track":
         torch.testing.assert_close(env.target_pos[:, 0], env.ee_pos)  # the arms start on the trajectory
+    if task == "cross":  # targets past the mid-plane, starts on the own side, both by the margin
+        plane = mid_plane(torch.as_tensor(env.base_poses))
+        assert (past_mid_plane(env.target_pos[:, 0], *plane) >= env.config.cross_margin - 1e-9).all()
+        assert (past_mid_plane(env.ee_pos, *plane) <= -env.config.cross_margin + 1e-9).all()
 
 
 def test_close_start_curriculum_draws_close_collision_free_starts() -> None:
@@ -212,3 +225,15 @@ def test_bench_script_reports_batched_figures() -> None:
                 "collision_torch_vs_coal_speedup_4096", "rsl_rl_multi_agent_4096_env_steps_per_s",
                 "rsl_rl_joint_4096_env_steps_per_s"):
         assert figures[key] > 0
+    assert 0 <= figures["naive_motion_collision_share_cross"] <= 1 and "naive_motion_collision_share" in figures
+
+
+def test_cross_task_couples_the_arms_more_than_reach() -> None:
+    """Straight joint-space motion collides far more often when the arms must pass each other."""
+    from marl_arms.layout_stats import naive_motion_collision_share
+
+    cross = naive_motion_collision_share(episodes=150, task="cross")
+    reach = naive_motion_collision_share(episodes=150, task="reach")
+    assert cross > 0.3 and cross > 2 * reach, (cross, reach)
+    with pytest.raises(ValueError, match="track"):
+        naive_motion_collision_share(episodes=1, task="track")

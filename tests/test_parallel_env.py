@@ -10,8 +10,9 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, ren
 
 from marl_arms import env, parallel_env
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, end_effector_position
+from marl_arms.tasks import mid_plane, past_mid_plane
 
-TASKS = ["reach", "track"]
+TASKS = ["reach", "cross", "track"]
 
 
 @pytest.mark.parametrize("task", TASKS)
@@ -112,6 +113,18 @@ def test_start_and_targets_are_collision_free():
             assert e.sim.configuration_is_free(q)
 
 
+def test_cross_targets_lie_past_the_mid_plane_and_starts_on_the_own_side():
+    e = parallel_env(task="cross", max_steps=10)
+    plane = mid_plane(e.sim.base_poses)
+    for seed in range(10):
+        _, infos = e.reset(seed=seed)
+        target = np.stack([infos[a]["target_pos"] for a in e.agents])
+        start = np.stack([infos[a]["ee_pos"] for a in e.agents])
+        assert (past_mid_plane(target, *plane) >= e.config.cross_margin).all()
+        assert (past_mid_plane(start, *plane) <= -e.config.cross_margin).all()
+        assert e.sim.configuration_is_free(e.sim.episode.target_q[0]) and infos["arm_0"]["clearance"] >= 0.02
+
+
 def test_track_targets_move_and_state_holds_next_point():
     e = parallel_env(task="track", max_steps=40)
     obs, _ = e.reset(seed=0)
@@ -188,7 +201,8 @@ def test_bad_action_is_rejected_and_changes_nothing(actions, message):
 @pytest.mark.parametrize("overrides,message", [
     ({"bogus": 1}, "unknown env config key.*bogus"),
     ({"collision_threshold": -0.1}, "collision_threshold.*>= 0.*-0.1"),
-    ({"task": "juggle"}, "task.*reach.*track.*juggle"),
+    ({"task": "juggle"}, "task.*reach.*cross.*track.*juggle"),
+    ({"cross_margin": -0.1}, "cross_margin.*>= 0.*-0.1"),
     ({"max_steps": 0}, "max_steps.*>= 1"),
     ({"link_radii": [0.1, 0.1]}, "link_radii.*3"),
     ({"base_poses": np.eye(4).tolist()}, "base_poses.*\\(2, 4, 4\\)"),

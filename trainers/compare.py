@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from marl_arms.config import TASKS
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
 from trainers.runner import atomic_write_text
@@ -282,7 +283,7 @@ def parse_args(argv: list[str] | None = None):
     p.add_argument("--quick", action="store_true", help="tiny budget for tests (2 seeds; not a result)")
     p.add_argument("--trainers", nargs="+", choices=TRAINERS, help="default: mappo ippo joint")
     p.add_argument("--seeds", type=int, help="seeds per trainer (default 5; quick 2)")
-    p.add_argument("--task", choices=("reach", "track"), default="reach")
+    p.add_argument("--task", choices=TASKS, default="reach")
     p.add_argument("--num-envs", type=int)
     p.add_argument("--iterations", type=int)
     p.add_argument("--eval-episodes", type=int, help="default 1000; quick 4")

@@ -21,7 +21,7 @@ from marl_arms.batched_env import check_close_starts, check_training_filter
 from marl_arms.config import EnvConfig
 from marl_arms.safe_motion import check_safety_filter
 
-TRAINERS = ("mappo", "ippo", "joint")
+TRAINERS = ("mappo", "ippo", "joint", "mappo_lagrangian")
 RUNNER_KEYS = {"num_steps_per_env", "save_interval", "obs_groups", "logger", "check_for_nan", "algorithm", "actor",
                "critic", "run_name", "torch_compile_mode"}
 RUNNER_INTERNAL = {"algorithm": {"actor", "critic", "storage", "device", "multi_gpu_cfg", "self"},
@@ -33,7 +33,8 @@ class TrainConfig:
     """Everything one training run needs."""
 
     trainer: str = "mappo"
-    """``mappo`` (centralised critic), ``ippo`` (local critic) or ``joint`` (one policy for all 14 joints)."""
+    """``mappo`` (centralised critic), ``ippo`` (local critic), ``joint`` (one policy for all 14 joints) or
+    ``mappo_lagrangian`` (MAPPO with a shared safety cost, a cost critic and a learned λ)."""
     seed: int = 0
     """Seed of the env, the networks and PPO's sampling (rank r of a multi-GPU run uses seed + r)."""
     device: str = "cpu"
@@ -175,6 +176,8 @@ def _check_component(path: str, spec: Any, kind: str) -> None:
         default = params[key].default
         if default is not inspect.Parameter.empty:
             _check_type(f"runner.{path}.{key}", value, default)
+    if hasattr(cls, "check_config"):  # value checks of the class's own (e.g. PPOLagrangian's λ settings)
+        cls.check_config(spec)
     if kind == "model" and spec.get("distribution_cfg") is not None:
         _check_component(f"{path}.distribution_cfg", spec["distribution_cfg"], "distribution")
 

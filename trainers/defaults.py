@@ -19,19 +19,29 @@ OBS_GROUPS = {
     "mappo": {"actor": ["policy"], "critic": ["critic"]},
     "ippo": {"actor": ["policy"], "critic": ["policy"]},
     "joint": {"actor": ["policy"], "critic": ["critic"]},
+    "mappo_lagrangian": {"actor": ["policy"], "critic": ["critic"]},
 }
 
-TASK_BUDGETS = {"reach": {"iterations": 600, "max_steps": 100}, "track": {"iterations": 600, "max_steps": 100}}
-"""Per-task default budgets (the track task has its own)."""
+LAGRANGIAN = {"class_name": "trainers.ppo_lagrangian:PPOLagrangian", "cost_limit": 0.5, "lagrangian_init": 1.0,
+              "lagrangian_lr": 0.05, "cost_value_loss_coef": 1.0}
+"""``mappo_lagrangian``'s algorithm settings beside PPO's: at most half a near-contact step per episode on average."""
 
-CLOSE_START_SHARE = {"reach": 0.3, "track": 0.0}
-"""Share of training episodes started with the arms close (reach only: track episodes start on their trajectory)."""
+TASK_BUDGETS = {"reach": {"iterations": 1500, "max_steps": 100}, "cross": {"iterations": 1500, "max_steps": 100},
+                "track": {"iterations": 1500, "max_steps": 100}}
+"""Per-task default budgets; on a 2-core CPU the 13-minute time limit binds first."""
+
+CLOSE_START_SHARE = {"reach": 0.3, "cross": 0.0, "track": 0.0}
+"""Share of training episodes started with the arms close (reach only: track episodes start on their trajectory,
+cross episodes on the own side)."""
 
 
-SAFETY_FILTER_TRAINING = {"reach": {"train_safety_filter": True, "safety_filter_weight": -5.0},
-                          "track": {"train_safety_filter": False, "safety_filter_weight": 0.0}}
+NO_FILTER = {"train_safety_filter": False, "safety_filter_weight": 0.0}
+SAFETY_FILTER_TRAINING = {"reach": {"train_safety_filter": True, "safety_filter_weight": -5.0}, "cross": NO_FILTER,
+                          "track": NO_FILTER}
 """Shielded training (reach): the safety filter in the training loop, a penalty of 5 per unit of motion it takes
-away. The track task has not been tuned with it, so it trains without."""
+away. The track task has not been tuned with it, so it trains without; the cross task trains without it so that the
+policy itself must learn to pass the other arm; ``mappo_lagrangian`` always trains without it (the cost is its
+safety)."""
 
 
 TORCH_COMPILE_MODE = "max-autotune-no-cudagraphs"
@@ -49,7 +59,7 @@ def _model(stochastic: bool) -> dict[str, Any]:
 
 def default_runner(trainer: str) -> dict[str, Any]:
     """rsl-rl-lib's train config for ``trainer``."""
-    return {
+    runner = {
         "num_steps_per_env": 24,
         "save_interval": 25,
         "obs_groups": copy.deepcopy(OBS_GROUPS[trainer]),
@@ -74,6 +84,9 @@ def default_runner(trainer: str) -> dict[str, Any]:
         "actor": _model(stochastic=True),
         "critic": _model(stochastic=False),
     }
+    if trainer == "mappo_lagrangian":
+        runner["algorithm"].update(LAGRANGIAN)
+    return runner
 
 
 def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any]:
@@ -93,7 +106,7 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "close_start_clearance": 0.1,
         "eval_episodes": 1000,
         "eval_seed": 10_000,
-        **SAFETY_FILTER_TRAINING[task],
+        **(NO_FILTER if trainer == "mappo_lagrangian" else SAFETY_FILTER_TRAINING[task]),
         "safety_filter_margin": 0.003,
         "eval_safety_filter": True,
         "env": env,

@@ -71,10 +71,12 @@ class ProgressPrinter:
     def log(self, it: int, start_it: int, total_it: int, **kwargs) -> None:
         extras = {k: float(torch.stack([torch.as_tensor(e[k]).float().mean() for e in self.runner.logger.ep_extras
                                         if k in e]).mean())
-                  for k in ("Metrics/final_pos_error_mm", "Metrics/collision_rate", "Metrics/safety_filter_rate")
+                  for k in ("Metrics/final_pos_error_mm", "Metrics/collision_rate", "Metrics/safety_filter_rate",
+                            "Metrics/cost")
                   if any(k in e for e in self.runner.logger.ep_extras)}
         rewards = self.runner.logger.rewbuffer
         self._log(it=it, start_it=start_it, total_it=total_it, **kwargs)
+        lagrangian = self._log_lagrangian(it)
         self.done += 1
         elapsed = time.time() - self.start
         eta = elapsed / self.done * (total_it - start_it - self.done)
@@ -87,10 +89,22 @@ class ProgressPrinter:
               f"final error {extras.get('Metrics/final_pos_error_mm', float('nan')):.1f} mm  "
               f"collisions {100 * extras.get('Metrics/collision_rate', float('nan')):.2f} %  "
               + (f"filter {100 * extras['Metrics/safety_filter_rate']:.2f} %  "
-                 if "Metrics/safety_filter_rate" in extras else "") +
+                 if "Metrics/safety_filter_rate" in extras else "") + lagrangian +
               f"ETA {eta / 60:.1f} min", flush=True)
         if self.time_limit_s and elapsed > self.time_limit_s and it + 1 < total_it:
             raise TimeLimitReached(it)
+
+    def _log_lagrangian(self, it: int) -> str:
+        """``Metrics/lambda`` and ``Metrics/episode_cost`` to TensorBoard for a constrained trainer; their text."""
+        alg = self.runner.alg
+        if not hasattr(alg, "lagrangian"):
+            return ""
+        writer = self.runner.logger.writer
+        if writer is not None:
+            writer.add_scalar("Metrics/lambda", alg.lagrangian, it)
+            if np.isfinite(alg.last_episode_cost):
+                writer.add_scalar("Metrics/episode_cost", alg.last_episode_cost, it)
+        return f"episode cost {alg.last_episode_cost:.2f}  lambda {alg.lagrangian:.3f}  "
 
 
 def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: int) -> SafeOnPolicyRunner:

@@ -1,0 +1,27 @@
+"""The shared safety cost of constrained training (MAPPO-Lagrangian): one value per env-step, the same for both agents.
+
+``near_collision`` is 1 on a step where the inter-arm clearance or either arm's self distance is below
+``D + cost_margin``, else 0. An indicator, not a hinge: the constraint is then on what we report (the number of
+near-contact steps per episode, whose mean the dual ascent drives below the cost limit), its scale does not depend on
+millimetres, and the margin (1 cm by default) makes it fire before the coal referee counts a collision (below D).
+"""
+
+from __future__ import annotations
+
+from marl_arms.backend import Array
+
+
+def near_collision(clearance: Array, self_distance: Array, threshold: float, margin: float) -> Array:
+    """1 where the clearance or a self distance is below ``threshold + margin``, else 0 (numpy or torch).
+
+    Args:
+        clearance: Signed inter-arm clearance (m). Shape: (...,).
+        self_distance: Signed self distance of each arm (m). Shape: (..., 2).
+        threshold: The collision threshold D (m).
+        margin: Distance above D that still costs (m).
+
+    Returns:
+        The cost of each env-step. Shape: (...,).
+    """
+    limit = threshold + margin
+    return ((clearance < limit) | (self_distance < limit).any(-1)) * 1.0

@@ -1,0 +1,90 @@
+"""trainers.ppo_lagrangian: λ's dual ascent, the cost GAE is rsl-rl's, settings are checked, a run learns λ."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from trainers.config import TrainConfig, apply_overrides
+from trainers.defaults import default_config
+from trainers.ppo_lagrangian import PPOLagrangian, dual_ascent
+from trainers.train import build_runner, seed_everything
+
+TINY = ["num_envs=16", "runner.num_steps_per_env=8", "runner.actor.hidden_dims=[32, 32]",
+        "runner.critic.hidden_dims=[32, 32]", "env.max_steps=8", "eval_episodes=4", "time_limit_minutes=0",
+        "runner.torch_compile_mode=null", "compile_env=false"]
+
+
+def tiny_runner(*overrides: str):
+    config = TrainConfig.from_dict(apply_overrides(default_config("mappo_lagrangian"), [*TINY, *overrides]))
+    seed_everything(0)
+    return build_runner(config, None, "cpu", 0)
+
+
+def test_dual_ascent_rises_above_the_limit_and_falls_to_zero_below():
+    assert dual_ascent(1.0, episode_cost=3.0, cost_limit=1.0, lr=0.5) == pytest.approx(2.0)
+    assert dual_ascent(1.0, episode_cost=0.0, cost_limit=1.0, lr=0.5) == pytest.approx(0.5)
+    assert dual_ascent(0.2, episode_cost=0.0, cost_limit=1.0, lr=0.5) == 0.0  # projected onto λ >= 0
+
+
+def test_cost_returns_come_from_the_same_gae_as_the_rewards():
+    runner = tiny_runner()
+    alg = runner.alg
+    assert isinstance(alg, PPOLagrangian)
+    st, g = alg.storage, torch.Generator().manual_seed(1)
+    obs = runner.env.get_observations()
+    for step in range(st.num_transitions_per_env):  # a hand-built rollout: the costs are the rewards
+        st.observations[step].copy_(obs)
+        st.rewards[step] = st.costs[step] = torch.rand(st.num_envs, 1, generator=g)
+        st.values[step] = st.cost_values[step] = torch.rand(st.num_envs, 1, generator=g)
+        st.dones[step] = (torch.rand(st.num_envs, 1, generator=g) < 0.2).byte()
+    alg.cost_critic.load_state_dict(alg.critic.state_dict())
+    alg.lagrangian, alg._finished_costs = 0.0, []
+    with torch.inference_mode():
+        alg.compute_returns(obs)
+    torch.testing.assert_close(st.cost_returns, st.returns)
+    raw = st.returns - st.values  # rsl-rl normalises the reward advantages; the cost ones are only centred
+    torch.testing.assert_close(st.cost_advantages, raw - raw.mean())
+    torch.testing.assert_close(st.advantages, (raw - raw.mean()) / raw.std(), rtol=1e-4, atol=1e-5)
+
+
+def test_lambda_rises_when_episodes_cost_more_than_the_limit_and_falls_below():
+    runner = tiny_runner("runner.algorithm.cost_limit=0.0", "runner.algorithm.lagrangian_init=0.0")
+    costs = torch.ones(runner.env.num_envs)  # every step costs: far above a limit of 0
+    step = runner.env.step
+
+    def costly_step(actions):
+        obs, rewards, dones, extras = step(actions)
+        return obs, rewards, dones, {**extras, "costs": costs}
+
+    runner.env.step = costly_step
+    runner.learn(2, init_at_random_ep_len=False)
+    assert runner.alg.lagrangian > 0.0 and runner.alg.last_episode_cost == pytest.approx(8.0)
+    costs.zero_()
+    runner.alg.cost_limit = 1.0
+    risen = runner.alg.lagrangian
+    runner.learn(2)
+    assert runner.alg.lagrangian == pytest.approx(max(0.0, risen - 2 * 0.05 * 1.0))
+    saved = runner.alg.save()
+    assert saved["lagrangian"] == runner.alg.lagrangian and "cost_critic_state_dict" in saved
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("cost_limit", -1.0, "cost_limit must be a finite number >= 0"),
+    ("lagrangian_lr", 0.0, "lagrangian_lr must be a finite number > 0"),
+    ("lagrangian_init", float("nan"), "lagrangian_init"),
+])
+def test_bad_lagrangian_settings_are_clear_errors(key, value, message):
+    values = apply_overrides(default_config("mappo_lagrangian"), [f"runner.algorithm.{key}={value}"])
+    with pytest.raises(ValueError, match=message):
+        TrainConfig.from_dict(values)
+
+
+def test_the_env_reports_the_shared_cost_per_agent_row():
+    runner = tiny_runner()
+    actions = torch.zeros(runner.env.num_envs, 7)
+    _, _, _, extras = runner.env.step(actions)
+    costs = extras["costs"].reshape(-1, 2)
+    assert torch.equal(costs[:, 0], costs[:, 1]) and set(costs.unique().tolist()) <= {0.0, 1.0}
+    assert isinstance(runner.env.get_observations(), TensorDict)
