@@ -9,9 +9,10 @@ State              ``Box((37,), float64)``
 =================  ==========================================================================================
 
 Two arms with Table 1's kinematics sit on a torso whose shoulders are 0.30 m apart and turned 70° inward, so their
-work areas intersect. Each agent steers its arm towards its target (``reach``: a static point; ``track``: a point of
-the trajectory l(t), the paper's ``s_t = <q_t, l_{t+1}>``), and both share a penalty when the arms come closer than
-D, measured with coal on link capsules.
+work areas intersect. Each agent steers its arm towards its target (``reach``: a static point; ``cross``: a static
+point on the other arm's side, so the arms must pass each other; ``track``: a point of the trajectory l(t), the
+paper's ``s_t = <q_t, l_{t+1}>``), and both share a penalty when the arms come closer than D, measured with coal on
+link capsules.
 
 **Action.** ``delta`` mode (default): ``q_{t+1} = q_t + a · max_joint_speed · dt``; ``absolute`` mode (the paper's
 ``a_t ≡ q_{t+1}``): ``a ∈ [-1, 1]`` maps linearly onto Table 1's range. Finite actions outside [-1, 1] are clipped
@@ -59,6 +60,12 @@ fast: both agents get the same value) and its own self-collision.
 **Episode.** Targets and starts are collision-free (inter-arm and self), drawn as in the paper's step 2
 (:mod:`marl_arms.tasks`). No termination; truncation after ``max_steps``.
 
+**Task ``cross``.** The mid-plane bisects the two shoulder origins (``y = 0`` in the default layout, normal from
+arm 0 towards arm 1). Each arm's target end effector lies at least ``cross_margin`` (0.1 m) past it, on the other
+arm's side, and each arm starts with its end effector at least ``cross_margin`` on its own side. Straight joint-space
+motion from start to target collides in 46.8 % of 1,000 such episodes (``reach``: 10.9 %;
+``scripts/bench_env.py``, ``naive_motion_collision_share_cross``).
+
 **infos[agent]**: ``q`` (rad), ``ee_pos``, ``target_pos`` (world, m), ``target_euler`` (Z-Y-X, rad), ``pos_error``
 (m), ``clearance`` (m), ``collision`` (clearance < D), ``self_distance`` (m), ``self_collision``,
 ``joints_clipped``, ``success`` (pos_error < success_threshold), ``reward_terms``, ``step``.
@@ -66,7 +73,8 @@ fast: both agents get the same value) and its own self-collision.
 **Arguments**: ``parallel_env(config=None, render_mode=None, **overrides)``; ``config`` is an
 :class:`~marl_arms.config.EnvConfig` or a dict of its fields, and keyword overrides win.
 
-Version history: v0 — first release.
+Version history: v0 — first release; v0.1 — task ``cross`` (``cross_margin``), ``cost_margin`` (the batched env's
+safety cost).
 """
 
 from __future__ import annotations

@@ -88,3 +88,31 @@ def test_the_env_reports_the_shared_cost_per_agent_row():
     costs = extras["costs"].reshape(-1, 2)
     assert torch.equal(costs[:, 0], costs[:, 1]) and set(costs.unique().tolist()) <= {0.0, 1.0}
     assert isinstance(runner.env.get_observations(), TensorDict)
+
+
+@pytest.mark.timeout(600)
+def test_constrained_trainer_collides_less_than_mappo_on_the_same_seed(tmp_path):
+    """Cross task without any collision penalty in the reward: only the cost tells the constrained trainer."""
+    no_penalty = [f"env.rewards.{k}.weight=0.0" for k in ("collision", "clearance_hinge", "clearance_barrier",
+                                                            "self_collision")]
+    cheap = ["num_envs=128", "iterations=30", "eval_episodes=0", "time_limit_minutes=0", "env.max_steps=40",
+             "runner.num_steps_per_env=16", "runner.actor.hidden_dims=[64, 64]", "runner.critic.hidden_dims=[64, 64]",
+             "runner.torch_compile_mode=null", "compile_env=false", "seed=3", "train_safety_filter=false",
+             "safety_filter_weight=0.0", *no_penalty]
+    costs = {}
+    for trainer, extra in (("mappo", []), ("mappo_lagrangian", ["runner.algorithm.cost_limit=0.0",
+                                                                "runner.algorithm.lagrangian_init=5.0"])):
+        config = TrainConfig.from_dict(apply_overrides(default_config(trainer, "cross"), [*cheap, *extra]))
+        seed_everything(config.seed)
+        runner = build_runner(config, None, "cpu", config.seed)
+        seen, step = [], runner.env.step
+
+        def recording_step(actions, seen=seen, step=step):
+            out = step(actions)
+            seen.append(float(out[3]["costs"].mean()))
+            return out
+
+        runner.env.step = recording_step
+        runner.learn(config.iterations, init_at_random_ep_len=True)
+        costs[trainer] = sum(seen[-len(seen) // 3:]) / (len(seen) // 3)  # the last third of training
+    assert costs["mappo_lagrangian"] < 0.5 * costs["mappo"], costs

@@ -1,0 +1,55 @@
+"""One markdown row per run folder from its ``eval.json`` (what the README's run tables show).
+
+    python scripts/summarize_runs.py results/runs/*        # every committed run
+    python scripts/summarize_runs.py runs/a runs/b --names "today" "new"
+
+Columns: iterations and env-steps; the policy alone (mean error of both arms and per arm, share within 10 mm, the
+share of episodes with an inter-arm collision and with a self-collision); the same behind the safety filter, and the
+share of steps the filter changed. A run folder without ``with_safety_filter`` gets empty filter columns.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+HEADER = ("| run | iterations | env-steps | alone: mean (arm_0 / arm_1) mm | ≤ 10 mm | collisions | self-collisions "
+          "| filter: mean (arm_0 / arm_1) mm | ≤ 10 mm | collisions | steps changed |")
+
+
+def _block(m: dict) -> list[str]:
+    arms = m["per_arm"]
+    return [f"{m['pos_error_mm_mean']:.2f} ({arms['arm_0']['pos_error_mm_mean']:.2f} / "
+            f"{arms['arm_1']['pos_error_mm_mean']:.2f})", f"{100 * m['success_rate_10mm']:.1f} %",
+            f"{100 * m['collision_rate']:.1f} %"]
+
+
+def row(name: str, metrics: dict) -> str:
+    """The markdown row of one run's ``eval.json``."""
+    cells = [name, str(metrics.get("iterations", "")), f"{metrics.get('env_steps', 0):,}", *_block(metrics),
+             f"{100 * metrics['self_collision_rate']:.1f} %"]
+    filtered = metrics.get("with_safety_filter")
+    cells += [*_block(filtered), f"{100 * filtered['safety_filter_interventions']:.2f} %"] if filtered else [""] * 4
+    return "| " + " | ".join(cells) + " |"
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("runs", nargs="+", type=Path, help="run folders holding eval.json")
+    p.add_argument("--names", nargs="+", help="row names (default: the folder names)")
+    args = p.parse_args(argv)
+    names = args.names or [r.name for r in args.runs]
+    if len(names) != len(args.runs):
+        p.error(f"--names needs one name per run: {len(names)} names for {len(args.runs)} runs")
+    print(HEADER)
+    print("|" + "---|" * HEADER.count(" | ") + "---|")
+    for name, run in zip(names, args.runs):
+        path = run / "eval.json"
+        if not path.is_file():
+            p.error(f"{path}: no eval.json (run the evaluation first: marl-arms eval {run} --json {path})")
+        print(row(name, json.loads(path.read_text())))
+
+
+if __name__ == "__main__":
+    main()
