@@ -84,6 +84,8 @@ def reuse_freed_memory(threshold_bytes: int = 32 << 20) -> bool:
         libc.mallopt(m_trim_threshold, 4 * threshold_bytes))
 
 
+SIDE_BATCH = 64
+"""Candidates per pending row and arm in one round of the ``cross`` task's per-arm side sampling."""
 SAMPLING_BATCH = 1 << 15
 """Most candidate configurations one rejection-sampling round draws (bounds memory; small resets stay one call)."""
 
@@ -400,16 +402,23 @@ class BatchedDualArmEnv:
 
     def _draw_sided(self, m: int, beyond: bool) -> torch.Tensor:
         """Task ``cross``: per arm, uniform configurations with the end effector past the mid-plane (``beyond``) or
-        on the own side, each row and arm drawn until it is. Shape: (m, 1, 2, 7)."""
-        out = self._rand(m, 2, NUM_JOINTS)
+        on the own side. Each round draws ``SIDE_BATCH`` candidates per pending row and arm and keeps the first on
+        the asked side (about 6 % of arm 1's draws are past the mid-plane, so a round rarely leaves one pending).
+        Shape: (m, 1, 2, 7)."""
+        out = torch.zeros(m, 2, NUM_JOINTS, dtype=self.dtype, device=self.device)
+        pending = torch.arange(m, device=self.device)
         need = torch.ones(m, 2, dtype=torch.bool, device=self.device)
         for _ in range(self.config.max_sampling_tries):
-            q = uniform_configs(self._rand(m, 2, NUM_JOINTS))
-            ee = self.fk.origins_joint_first(q.permute(2, 1, 0))[-1].permute(2, 1, 0)  # (m, 2, 3)
-            ok = on_side(past_mid_plane(ee, *self._mid_plane), self.config.cross_margin, beyond) & need
-            out = torch.where(ok[..., None], q, out)
-            need &= ~ok
-            if not bool(need.any()):
+            q = uniform_configs(self._rand(SIDE_BATCH, len(pending), 2, NUM_JOINTS))  # (K, p, 2, 7)
+            ee = self.fk.origins_joint_first(q.reshape(-1, 2, NUM_JOINTS).permute(2, 1, 0))[-1]  # (3, 2, K p)
+            past = past_mid_plane(ee.permute(2, 1, 0), *self._mid_plane).reshape(SIDE_BATCH, len(pending), 2)
+            ok = on_side(past, self.config.cross_margin, beyond)  # (K, p, 2)
+            first = torch.gather(q, 0, ok.to(torch.uint8).argmax(0)[None, ..., None].expand(1, -1, -1, NUM_JOINTS))[0]
+            take = ok.any(0) & need[pending]  # (p, 2)
+            out[pending] = torch.where(take[..., None], first, out[pending])
+            need[pending] &= ~take
+            pending = pending[need[pending].any(1)]
+            if len(pending) == 0:
                 return out[:, None]
         raise RuntimeError(f"no configuration with the end effector {'past' if beyond else 'on the own side of'} "
                            f"the mid-plane by cross_margin={self.config.cross_margin} m for {int(need.sum())} "

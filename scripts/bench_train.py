@@ -16,6 +16,7 @@ levers) to today's default, and then take each lever out of the default again.
 
     python scripts/bench_train.py [--iterations 4] [--warmup 2] [--repeats 3] [--threads 2 1]
         [--variant NAME=KEY=VALUE,KEY=VALUE ...] [--set KEY=VALUE ...] [--json]
+    python scripts/bench_train.py --markdown results/bench_train.json    # the table of a saved --json output
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import io
 import json
 import statistics
 import time
+from pathlib import Path
 
 import torch
 
@@ -113,7 +115,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override applied to every variant")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--markdown", metavar="JSON_FILE", help="print the table of a saved --json output and exit")
     args = p.parse_args(argv)
+    if args.markdown:
+        print(markdown(json.loads(Path(args.markdown).read_text())["variants"]))
+        return
     for key in ("iterations", "warmup", "repeats"):
         if getattr(args, key) < (0 if key == "warmup" else 1):
             p.error(f"--{key} must be >= {0 if key == 'warmup' else 1}, got {getattr(args, key)}")

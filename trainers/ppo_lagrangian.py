@@ -31,6 +31,7 @@ from types import SimpleNamespace
 import torch
 import torch.nn as nn
 from rsl_rl.algorithms import PPO as RslRlPPO
+from rsl_rl.utils import compile_model
 from tensordict import TensorDict
 
 from trainers.ppo import PPO, IndexSelectRolloutStorage
@@ -98,8 +99,9 @@ class PPOLagrangian(PPO):
         super().__init__(actor, critic, storage, **kwargs)
         self.cost_limit, self.lagrangian_lr, self.cost_value_loss_coef = cost_limit, lagrangian_lr, cost_value_loss_coef
         self.lagrangian = float(lagrangian_init)
-        self.cost_critic = copy.deepcopy(self._raw_critic).to(self.device)
-        self.cost_optimizer = torch.optim.Adam(self.cost_critic.parameters(), lr=self.learning_rate)
+        self._raw_cost_critic = copy.deepcopy(self._raw_critic).to(self.device)
+        self.cost_critic = self._raw_cost_critic
+        self.cost_optimizer = torch.optim.Adam(self._raw_cost_critic.parameters(), lr=self.learning_rate)
         self._episode_cost = torch.zeros(storage.num_envs, device=self.device)
         self._finished_costs: list[torch.Tensor] = []
         self.last_episode_cost = float("nan")
@@ -164,11 +166,16 @@ class PPOLagrangian(PPO):
                 loss = torch.max((values - batch.cost_returns).pow(2), (clipped - batch.cost_returns).pow(2)).mean()
             self.cost_optimizer.zero_grad()
             (self.cost_value_loss_coef * loss).backward()
-            nn.utils.clip_grad_norm_(self.cost_critic.parameters(), self.max_grad_norm)
+            nn.utils.clip_grad_norm_(self._raw_cost_critic.parameters(), self.max_grad_norm)
             self.cost_optimizer.step()
             total, count = total + loss.item(), count + 1
-        self.cost_critic.update_normalization(self.storage.observations.flatten(0, 1))
+        self._raw_cost_critic.update_normalization(self.storage.observations.flatten(0, 1))
         return total / max(count, 1)
+
+    def compile(self, mode: str | None = None) -> None:
+        """rsl-rl's ``torch.compile`` of actor and critic, and of the cost critic."""
+        super().compile(mode)
+        self.cost_critic = compile_model(self._raw_cost_critic, mode)
 
     def train_mode(self) -> None:
         super().train_mode()
@@ -180,14 +187,14 @@ class PPOLagrangian(PPO):
 
     def save(self) -> dict:
         saved = super().save()
-        saved.update(cost_critic_state_dict=self.cost_critic.state_dict(),
+        saved.update(cost_critic_state_dict=self._raw_cost_critic.state_dict(),
                      cost_optimizer_state_dict=self.cost_optimizer.state_dict(), lagrangian=self.lagrangian)
         return saved
 
     def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
         resumed = super().load(loaded_dict, load_cfg, strict)
         if "cost_critic_state_dict" in loaded_dict:
-            self.cost_critic.load_state_dict(loaded_dict["cost_critic_state_dict"], strict=strict)
+            self._raw_cost_critic.load_state_dict(loaded_dict["cost_critic_state_dict"], strict=strict)
             self.cost_optimizer.load_state_dict(loaded_dict["cost_optimizer_state_dict"])
             self.lagrangian = float(loaded_dict["lagrangian"])
         return resumed
