@@ -1,6 +1,6 @@
 """One markdown row per run folder from its ``eval.json`` (what the README's run tables show).
 
-    python scripts/summarize_runs.py results/runs/*        # every committed run
+    python scripts/summarize_runs.py results/run_records/*        # every committed run
     python scripts/summarize_runs.py runs/a runs/b --names "today" "new"
 
 Columns: iterations and env-steps; the policy alone (mean error of both arms and per arm, share within 10 mm, the

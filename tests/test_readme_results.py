@@ -1,4 +1,4 @@
-"""The README's run tables are what ``scripts/summarize_runs.py`` writes from the committed ``results/runs``."""
+"""The README's run tables are what ``scripts/summarize_runs.py`` writes from ``results/run_records``."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import summarize_runs  # noqa: E402
 
 def test_readme_run_tables_match_results():
     readme = (ROOT / "README.md").read_text()
-    commands = re.findall(r"`python scripts/summarize_runs.py ((?:results/runs/\S+\s*)+)`", readme)
+    commands = re.findall(r"`python scripts/summarize_runs.py ((?:results/run_records/\S+\s*)+)`", readme)
     assert commands, "the README quotes no summarize_runs command"
     for command in commands:
         out = io.StringIO()
