@@ -32,7 +32,8 @@ from marl_arms.evaluation import Controller
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
 from marl_arms.simulator import OBS_DIM, STATE_DIM
 
-CRITIC_INPUT = {"mappo": STATE_DIM + OBS_DIM + 2, "ippo": OBS_DIM + 2, "joint": 2 * OBS_DIM}
+CRITIC_INPUT = {"mappo": STATE_DIM + OBS_DIM + 2, "ippo": OBS_DIM + 2, "joint": 2 * OBS_DIM,
+                "mappo_lagrangian": STATE_DIM + OBS_DIM + 2}
 """Width of the critic's input per trainer: tells a MAPPO checkpoint from an IPPO one (same actor)."""
 
 OneShotSolver = Callable[[np.ndarray, np.ndarray], np.ndarray]

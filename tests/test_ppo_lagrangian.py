@@ -6,10 +6,11 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from marl_arms.cli import main as cli_main
 from trainers.config import TrainConfig, apply_overrides
 from trainers.defaults import default_config
 from trainers.ppo_lagrangian import PPOLagrangian, dual_ascent
-from trainers.train import build_runner, seed_everything
+from trainers.train import build_runner, seed_everything, train
 
 TINY = ["num_envs=16", "runner.num_steps_per_env=8", "runner.actor.hidden_dims=[32, 32]",
         "runner.critic.hidden_dims=[32, 32]", "env.max_steps=8", "eval_episodes=4", "time_limit_minutes=0",
@@ -116,3 +117,10 @@ def test_constrained_trainer_collides_less_than_mappo_on_the_same_seed(tmp_path)
         runner.learn(config.iterations, init_at_random_ep_len=True)
         costs[trainer] = sum(seen[-len(seen) // 3:]) / (len(seen) // 3)  # the last third of training
     assert costs["mappo_lagrangian"] < 0.5 * costs["mappo"], costs
+
+
+def test_a_constrained_run_evaluates_with_the_cli(tmp_path):
+    values = apply_overrides(default_config("mappo_lagrangian", "cross"), [*TINY, "iterations=1"])
+    train(TrainConfig.from_dict(values), tmp_path, evaluate_after=False)
+    assert cli_main(["eval", str(tmp_path), "--episodes", "2", "--json", str(tmp_path / "eval.json")]) == 0
+    assert (tmp_path / "eval.json").is_file()

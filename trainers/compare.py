@@ -40,8 +40,8 @@ CURVES = {"pos_error_mm": "Metrics/pos_error_mm", "collision_rate": "Metrics/col
 class CompareSettings:
     """What to compare and with which budget."""
 
-    trainers: tuple[str, ...] = TRAINERS
-    """Trainers to train (each over ``seeds`` seeds)."""
+    trainers: tuple[str, ...] = ("mappo", "ippo", "joint")
+    """Trainers to train (each over ``seeds`` seeds; any of ``TRAINERS``)."""
     seeds: int = 5
     """Seeds per trainer (0, 1, ...)."""
     task: str = "reach"
