@@ -44,6 +44,11 @@ def test_env_yaml_equals_env_defaults():
     ("close_start_clearance=0.0", "close_start_clearance must be a number >"),
     ("safety_filter_margin=0.2", r"safety filter margin must be a number in \[0, 0.1\] m, got 0.2"),
     ("safety_filter_weight=inf", "safety_filter_weight must be of type float"),
+    ("torch_threads=-1", "torch_threads must be >= 0.*-1"),
+    ("compile_env=maybe", "compile_env must be of type bool"),
+    ("env.cost_margin=-0.01", "cost_margin.*>= 0.*-0.01"),
+    ("env.cross_margin=-0.1", "cross_margin.*>= 0.*-0.1"),
+    ("env.task=cross", "close_start_share applies to the reach task only"),
 ])
 def test_bad_values_name_the_key(override, message):
     with pytest.raises(ValueError, match=message):
