@@ -54,6 +54,7 @@ from marl_arms.simulator import (
     near_contact,
     observation_map,
 )
+from marl_arms.task_space import TaskSpaceMap
 from marl_arms.tasks import (
     TrajectoryParams,
     is_collision_free,
@@ -264,6 +265,9 @@ class BatchedDualArmEnv:
         self._lo, self._hi = (torch.as_tensor(v, **kw)[:, None, None] for v in (JOINT_LOWER, JOINT_UPPER))  # (7, 1, 1)
         self._mid, self._half = 0.5 * (self._hi + self._lo), 0.5 * (self._hi - self._lo)
         self._scale = c.max_joint_speed * c.dt
+        self._joint_mode = "delta" if c.action_mode == "task" else c.action_mode
+        """How the joint update reads the (task-space actions' equivalent) joint actions: ``delta`` or ``absolute``."""
+        self._task_space = TaskSpaceMap(c, torch.as_tensor(self.base_poses), **kw) if c.action_mode == "task" else None
         radii = torch.as_tensor(c.link_radii, **kw)
         self._inter_radii = (radii[:, None] + radii[None, :])[..., None]  # (3, 3, 1)
         (i, j), = SELF_PAIRS
@@ -552,7 +556,7 @@ class BatchedDualArmEnv:
             ``(q, clipped)``, joint first: shapes (7, 2, N) and (2, N).
         """
         a = actions.permute(2, 1, 0).clamp(-1.0, 1.0).contiguous()
-        if self.config.action_mode == "delta":
+        if self._joint_mode == "delta":
             raw = self._q + a * self._scale
         else:
             raw = self._mid + a * self._half
@@ -589,11 +593,11 @@ class BatchedDualArmEnv:
         """
         q_next, _ = self.next_q(actions)
         q, step = self.q, (q_next - self._q).permute(2, 1, 0)
-        box = reachable_box(q, self._lo.flatten(), self._hi.flatten(), self.config.action_mode, self._scale)
+        box = reachable_box(q, self._lo.flatten(), self._hi.flatten(), self._joint_mode, self._scale)
         q_next, alpha, changed = safe_step(q, step, (self.clearance, self._self_d.T), lambda x: self.geometry(x)[1:],
                                            self._pairs, box, self.config.collision_threshold,
                                            self.safety_filter_margin)
-        if self.config.action_mode == "delta":
+        if self._joint_mode == "delta":
             new = (q_next - q) / self._scale
         else:
             new = (q_next - self._mid.flatten()) / self._half.flatten()
@@ -602,6 +606,8 @@ class BatchedDualArmEnv:
     def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
         """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""
         actions = self.check_actions(actions)
+        if self._task_space is not None:  # from here on, the equivalent ``delta`` actions
+            actions = self._task_space.joint_actions(self.q, actions)
         slowdown = None
         if self.safety_filter_margin is not None:
             actions, slowdown = self.filter_actions(actions)

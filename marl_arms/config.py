@@ -16,7 +16,7 @@ import numpy as np
 TASKS = ("reach", "cross", "track")
 STATIC_TASKS = ("reach", "cross")
 """Tasks with one static target per arm (the others follow a target trajectory)."""
-ACTION_MODES = ("delta", "absolute")
+ACTION_MODES = ("delta", "absolute", "task")
 
 
 def default_rewards() -> dict[str, dict[str, float]]:
@@ -45,9 +45,16 @@ class EnvConfig:
     dt: float = 0.05
     """Control period (s)."""
     action_mode: str = "delta"
-    """``delta``: q += a * max_joint_speed * dt; ``absolute``: a in [-1, 1] maps linearly onto the joint range."""
+    """``delta``: q += a * max_joint_speed * dt; ``absolute``: a in [-1, 1] maps linearly onto the joint range;
+    ``task``: a = (end-effector twist in the arm's base frame, elbow self-motion), see :mod:`marl_arms.task_space`."""
     max_joint_speed: float = 1.0
-    """Largest joint speed of the ``delta`` action (rad/s): 0.05 rad per step at the default ``dt``."""
+    """Largest joint speed of the ``delta`` and ``task`` actions (rad/s): 0.05 rad per step at the default ``dt``."""
+    max_ee_speed: float = 0.25
+    """``task`` actions: end-effector speed at a = 1 (m/s): 12.5 mm per step at the default ``dt``."""
+    max_ee_angular_speed: float = 1.0
+    """``task`` actions: end-effector angular speed at a = 1 (rad/s)."""
+    task_damping: float = 1.0
+    """``task`` actions: damping λ of the least-squares map, in units of the scaled twist (dimensionless)."""
     collision_threshold: float = 0.02
     """The paper's D: a collision is a link-surface distance below it (m)."""
     link_radii: tuple[float, float, float] = (0.04, 0.035, 0.03)
@@ -99,7 +106,8 @@ class EnvConfig:
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _integer("max_steps", self.max_steps, 1)
         _integer("max_sampling_tries", self.max_sampling_tries, 1)
-        for name in ("dt", "max_joint_speed", "success_threshold", "track_speed_fraction", "shoulder_separation"):
+        for name in ("dt", "max_joint_speed", "max_ee_speed", "max_ee_angular_speed", "task_damping",
+                     "success_threshold", "track_speed_fraction", "shoulder_separation"):
             _number(name, getattr(self, name), low=0.0, strict=True)
         _number("collision_threshold", self.collision_threshold, low=0.0)
         _number("shoulder_yaw_deg", self.shoulder_yaw_deg)

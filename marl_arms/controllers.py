@@ -31,6 +31,7 @@ from marl_arms.config import EnvConfig
 from marl_arms.evaluation import Controller
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
 from marl_arms.simulator import OBS_DIM, STATE_DIM
+from marl_arms.task_space import TaskSpaceMap
 
 CRITIC_INPUT = {"mappo": STATE_DIM + OBS_DIM + 2, "ippo": OBS_DIM + 2, "joint": 2 * OBS_DIM,
                 "mappo_lagrangian": STATE_DIM + OBS_DIM + 2}
@@ -66,7 +67,8 @@ def with_task(config: EnvConfig, task: str | None) -> EnvConfig:
 
 # ---------------------------------------------------------------------------------------------- one-shot controllers
 def actions_towards(q_target: np.ndarray, q: np.ndarray, config: EnvConfig) -> np.ndarray:
-    """Actions that move ``q`` towards ``q_target`` under the env's action mode. Shapes: (E, 2, 7)."""
+    """Actions that move ``q`` towards ``q_target`` under the env's joint action mode (``task`` is read as its
+    equivalent ``delta`` actions, see :mod:`marl_arms.task_space`). Shapes: (E, 2, 7)."""
     if config.action_mode == "absolute":
         mid, half = (JOINT_UPPER + JOINT_LOWER) / 2, (JOINT_UPPER - JOINT_LOWER) / 2
         return np.clip((q_target - mid) / half, -1.0, 1.0)
@@ -82,6 +84,8 @@ def one_shot_controller(solver: OneShotSolver, config: EnvConfig, tolerance: flo
         tolerance: Target change (m) that triggers a new solve.
     """
     cache: dict[str, np.ndarray] = {}
+    task_space = TaskSpaceMap(config, torch.as_tensor(config.resolved_base_poses())) \
+        if config.action_mode == "task" else None
 
     def controller(obs: np.ndarray, state: np.ndarray) -> np.ndarray:
         targets, q = state[:, 14:20].reshape(-1, 2, 3), state[:, 0:14].reshape(-1, 2, 7)
@@ -93,7 +97,10 @@ def one_shot_controller(solver: OneShotSolver, config: EnvConfig, tolerance: flo
         if moved.any():
             cache["q_target"][moved] = solver(targets[moved], q[moved])
         cache["targets"] = targets.copy()
-        return actions_towards(cache["q_target"], q, config)
+        actions = actions_towards(cache["q_target"], q, config)
+        if task_space is None:
+            return actions
+        return task_space.actions_for(torch.as_tensor(q), torch.as_tensor(actions)).numpy()
 
     return controller
 

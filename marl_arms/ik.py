@@ -68,18 +68,31 @@ def position_jacobian(frames: torch.Tensor) -> torch.Tensor:
     return torch.linalg.cross(axes, lever, dim=-1).transpose(-1, -2)
 
 
+def geometric_jacobian(frames: torch.Tensor) -> torch.Tensor:
+    """Analytic geometric Jacobian of the end effector: the position rows of :func:`position_jacobian` over the
+    angular rows ``z_i``.
+
+    Args:
+        frames: Frame transforms 0..7 (world or base). Shape: (..., 8, 4, 4).
+
+    Returns:
+        ``(dp/dq; dω/dq)`` in the frames' coordinates. Shape: (..., 6, 7).
+    """
+    return torch.cat([position_jacobian(frames), frames[..., :NUM_JOINTS, :3, 2].transpose(-1, -2)], -2)
+
+
 def dls_step(jac: torch.Tensor, err: torch.Tensor, damping: float) -> torch.Tensor:
     """Damped least-squares step ``Jᵀ (J Jᵀ + λ² I)⁻¹ e``.
 
     Args:
-        jac: Jacobians. Shape: (..., 3, 7).
-        err: Position errors ``target - p``. Shape: (..., 3).
-        damping: λ (m).
+        jac: Jacobians. Shape: (..., K, 7) (K = 3: position, 6: position and orientation).
+        err: Task-space errors, ``target - p`` for position. Shape: (..., K).
+        damping: λ (in the units of ``err``).
 
     Returns:
         Joint steps. Shape: (..., 7).
     """
-    eye = torch.eye(3, dtype=jac.dtype, device=jac.device)
+    eye = torch.eye(jac.shape[-2], dtype=jac.dtype, device=jac.device)
     gram = jac @ jac.transpose(-1, -2) + damping**2 * eye
     return (jac.transpose(-1, -2) @ torch.linalg.solve(gram, err[..., None]))[..., 0]
 

@@ -32,6 +32,7 @@ from marl_arms.safe_motion import (
     safe_step,
     speed_pairs,
 )
+from marl_arms.task_space import TaskSpaceMap, task_actions
 
 
 class SafetyFilter:
@@ -55,12 +56,28 @@ class SafetyFilter:
         self._lo, self._hi = np.asarray(JOINT_LOWER), np.asarray(JOINT_UPPER)
         self._mid, self._half = 0.5 * (self._hi + self._lo), 0.5 * (self._hi - self._lo)
         self._scale = config.max_joint_speed * config.dt
+        self._joint_mode = "absolute" if config.action_mode == "absolute" else "delta"
+        self._task_space = TaskSpaceMap(config, torch.as_tensor(config.resolved_base_poses())) \
+            if config.action_mode == "task" else None
 
     def next_q(self, q: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """The configuration the env steps to (as the env's action mode and joint limits). Shape: (E, 2, 7)."""
+        if self._task_space is not None:
+            actions = self._task_space.joint_actions(torch.as_tensor(q), torch.as_tensor(actions)).numpy()
         a = np.clip(actions, -1.0, 1.0)
-        raw = q + a * self._scale if self.config.action_mode == "delta" else self._mid + a * self._half
+        raw = q + a * self._scale if self._joint_mode == "delta" else self._mid + a * self._half
         return np.clip(raw, self._lo, self._hi)
+
+    def _as_actions(self, q_next: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """The env's actions that step ``q`` to ``q_next`` (shapes (E, 2, 7)). Task-space actions come from the
+        inverse of :func:`marl_arms.task_space.task_space_matrix`; an env whose step needs an action outside [-1, 1]
+        gets zero actions (both arms stand still, which is always safe)."""
+        joint = actions_towards(q_next, q, self.config)
+        if self._task_space is None:
+            return joint
+        task = task_actions(self._task_space.matrix(torch.as_tensor(q)), torch.as_tensor(joint), self._scale)
+        fits = (task.abs() <= 1.0 + 1e-9).flatten(1).all(1)
+        return torch.where(fits[:, None, None], task.clamp(-1.0, 1.0), 0.0).numpy()
 
     def __call__(self, q: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Filters one step of actions.
@@ -81,10 +98,10 @@ class SafetyFilter:
         _, clearance, self_d = self._geometry(q_t)
         q_next, _, changed = safe_step(q_t, step, (clearance, self_d), lambda x: self._geometry(x)[1:], self._pairs,
                                        reachable_box(q_t, torch.as_tensor(self._lo), torch.as_tensor(self._hi),
-                                                     self.config.action_mode, self._scale),
+                                                     self._joint_mode, self._scale),
                                        self.config.collision_threshold, self.margin)
         intervened = changed.numpy()
-        slowed = actions_towards(q_next.numpy(), q, self.config)
+        slowed = self._as_actions(q_next.numpy(), q)
         return np.where(intervened[:, None, None], slowed, actions), intervened
 
 

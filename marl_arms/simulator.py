@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+import torch
 
 from marl_arms.backend import Array
 from marl_arms.collision import CoalCollisionChecker
@@ -20,6 +21,7 @@ from marl_arms.fast_fk import DualArmFK
 from marl_arms.fast_rewards import CompiledRewardTerms
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
 from marl_arms.rewards import RewardTerms, StepQuantities
+from marl_arms.task_space import TaskSpaceMap
 from marl_arms.tasks import mid_plane, on_side, past_mid_plane, trajectory_from_uniform, trajectory_q, uniform_configs
 
 AFFINE_OBS_DIM = 34
@@ -229,7 +231,9 @@ class DualArmSim:
         self._compiled_rewards = CompiledRewardTerms(self.rewards) if CompiledRewardTerms.supports(self.rewards) \
             else None
         self._clearance2 = np.zeros(2)
-        self._delta = config.action_mode == "delta"
+        self._delta = config.action_mode in ("delta", "task")
+        self._task_space = TaskSpaceMap(config, torch.as_tensor(self.base_poses)) if config.action_mode == "task" \
+            else None
         self._scale = config.max_joint_speed * config.dt
         self._half_range = 0.5 * (JOINT_UPPER - JOINT_LOWER)
         self._mid = 0.5 * (JOINT_UPPER + JOINT_LOWER)
@@ -327,7 +331,8 @@ class DualArmSim:
         """The transition's joint update.
 
         ``a`` is clipped to [-1, 1]; ``delta``: ``q + a · max_joint_speed · dt``, ``absolute``:
-        ``mid + a · half_range``; then clipped to the joint limits.
+        ``mid + a · half_range``, ``task``: the ``delta`` action of :mod:`marl_arms.task_space`; then clipped to the
+        joint limits.
 
         Args:
             action: Actions of both arms. Shape: (2, 7).
@@ -336,6 +341,8 @@ class DualArmSim:
             ``(new q, Δq, number of joints clipped per arm)``, shapes (2, 7), (2, 7), (2,).
         """
         q, dq, clipped = np.empty((2, NUM_JOINTS)), np.empty((2, NUM_JOINTS)), np.empty(2, dtype=np.int64)
+        if self._task_space is not None:
+            action = self._task_space.joint_actions(torch.as_tensor(self.q), torch.as_tensor(action)).numpy()
         _advance(self.q, action, self._delta, self._scale, self._mid, self._half_range, JOINT_LOWER, JOINT_UPPER,
                  q, dq, clipped)
         return q, dq, clipped

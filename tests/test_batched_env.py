@@ -36,7 +36,7 @@ def _reference(env: DualArmParallelEnv, episode, actions: np.ndarray) -> dict[st
 
 @pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
 @pytest.mark.parametrize("task", ["reach", "cross", "track"])
-@pytest.mark.parametrize("action_mode", ["delta", "absolute"])
+@pytest.mark.parametrize("action_mode", ["delta", "absolute", "task"])
 def test_equal_to_parallel_env(task: str, action_mode: str, dtype: torch.dtype, tol: float) -> None:
     _check_equal(task, action_mode, dtype, tol, "torch")
 

@@ -16,7 +16,7 @@ TASKS = ["reach", "cross", "track"]
 
 
 @pytest.mark.parametrize("task", TASKS)
-@pytest.mark.parametrize("action_mode", ["delta", "absolute"])
+@pytest.mark.parametrize("action_mode", ["delta", "absolute", "task"])
 def test_parallel_api(task, action_mode):
     parallel_api_test(parallel_env(task=task, action_mode=action_mode, max_steps=30), num_cycles=80)
 

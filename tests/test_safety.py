@@ -20,7 +20,7 @@ def bang_bang(seed: int):
     return lambda obs, state: np.sign(rng.normal(size=(len(obs), 2, 7)))
 
 
-@pytest.mark.parametrize("action_mode", ["delta", "absolute"])
+@pytest.mark.parametrize("action_mode", ["delta", "absolute", "task"])
 def test_filter_removes_every_collision_of_a_reckless_controller(action_mode: str) -> None:
     config = EnvConfig(max_steps=30, action_mode=action_mode)
     plain = evaluate(bang_bang(0), config, 60, seed=0)
