@@ -3,7 +3,8 @@
     marl-arms eval RUN_DIR_OR_CHECKPOINT [--episodes 1000] [--task reach|track] [--seed S] [--json out.json]
         [--render out.gif --render-episodes 3] [--device cpu] [--onnx policy.onnx] [--kind ...]
         [--safety-filter [--safety-margin 0.003]]
-    marl-arms eval --kind ik [--task ...]          # the IK reference
+    marl-arms eval --kind ik [--task ...]          # the IK reference (ik_plain: without the clearance repair)
+    marl-arms eval --kind tracker --task track [--action-mode task]   # the classical tracker
     marl-arms eval model.pt                        # an fk_supervised model file is detected by its format tag
     marl-arms export RUN_DIR [--out policy.onnx]
     marl-arms compare [--quick] ...                # = python scripts/compare.py
@@ -20,8 +21,8 @@ import sys
 import time
 from pathlib import Path
 
-from marl_arms.config import TASKS
-from marl_arms.controllers import FACTORIES, LoadedController, ik_reference, load_controller
+from marl_arms.config import ACTION_MODES, TASKS
+from marl_arms.controllers import FACTORIES, REFERENCES, LoadedController, load_controller, reference_controller
 from marl_arms.metrics import jsonable
 
 
@@ -41,8 +42,11 @@ def _eval_parser(sub: argparse._SubParsersAction) -> None:
                    help="put the safety filter (marl_arms.safety) between the controller and the env")
     p.add_argument("--safety-margin", type=float, default=0.003,
                    help="clearance the safety filter keeps above D, m (default 0.003)")
-    p.add_argument("--kind", choices=sorted([*FACTORIES, "ik", "ik_plain"]),
-                   help="controller kind (default: detected from the path)")
+    p.add_argument("--kind", choices=sorted([*FACTORIES, *REFERENCES]),
+                   help="controller kind (default: detected from the path); ik, ik_plain, tracker and "
+                        "tracker_no_feedforward are classical references that need no path")
+    p.add_argument("--action-mode", choices=ACTION_MODES,
+                   help="action mode of a classical reference's env (default delta); a trained run keeps its own")
 
 
 def _export_parser(sub: argparse._SubParsersAction) -> None:
@@ -69,8 +73,11 @@ def resolve_controller(args: argparse.Namespace) -> LoadedController:
     Raises:
         ValueError: for a missing or bad path, or contradicting arguments.
     """
-    if args.kind in ("ik", "ik_plain"):
-        return ik_reference(task=args.task, collision_aware=args.kind == "ik")
+    if args.kind in REFERENCES:
+        return reference_controller(args.kind, args.task, args.action_mode)
+    if args.action_mode:
+        raise ValueError(f"--action-mode is for the classical references {list(REFERENCES)}; a trained controller "
+                         "runs in the action mode it was trained with")
     if args.onnx:
         loaded = load_controller(args.onnx, kind="onnx", task=args.task)
         _check_onnx_matches_run(args.path, loaded)

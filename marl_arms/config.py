@@ -49,9 +49,9 @@ class EnvConfig:
     ``task``: a = (end-effector twist in the arm's base frame, elbow self-motion), see :mod:`marl_arms.task_space`."""
     max_joint_speed: float = 1.0
     """Largest joint speed of the ``delta`` and ``task`` actions (rad/s): 0.05 rad per step at the default ``dt``."""
-    max_ee_speed: float = 0.25
-    """``task`` actions: end-effector speed at a = 1 (m/s): 12.5 mm per step at the default ``dt``."""
-    max_ee_angular_speed: float = 1.0
+    max_ee_speed: float = 0.5
+    """``task`` actions: end-effector speed at a = 1 (m/s): 25 mm per step at the default ``dt``."""
+    max_ee_angular_speed: float = 2.0
     """``task`` actions: end-effector angular speed at a = 1 (rad/s)."""
     task_damping: float = 1.0
     """``task`` actions: damping λ of the least-squares map, in units of the scaled twist (dimensionless)."""

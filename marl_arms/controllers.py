@@ -32,6 +32,7 @@ from marl_arms.evaluation import Controller
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
 from marl_arms.simulator import OBS_DIM, STATE_DIM
 from marl_arms.task_space import TaskSpaceMap
+from marl_arms.tracker import resolved_rate_tracker
 
 CRITIC_INPUT = {"mappo": STATE_DIM + OBS_DIM + 2, "ippo": OBS_DIM + 2, "joint": 2 * OBS_DIM,
                 "mappo_lagrangian": STATE_DIM + OBS_DIM + 2}
@@ -127,6 +128,29 @@ def ik_reference(config: EnvConfig | None = None, task: str | None = None, colli
     config = with_task(config or EnvConfig(), task)
     name = "ik" if collision_aware else "ik_plain"
     return LoadedController(name, one_shot_controller(ik_solver(config, collision_aware), config), config)
+
+
+def tracker_reference(config: EnvConfig | None = None, task: str | None = None, feedforward: bool = True
+                      ) -> LoadedController:
+    """The classical tracker (:mod:`marl_arms.tracker`): resolved-rate control with velocity feed-forward."""
+    config = with_task(config or EnvConfig(), task)
+    name = "tracker" if feedforward else "tracker_no_feedforward"
+    return LoadedController(name, resolved_rate_tracker(config, feedforward=feedforward), config)
+
+
+def reference_controller(kind: str, task: str | None = None, action_mode: str | None = None) -> LoadedController:
+    """A classical reference by name: ``ik``, ``ik_plain``, ``tracker`` or ``tracker_no_feedforward``, on the
+    default env with ``task`` and ``action_mode`` (None: the defaults)."""
+    config = EnvConfig.from_dict({"action_mode": action_mode} if action_mode else {})
+    if kind in ("ik", "ik_plain"):
+        return ik_reference(config, task, collision_aware=kind == "ik")
+    if kind in ("tracker", "tracker_no_feedforward"):
+        return tracker_reference(config, task, feedforward=kind == "tracker")
+    raise ValueError(f"unknown reference controller {kind!r}; known: {list(REFERENCES)}")
+
+
+REFERENCES = ("ik", "ik_plain", "tracker", "tracker_no_feedforward")
+"""The classical controllers that need no file (``marl-arms eval --kind ...``)."""
 
 
 def from_fk_model(path: str | Path, task: str | None = None, device: str = "cpu") -> LoadedController:

@@ -25,6 +25,7 @@ class EpisodeRecord:
 
     final_error: np.ndarray
     squared_error_sum: np.ndarray
+    max_error: np.ndarray
     steps_to_5mm: np.ndarray
     accuracy: np.ndarray
     collided: np.ndarray
@@ -40,7 +41,7 @@ class EpisodeRecord:
 
 def _new_record(n: int) -> EpisodeRecord:
     zeros = np.zeros((n, 2))
-    return EpisodeRecord(zeros.copy(), zeros.copy(), np.full((n, 2), np.nan), zeros.copy(), np.zeros(n, bool),
+    return EpisodeRecord(zeros.copy(), zeros.copy(), zeros.copy(), np.full((n, 2), np.nan), zeros.copy(), np.zeros(n, bool),
                          np.full(n, np.inf), np.zeros((n, 2), bool), zeros.copy(), zeros.copy(), np.zeros((n, 2, 7)))
 
 
@@ -85,6 +86,7 @@ def _record_step(rec: EpisodeRecord, envs: list[DualArmParallelEnv], infos: list
     err = np.array([[info[a]["pos_error"] for a in AGENTS] for info in infos])
     rec.final_error = err
     rec.squared_error_sum += err**2
+    rec.max_error = np.maximum(rec.max_error, err)
     reached = np.isnan(rec.steps_to_5mm) & (err < 0.005)
     rec.steps_to_5mm[reached] = t
     ee = np.stack([e.sim.ee_pos for e in envs])
@@ -115,6 +117,8 @@ def _arm_metrics(rec: EpisodeRecord, arm: slice | int, task: str, max_steps: int
                                        .any(-1).mean())
     if task == "track":
         out["tracking_rms_mm"] = float(np.sqrt(rec.squared_error_sum[:, arm].mean() / max_steps) * 1000.0)
+        out["tracking_max_mm"] = float(rec.max_error[:, arm].max() * 1000.0)
+        out["tracking_max_mm_p95"] = float(np.percentile(rec.max_error[:, arm], 95) * 1000.0)
     return out
 
 
@@ -124,6 +128,8 @@ def summarise(rec: EpisodeRecord, config: EnvConfig) -> dict:
     out = {"episodes": int(rec.final_error.shape[0]), "task": config.task}
     out.update(_arm_metrics(rec, both, config.task, config.max_steps))
     out["collision_rate"] = float(rec.collided.mean())
+    clean = ~rec.collided & ~rec.self_collided.any(-1)
+    out["success_10mm_no_collision_rate"] = float((clean & (rec.final_error <= 0.01).all(-1)).mean())
     out["min_clearance_m"] = float(rec.min_clearance.min())
     out["motion_cost_rad_per_episode"] = float(rec.motion.sum(-1).mean())
     out["per_arm"] = {a: _arm_metrics(rec, i, config.task, config.max_steps) for i, a in enumerate(AGENTS)}
@@ -148,6 +154,7 @@ def format_table(metrics: dict) -> str:
         ("success < 10 mm", "success_rate_10mm", "{:.1%}"),
         ("steps to 5 mm (mean)", "steps_to_5mm_mean", "{:.1f}"),
         ("tracking RMS (mm)", "tracking_rms_mm", "{:.2f}"),
+        ("tracking max (mm)", "tracking_max_mm", "{:.2f}"),
         ("self-collision rate", "self_collision_rate", "{:.2%}"),
         ("joint clips / episode", "joint_clips_per_episode", "{:.1f}"),
         ("motion cost (rad / episode)", "motion_cost_rad_per_episode", "{:.2f}"),
@@ -161,6 +168,7 @@ def format_table(metrics: dict) -> str:
         values = [metrics[key]] + [metrics["per_arm"][a].get(key, float("nan")) for a in arms]
         lines.append(f"{label:<30}" + "".join(f"{fmt.format(v):>12}" for v in values))
     lines.append(f"{'collision rate (episodes)':<30}{metrics['collision_rate']:>12.2%}")
+    lines.append(f"{'success 10 mm, no collision':<30}{metrics['success_10mm_no_collision_rate']:>12.1%}")
     lines.append(f"{'min clearance (mm)':<30}{metrics['min_clearance_m'] * 1000:>12.1f}")
     if "safety_filter_interventions" in metrics:
         lines.append(f"{'safety filter: steps changed':<30}{metrics['safety_filter_interventions']:>12.2%}")

@@ -53,13 +53,13 @@ def test_linear_twist_moves_the_end_effector_along_it(axis: int) -> None:
     turning it."""
     space, q = TaskSpaceMap(CONFIG, BASES), _q(2)
     action = torch.zeros_like(q)
-    action[..., axis] = 0.05
+    action[..., axis] = 0.02
     step = space.joint_actions(q, action) * space.joint_step
     before, after = forward_kinematics(q, BASES)[..., -1, :, :], forward_kinematics(q + step, BASES)[..., -1, :, :]
     moved = (BASES[:, :3, :3].transpose(-1, -2) @ (after[..., :3, 3] - before[..., :3, 3])[..., None])[..., 0]
     expected = torch.zeros(3, dtype=q.dtype)
-    expected[axis] = 0.05 * CONFIG.max_ee_speed * CONFIG.dt
-    torch.testing.assert_close(moved, expected.expand_as(moved), atol=2e-5, rtol=0)  # 0.6 mm step, 20 µm tolerance
+    expected[axis] = 0.02 * CONFIG.max_ee_speed * CONFIG.dt
+    torch.testing.assert_close(moved, expected.expand_as(moved), atol=2e-5, rtol=0)  # 0.5 mm step, 20 µm tolerance
     turned = (after[..., :3, :3] @ before[..., :3, :3].transpose(-1, -2) - torch.eye(3, dtype=q.dtype)).abs()
     assert float(turned.max()) < 1e-3
 

@@ -1,0 +1,90 @@
+"""The classical tracker: resolved-rate control with the trajectory's velocity as feed-forward.
+
+Per step and arm, with ``l_{t+1}`` the target the env observes (the one the step is scored against), ``l_t`` the
+target of the previous step (remembered; at an episode's first step, the hand's own position) and ``p_t`` the hand:
+
+    Δp = (l_{t+1} - l_t) + k · (l_t - p_t)        (feed-forward + proportional, gain k in (0, 1])
+
+``feedforward=False`` drops the first term (the textbook ``q̇ = J⁺ K (p_d - p)``, which lags a moving target by
+``(1 - k) / k`` steps of its motion). The hand motion ``Δp`` is then turned into the env's action: under
+``action_mode="task"`` a twist in the arm's base frame (below); under the joint modes a damped-least-squares joint step ``Jᵀ (J Jᵀ + λ² I)⁻¹ Δp`` on the analytic position
+Jacobian of :mod:`marl_arms.ik`. Under ``action_mode="task"`` the tracker sends the twist of that same joint step:
+``Δp`` and the turn ``J_ω Δq`` it brings (holding the hand's orientation instead would drive the joints into their
+limits over a trajectory, since position targets leave the orientation free), with no elbow term. Either goes through the env's own speed limit: an action too large for it is scaled
+down as a whole (its direction kept). On a static target the feed-forward term is zero after the first step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from marl_arms.config import EnvConfig
+from marl_arms.evaluation import Controller
+from marl_arms.ik import dls_step, geometric_jacobian
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, forward_kinematics
+
+TARGETS, HANDS, TIME_LEFT = slice(14, 20), slice(20, 26), 33
+"""Slots of the global state: the targets l_{t+1}, the end effectors (world, m), the share of the episode left."""
+MID, HALF_RANGE = 0.5 * (JOINT_UPPER + JOINT_LOWER), 0.5 * (JOINT_UPPER - JOINT_LOWER)
+
+
+def check_tracker(gain: float, damping: float) -> None:
+    """Raises ``ValueError`` naming a bad value: ``gain`` in (0, 1], ``damping`` > 0."""
+    if not 0.0 < gain <= 1.0:
+        raise ValueError(f"tracker gain must be in (0, 1], got {gain!r}")
+    if not damping > 0.0:
+        raise ValueError(f"tracker damping must be > 0 (m), got {damping!r}")
+
+
+def _scaled(actions: np.ndarray) -> np.ndarray:
+    """Each arm's action scaled down (direction kept) where it leaves [-1, 1]. Shape: (E, 2, 7)."""
+    return actions / np.maximum(np.abs(actions).max(-1, keepdims=True), 1.0)
+
+
+def _to_base(bases: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """World vectors of each arm in that arm's base frame. Shapes: (2, 4, 4), (E, 2, 3) -> (E, 2, 3)."""
+    return np.einsum("aji,eaj->eai", bases[:, :3, :3], vectors)
+
+
+def resolved_rate_tracker(config: EnvConfig, gain: float = 0.5, feedforward: bool = True,
+                          damping: float = 0.01) -> Controller:
+    """The tracker of the module docstring as a step controller.
+
+    Args:
+        config: The env it drives (action mode, speeds, layout).
+        gain: Proportional gain k per step.
+        feedforward: Add the target's motion of the step (``l_{t+1} - l_t``).
+        damping: λ of the joint-space DLS step (m); unused under ``action_mode="task"``.
+
+    Returns:
+        ``controller(obs (E, 2, 38), state (E, 37)) -> actions (E, 2, 7)``.
+    """
+    check_tracker(gain, damping)
+    bases = config.resolved_base_poses()
+    joint_step = config.max_joint_speed * config.dt
+    memory: dict[str, np.ndarray] = {}
+
+    def controller(obs: np.ndarray, state: np.ndarray) -> np.ndarray:
+        target, hand = state[:, TARGETS].reshape(-1, 2, 3), state[:, HANDS].reshape(-1, 2, 3)
+        previous = memory.get("target")
+        if previous is None or previous.shape != target.shape:
+            previous = hand.copy()
+        starting = state[:, TIME_LEFT] >= 1.0
+        previous[starting] = hand[starting]
+        motion = (target - previous if feedforward else 0.0) + gain * (previous - hand)
+        memory["target"] = target.copy()
+        q = torch.as_tensor(state[:, : 2 * NUM_JOINTS].reshape(-1, 2, NUM_JOINTS))
+        jac = geometric_jacobian(forward_kinematics(q, torch.as_tensor(bases)))  # world: (E, 2, 6, 7)
+        dq = dls_step(jac[..., :3, :], torch.as_tensor(motion), damping)
+        if config.action_mode == "task":  # the twist of that joint step: its hand motion and the turn it brings
+            turn = (jac[..., 3:, :] @ dq[..., None])[..., 0].numpy()
+            linear = _to_base(bases, motion) / (config.max_ee_speed * config.dt)
+            angular = _to_base(bases, turn) / (config.max_ee_angular_speed * config.dt)
+            return _scaled(np.concatenate([linear, angular, np.zeros((len(state), 2, 1))], -1))
+        dq = dq.numpy()
+        if config.action_mode == "absolute":  # no speed limit in this mode: the joint target itself
+            return np.clip((q.numpy() + dq - MID) / HALF_RANGE, -1.0, 1.0)
+        return _scaled(dq / joint_step)
+
+    return controller
