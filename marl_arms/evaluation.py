@@ -41,8 +41,9 @@ class EpisodeRecord:
 
 def _new_record(n: int) -> EpisodeRecord:
     zeros = np.zeros((n, 2))
-    return EpisodeRecord(zeros.copy(), zeros.copy(), zeros.copy(), np.full((n, 2), np.nan), zeros.copy(), np.zeros(n, bool),
-                         np.full(n, np.inf), np.zeros((n, 2), bool), zeros.copy(), zeros.copy(), np.zeros((n, 2, 7)))
+    return EpisodeRecord(zeros.copy(), zeros.copy(), zeros.copy(), np.full((n, 2), np.nan), zeros.copy(),
+                         np.zeros(n, bool), np.full(n, np.inf), np.zeros((n, 2), bool), zeros.copy(), zeros.copy(),
+                         np.zeros((n, 2, 7)))
 
 
 def _observe(envs: list[DualArmParallelEnv]) -> tuple[np.ndarray, np.ndarray]:

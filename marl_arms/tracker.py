@@ -6,12 +6,13 @@ target of the previous step (remembered; at an episode's first step, the hand's 
     Δp = (l_{t+1} - l_t) + k · (l_t - p_t)        (feed-forward + proportional, gain k in (0, 1])
 
 ``feedforward=False`` drops the first term (the textbook ``q̇ = J⁺ K (p_d - p)``, which lags a moving target by
-``(1 - k) / k`` steps of its motion). The hand motion ``Δp`` is then turned into the env's action: under
-``action_mode="task"`` a twist in the arm's base frame (below); under the joint modes a damped-least-squares joint step ``Jᵀ (J Jᵀ + λ² I)⁻¹ Δp`` on the analytic position
-Jacobian of :mod:`marl_arms.ik`. Under ``action_mode="task"`` the tracker sends the twist of that same joint step:
-``Δp`` and the turn ``J_ω Δq`` it brings (holding the hand's orientation instead would drive the joints into their
-limits over a trajectory, since position targets leave the orientation free), with no elbow term. Either goes through the env's own speed limit: an action too large for it is scaled
-down as a whole (its direction kept). On a static target the feed-forward term is zero after the first step.
+``(1 - k) / k`` steps of its motion). The hand motion ``Δp`` becomes a damped-least-squares joint step
+``Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ Δp`` on the analytic position Jacobian of :mod:`marl_arms.ik`: the action itself under the
+joint modes. Under ``action_mode="task"`` the tracker sends the twist of that same joint step, in the arm's base
+frame: ``Δp`` and the turn ``J_ω Δq`` it brings (holding the hand's orientation instead drives the joints into their
+limits over a trajectory, since position targets leave the orientation free), with no elbow term. Either goes
+through the env's own speed limit: an action too large for it is scaled down as a whole (its direction kept). On a
+static target the feed-forward term is zero after the first step.
 """
 
 from __future__ import annotations
