@@ -18,6 +18,7 @@ safety_filter_margin: 0.003
 eval_safety_filter: true
 env:
   task: cross
+  target: position
   max_steps: 100
   dt: 0.05
   action_mode: delta

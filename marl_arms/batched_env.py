@@ -42,6 +42,7 @@ from marl_arms.kinematics import (
     NUM_JOINTS,
     forward_kinematics,
 )
+from marl_arms.orientation import rotation_error
 from marl_arms.rewards import RewardTerms, StepQuantities
 from marl_arms.safe_motion import DEFAULT_LEVELS, check_safety_filter, reachable_box, safe_step, speed_pairs
 from marl_arms.segment_distance import segment_distance_xyz_first, segment_gap_xyz_first
@@ -49,6 +50,8 @@ from marl_arms.simulator import (
     AFFINE_OBS_DIM,
     CLEARANCE_SLOT,
     ERROR_SLOT,
+    FINE_ORIENT_RADIUS,
+    STATE_DIM,
     Episode,
     fine_error,
     near_contact,
@@ -150,6 +153,24 @@ class TorchDualArmFK:
             Eight tensors of shape (3, 2, B) (xyz, arm, batch).
         """
         return self.origins_joint_first(q.permute(2, 1, 0))
+
+    def hand_rotation(self, q: torch.Tensor) -> torch.Tensor:
+        """World rotation of each hand (frame 7).
+
+        Args:
+            q: Joint angles of both arms (rad). Shape: (B, 2, 7).
+
+        Returns:
+            Shape: (B, 2, 3, 3).
+        """
+        theta = (q.permute(2, 1, 0) + self._offset[:, None, None]).contiguous()  # (7, 2, B)
+        cos, sin = theta.cos(), theta.sin()
+        x, y, z, _ = self._base_cols
+        for i, (_, _, ca, sa) in enumerate(self._joints):
+            c, s = cos[i], sin[i]
+            xr, yr = x * c + y * s, y * c - x * s
+            x, y, z = xr, _combine(ca, yr, sa, z), _combine(ca, z, -sa, yr)
+        return torch.stack([x, y, z], 1).expand(3, 3, 2, q.shape[0]).permute(3, 2, 0, 1)
 
     def origins_joint_first(self, q: torch.Tensor) -> list[torch.Tensor]:
         """:meth:`origins` for joint angles laid out joint first. ``q``: (7, 2, B); returns eight (3, 2, B)."""
@@ -290,6 +311,10 @@ class BatchedDualArmEnv:
         """Signed inter-arm clearance at the current configurations (m). Shape: (N,)."""
         self._self_d = torch.zeros(2, n, **kw)
         self._sep = torch.zeros(3, n, **kw)  # separation direction, arm 0 -> arm 1
+        self._pose = c.target == "pose"
+        self._target_rot = torch.zeros(self._num_targets, n, 2, 3, 3, **kw) if self._pose else None
+        self._hand_rot = torch.zeros(n, 2, 3, 3, **kw) if self._pose else None
+        self._base_rot = torch.as_tensor(self.base_poses[:, :3, :3], **kw)  # (2, 3, 3)
 
     @property
     def q(self) -> torch.Tensor:
@@ -391,7 +416,7 @@ class BatchedDualArmEnv:
         else:
             target_q, targets = self._sample_free(k, self._draw_trajectories)
             q0 = target_q[:, 0]
-        self._start(env_ids, q0, targets)
+        self._start(env_ids, q0, targets, target_q)
 
     def _start_clearance_bounds(self, k: int) -> torch.Tensor | None:
         """Largest allowed start clearance per new episode (m; inf for ρ0 starts), None without the curriculum."""
@@ -503,13 +528,21 @@ class BatchedDualArmEnv:
         if tuple(q0.shape) != (k, 2, NUM_JOINTS) or tuple(target_q.shape) != (k, steps, 2, NUM_JOINTS):
             raise ValueError(f"need q0 of shape {(k, 2, NUM_JOINTS)} and target_q of shape "
                              f"{(k, steps, 2, NUM_JOINTS)}, got {tuple(q0.shape)} and {tuple(target_q.shape)}")
-        target_q = target_q.to(self.device, self.dtype)[:, : self._num_targets].reshape(-1, 2, NUM_JOINTS)
-        ee, _, _, _ = self._geometry(target_q.permute(2, 1, 0))
+        target_q = target_q.to(self.device, self.dtype)[:, : self._num_targets]
+        ee, _, _, _ = self._geometry(target_q.reshape(-1, 2, NUM_JOINTS).permute(2, 1, 0))
         targets = ee.reshape(3, 2, k, self._num_targets).permute(0, 1, 3, 2)
-        self._start(env_ids.to(self.device), q0.to(self.device, self.dtype), targets)
+        self._start(env_ids.to(self.device), q0.to(self.device, self.dtype), targets, target_q)
 
-    def _start(self, env_ids: torch.Tensor, q0: torch.Tensor, targets: torch.Tensor) -> None:
-        """Writes new episodes into rows ``env_ids``: ``q0`` (k, 2, 7), ``targets`` (3, 2, S, k)."""
+    def _start(self, env_ids: torch.Tensor, q0: torch.Tensor, targets: torch.Tensor, target_q: torch.Tensor
+               ) -> None:
+        """Writes new episodes into rows ``env_ids``: ``q0`` (k, 2, 7), ``targets`` (3, 2, S, k), and their
+        generating joint angles ``target_q`` (k, S, 2, 7) (the target rotations of ``target: pose``)."""
+        if self._pose:
+            self._target_rot, self._hand_rot = _writable(self._target_rot), _writable(self._hand_rot)
+            k, steps = target_q.shape[:2]
+            rot = self.fk.hand_rotation(target_q[:, : self._num_targets].reshape(-1, 2, NUM_JOINTS))
+            self._target_rot[:, env_ids] = rot.reshape(k, steps, 2, 3, 3).transpose(0, 1)
+            self._hand_rot[env_ids] = self.fk.hand_rotation(q0)
         q0 = q0.permute(2, 1, 0)
         self._q, self.t, self._ee, self.clearance, self._self_d, self._sep = (
             _writable(v) for v in (self._q, self.t, self._ee, self.clearance, self._self_d, self._sep))
@@ -568,7 +601,8 @@ class BatchedDualArmEnv:
 
         Returns:
             ``(q (7, 2, N), t (N,), ee (3, 2, N), clearance (N,), self distance (2, N), separation (3, N),
-            pos_error (N, 2), reward (N, 2), weighted terms [(N, 2)], clipped (2, N))``.
+            pos_error (N, 2), reward (N, 2), weighted terms [(N, 2)], clipped (2, N), hand rotations (N, 2, 3, 3),
+            orientation error (N, 2))``; the last two are None with position targets.
         """
         q, clipped = self.next_q(actions)
         t = self.t + 1
@@ -578,8 +612,14 @@ class BatchedDualArmEnv:
         quantities = StepQuantities(pos_error, (q - self._q).permute(2, 1, 0), clearance[:, None].expand(-1, 2),
                                     self.clearance[:, None].expand(-1, 2),
                                     self_d.T, self.config.collision_threshold)
+        hand_rot = orient = None
+        if self._pose:
+            hand_rot = self.fk.hand_rotation(q.permute(2, 1, 0))
+            error = rotation_error(self._rotation_target(t), hand_rot)
+            orient = (error * error).sum(-1).sqrt()  # (N, 2)
+            quantities.orient_error = orient
         reward, terms = self.rewards(quantities)
-        return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped
+        return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped, hand_rot, orient
 
     def filter_actions(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The in-the-loop safety filter: actions slowed per arm where they would come closer than D + margin.
@@ -611,14 +651,16 @@ class BatchedDualArmEnv:
         slowdown = None
         if self.safety_filter_margin is not None:
             actions, slowdown = self.filter_actions(actions)
-        self._q, self.t, self._ee, self.clearance, self._self_d, self._sep, pos_error, reward, terms, clipped = (
-            self._transition_fn(actions))
+        (self._q, self.t, self._ee, self.clearance, self._self_d, self._sep, pos_error, reward, terms, clipped,
+         hand_rot, orient) = self._transition_fn(actions)
         truncated = self.t >= self.max_steps
         info = {"pos_error": pos_error, "clearance": self.clearance,
                 "cost": near_collision(self.clearance, self._self_d.T, self.config.collision_threshold,
                                        self.config.cost_margin),
                 "collision": self.clearance < self.config.collision_threshold, "self_distance": self._self_d.T,
                 "joints_clipped": clipped.T, "reward_terms": dict(zip(self.rewards.names, terms))}
+        if self._pose:
+            self._hand_rot, info["orient_error"] = hand_rot, orient
         if slowdown is not None:
             penalty = self.safety_filter_weight * slowdown.mean(1, keepdim=True).expand(-1, 2)
             reward = reward + penalty
@@ -629,6 +671,8 @@ class BatchedDualArmEnv:
             # the reset writes rows in place: keep the step's tensors in ``info`` intact
             self._ee, self.clearance, self._self_d, self._sep = (
                 v.clone() for v in (self._ee, self.clearance, self._self_d, self._sep))
+            if self._pose:
+                self._hand_rot = self._hand_rot.clone()
             self.reset_envs(done_ids)
         obs, info["state"] = self._observe_fn()
         return BatchedStep(obs, reward, torch.zeros_like(truncated), truncated, info)
@@ -641,14 +685,22 @@ class BatchedDualArmEnv:
         flat = self._targets.reshape(3, 2, -1)  # (3, 2, S * N): step-major
         return torch.index_select(flat, 2, t.clamp(0, self.max_steps) * self.num_envs + self._rows)
 
+    def _rotation_target(self, t: torch.Tensor) -> torch.Tensor:
+        """Target rotations of step ``t`` per env (world). Shape: (N, 2, 3, 3)."""
+        if self._num_targets == 1:
+            return self._target_rot[0]
+        return self._target_rot[t.clamp(0, self.max_steps), self._rows]
+
     def _state_feature_first(self) -> torch.Tensor:
-        """The global state with the feature axis first. Shape: (37, N)."""
+        """The global state with the feature axis first. Shape: (37, N), or (43, N) with ``target: pose``."""
         n = self.num_envs
         target = self._target(self.t + 1)
         rows = lambda v: v.permute(1, 0, 2).reshape(-1, n)  # noqa: E731 - (k, 2, N) -> (2k, N), arm-major
         time_left = 1.0 - self.t.to(self.dtype) / self.max_steps
         parts = [rows(self._q), rows(target), rows(self._ee), rows(target - self._ee), self.clearance[None],
                  time_left[None], self._sep]
+        if self._pose:  # both arms' rotation errors to the next step's target, arm-major: (6, N)
+            parts.append(rotation_error(self._rotation_target(self.t + 1), self._hand_rot).reshape(n, 6).T)
         return torch.cat(parts, 0)
 
     def state(self) -> torch.Tensor:
@@ -656,12 +708,16 @@ class BatchedDualArmEnv:
         return self._state_feature_first().T
 
     def observe(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(observations (N, 2, 38), state (N, 37))``; observations: an affine map of the state, the fine error and
-        the near-contact clearance."""
+        """``(observations (N, 2, 38), state (N, 37))`` (44 and 43 with ``target: pose``); observations: an affine
+        map of the state, the fine error, the near-contact clearance and (pose) the own rotation error."""
         s = self._state_feature_first()
-        affine = (self._obs_matrix @ s + self._obs_offset).T.reshape(self.num_envs, 2, AFFINE_OBS_DIM)
+        affine = (self._obs_matrix @ s[:STATE_DIM] + self._obs_offset).T.reshape(self.num_envs, 2, AFFINE_OBS_DIM)
         contact = near_contact(affine[..., CLEARANCE_SLOT:CLEARANCE_SLOT + 1], self.config.collision_threshold)
-        return torch.cat([affine, fine_error(affine[..., ERROR_SLOT:ERROR_SLOT + 3]), contact], -1), s.T
+        parts = [affine, fine_error(affine[..., ERROR_SLOT:ERROR_SLOT + 3]), contact]
+        if self._pose:  # own rotation error in the own base frame, then magnified
+            local = (self._base_rot.transpose(-1, -2) @ s[STATE_DIM:].T.reshape(self.num_envs, 2, 3, 1))[..., 0]
+            parts += [local, fine_error(local, FINE_ORIENT_RADIUS)]
+        return torch.cat(parts, -1), s.T
 
     def observations(self) -> torch.Tensor:
         """Per-agent observations. Shape: (N, 2, 38)."""

@@ -146,7 +146,7 @@ def run_eval(args: argparse.Namespace) -> int:
 
 def run_export(args: argparse.Namespace) -> int:
     """``marl-arms export``: writes the ONNX file and prints its largest difference from torch."""
-    from marl_arms.export import export_onnx, max_abs_difference
+    from marl_arms.export import env_dims, export_onnx, max_abs_difference
     from trainers.policy import load_run
 
     config, actor, checkpoint = load_run(args.path)
@@ -155,7 +155,7 @@ def run_export(args: argparse.Namespace) -> int:
         out = out / "policy.onnx"
     export_onnx(actor, config, out)
     print(f"exported {checkpoint} ({config.trainer}) to {out}; "
-          f"max |onnx - torch| = {max_abs_difference(actor, config.trainer, out):.2e}")
+          f"max |onnx - torch| = {max_abs_difference(actor, config.trainer, out, **env_dims(config.env_config())):.2e}")
     return 0
 
 

@@ -17,6 +17,7 @@ TASKS = ("reach", "cross", "track")
 STATIC_TASKS = ("reach", "cross")
 """Tasks with one static target per arm (the others follow a target trajectory)."""
 ACTION_MODES = ("delta", "absolute", "task")
+TARGETS = ("position", "pose")
 
 
 def default_rewards() -> dict[str, dict[str, float]]:
@@ -33,6 +34,15 @@ def default_rewards() -> dict[str, dict[str, float]]:
     }
 
 
+def pose_rewards() -> dict[str, dict[str, float]]:
+    """The orientation terms that ``target: pose`` adds to the default reward terms."""
+    return {
+        "orientation_error": {"weight": -0.1},
+        "orientation_error_tanh": {"weight": 0.5, "std": 0.2},
+        "orientation_error_fine_tanh": {"term": "orientation_error_tanh", "weight": 0.5, "std": 0.02},
+    }
+
+
 @dataclass
 class EnvConfig:
     """Every setting of the dual-arm environment (SI units: metres, radians, seconds)."""
@@ -40,6 +50,9 @@ class EnvConfig:
     task: str = "reach"
     """``reach`` (one static target per arm), ``cross`` (reach, each target past the shoulders' mid-plane on the
     other arm's side, each start on the own side) or ``track`` (a target trajectory l(t) per arm)."""
+    target: str = "position"
+    """``position``: each arm's target is a point (the paper's reward); ``pose``: a full end-effector pose ⟨p, φ⟩,
+    scored by the position error and the geodesic angle to the target rotation (see the env card)."""
     max_steps: int = 100
     """Episode length; the episode is truncated after this many steps."""
     dt: float = 0.05
@@ -80,7 +93,12 @@ class EnvConfig:
     max_sampling_tries: int = 1000
     """Rejection-sampling budget for collision-free targets and starts."""
     rewards: dict[str, dict[str, float]] = field(default_factory=default_rewards)
-    """Reward terms: name -> ``{"weight": w, **params}``; the sign lives in the weight."""
+    """Reward terms: name -> ``{"weight": w, **params}``; the sign lives in the weight. With ``target: pose`` and the
+    default terms, the orientation terms of :func:`pose_rewards` are added."""
+
+    def __post_init__(self) -> None:
+        if self.target == "pose" and self.rewards == default_rewards():
+            self.rewards = {**default_rewards(), **pose_rewards()}
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> EnvConfig:
@@ -104,6 +122,7 @@ class EnvConfig:
         """Raises ``ValueError`` naming the first bad value."""
         _choice("task", self.task, TASKS)
         _choice("action_mode", self.action_mode, ACTION_MODES)
+        _choice("target", self.target, TARGETS)
         _integer("max_steps", self.max_steps, 1)
         _integer("max_sampling_tries", self.max_sampling_tries, 1)
         for name in ("dt", "max_joint_speed", "max_ee_speed", "max_ee_angular_speed", "task_damping",

@@ -30,13 +30,16 @@ import torch
 from marl_arms.config import EnvConfig
 from marl_arms.evaluation import Controller
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
-from marl_arms.simulator import OBS_DIM, STATE_DIM
+from marl_arms.simulator import observation_dim, state_dim
 from marl_arms.task_space import TaskSpaceMap
 from marl_arms.tracker import resolved_rate_tracker
 
-CRITIC_INPUT = {"mappo": STATE_DIM + OBS_DIM + 2, "ippo": OBS_DIM + 2, "joint": 2 * OBS_DIM,
-                "mappo_lagrangian": STATE_DIM + OBS_DIM + 2}
-"""Width of the critic's input per trainer: tells a MAPPO checkpoint from an IPPO one (same actor)."""
+
+def critic_inputs(config: EnvConfig) -> dict[str, int]:
+    """Width of the critic's input per trainer on ``config``'s env: tells a MAPPO checkpoint from an IPPO one (same
+    actor)."""
+    obs, state = observation_dim(config), state_dim(config)
+    return {"mappo": state + obs + 2, "ippo": obs + 2, "joint": 2 * obs, "mappo_lagrangian": state + obs + 2}
 
 OneShotSolver = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """``solver(targets (N, 2, 3), q (N, 2, 7)) -> q_target (N, 2, 7)`` (world metres, radians)."""
@@ -171,14 +174,15 @@ def from_fk_model(path: str | Path, task: str | None = None, device: str = "cpu"
 
 
 # ---------------------------------------------------------------------------------------------- learned policies
-def check_trainer(checkpoint: Path, data: dict, trainer: str) -> None:
-    """Raises ``ValueError`` when the checkpoint's critic does not have ``trainer``'s input width."""
+def check_trainer(checkpoint: Path, data: dict, trainer: str, config: EnvConfig) -> None:
+    """Raises ``ValueError`` when the checkpoint's critic does not have ``trainer``'s input width on ``config``."""
     weight = data.get("critic_state_dict", {}).get("mlp.0.weight")
     if weight is None:
         return
-    expected = CRITIC_INPUT[trainer]
+    widths = critic_inputs(config)
+    expected = widths[trainer]
     if weight.shape[-1] != expected:
-        found = [t for t, w in CRITIC_INPUT.items() if w == weight.shape[-1]]
+        found = [t for t, w in widths.items() if w == weight.shape[-1]]
         raise ValueError(f"{checkpoint}: checkpoint of another trainer ({found or 'unknown'}): its critic takes "
                          f"{weight.shape[-1]} inputs, a {trainer!r} critic (config.yaml) takes {expected}")
 
@@ -189,7 +193,7 @@ def from_run(path: str | Path, task: str | None = None, device: str = "cpu") -> 
     from trainers.runner import safe_load_checkpoint
 
     config, actor, checkpoint = load_run(path, device=device)
-    check_trainer(checkpoint, safe_load_checkpoint(checkpoint), config.trainer)
+    check_trainer(checkpoint, safe_load_checkpoint(checkpoint), config.trainer, config.env_config())
     env_config = with_task(config.env_config(), task)
     return LoadedController(config.trainer, make_controller(actor, config.trainer, device), env_config,
                             str(checkpoint))

@@ -37,13 +37,16 @@ class EpisodeRecord:
     motion: np.ndarray
     last_q: np.ndarray
     """Shape: (E, 2, 7)."""
+    final_orient: np.ndarray
+    """Geodesic angle to the target rotation at the last step (rad; zeros with position targets)."""
+    squared_orient_sum: np.ndarray
 
 
 def _new_record(n: int) -> EpisodeRecord:
     zeros = np.zeros((n, 2))
     return EpisodeRecord(zeros.copy(), zeros.copy(), zeros.copy(), np.full((n, 2), np.nan), zeros.copy(),
                          np.zeros(n, bool), np.full(n, np.inf), np.zeros((n, 2), bool), zeros.copy(), zeros.copy(),
-                         np.zeros((n, 2, 7)))
+                         np.zeros((n, 2, 7)), zeros.copy(), zeros.copy())
 
 
 def _observe(envs: list[DualArmParallelEnv]) -> tuple[np.ndarray, np.ndarray]:
@@ -88,6 +91,9 @@ def _record_step(rec: EpisodeRecord, envs: list[DualArmParallelEnv], infos: list
     rec.final_error = err
     rec.squared_error_sum += err**2
     rec.max_error = np.maximum(rec.max_error, err)
+    if "orient_error" in infos[0][AGENTS[0]]:
+        rec.final_orient = np.array([[info[a]["orient_error"] for a in AGENTS] for info in infos])
+        rec.squared_orient_sum += rec.final_orient**2
     reached = np.isnan(rec.steps_to_5mm) & (err < 0.005)
     rec.steps_to_5mm[reached] = t
     ee = np.stack([e.sim.ee_pos for e in envs])
@@ -106,7 +112,12 @@ def _concat(records: list[EpisodeRecord]) -> EpisodeRecord:
     return EpisodeRecord(**{f: np.concatenate([getattr(r, f) for r in records]) for f in names})
 
 
-def _arm_metrics(rec: EpisodeRecord, arm: slice | int, task: str, max_steps: int) -> dict[str, float]:
+POSE_SUCCESS = (0.005, 2.0)
+"""A pose target counts as reached within 5 mm and 2 degrees (``success_rate_pose``)."""
+
+
+def _arm_metrics(rec: EpisodeRecord, arm: slice | int, task: str, max_steps: int, pose: bool = False
+                 ) -> dict[str, float]:
     errors = rec.final_error[:, arm].reshape(-1)
     out = summarise_errors(errors)
     out["paper_accuracy"] = float(rec.accuracy[:, arm].mean())
@@ -116,6 +127,15 @@ def _arm_metrics(rec: EpisodeRecord, arm: slice | int, task: str, max_steps: int
     out["joint_clips_per_episode"] = float(rec.clips[:, arm].mean())
     out["self_collision_rate"] = float(rec.self_collided[:, arm].reshape(rec.self_collided.shape[0], -1)
                                        .any(-1).mean())
+    if pose:
+        degrees = np.degrees(rec.final_orient[:, arm].reshape(-1))
+        out["orient_error_deg_mean"] = float(degrees.mean())
+        out["orient_error_deg_median"] = float(np.median(degrees))
+        out["orient_error_deg_p95"] = float(np.percentile(degrees, 95))
+        out["success_rate_pose"] = float(((errors <= POSE_SUCCESS[0]) & (degrees <= POSE_SUCCESS[1])).mean())
+        if task == "track":
+            out["tracking_orient_rms_deg"] = float(np.degrees(np.sqrt(rec.squared_orient_sum[:, arm].mean()
+                                                                      / max_steps)))
     if task == "track":
         out["tracking_rms_mm"] = float(np.sqrt(rec.squared_error_sum[:, arm].mean() / max_steps) * 1000.0)
         out["tracking_max_mm"] = float(rec.max_error[:, arm].max() * 1000.0)
@@ -127,13 +147,15 @@ def summarise(rec: EpisodeRecord, config: EnvConfig) -> dict:
     """Turns raw records into the evaluation table (stable top-level keys plus ``per_arm``)."""
     both = slice(None)
     out = {"episodes": int(rec.final_error.shape[0]), "task": config.task}
-    out.update(_arm_metrics(rec, both, config.task, config.max_steps))
+    pose = config.target == "pose"
+    out["target"] = config.target
+    out.update(_arm_metrics(rec, both, config.task, config.max_steps, pose))
     out["collision_rate"] = float(rec.collided.mean())
     clean = ~rec.collided & ~rec.self_collided.any(-1)
     out["success_10mm_no_collision_rate"] = float((clean & (rec.final_error <= 0.01).all(-1)).mean())
     out["min_clearance_m"] = float(rec.min_clearance.min())
     out["motion_cost_rad_per_episode"] = float(rec.motion.sum(-1).mean())
-    out["per_arm"] = {a: _arm_metrics(rec, i, config.task, config.max_steps) for i, a in enumerate(AGENTS)}
+    out["per_arm"] = {a: _arm_metrics(rec, i, config.task, config.max_steps, pose) for i, a in enumerate(AGENTS)}
     for a, i in zip(AGENTS, range(2)):
         out["per_arm"][a]["motion_cost_rad_per_episode"] = float(rec.motion[:, i].mean())
     return out
@@ -156,6 +178,11 @@ def format_table(metrics: dict) -> str:
         ("steps to 5 mm (mean)", "steps_to_5mm_mean", "{:.1f}"),
         ("tracking RMS (mm)", "tracking_rms_mm", "{:.2f}"),
         ("tracking max (mm)", "tracking_max_mm", "{:.2f}"),
+        ("orientation error mean (deg)", "orient_error_deg_mean", "{:.2f}"),
+        ("orientation error median (deg)", "orient_error_deg_median", "{:.2f}"),
+        ("orientation error p95 (deg)", "orient_error_deg_p95", "{:.2f}"),
+        ("success < 5 mm and 2 deg", "success_rate_pose", "{:.1%}"),
+        ("tracking orientation RMS (deg)", "tracking_orient_rms_deg", "{:.2f}"),
         ("self-collision rate", "self_collision_rate", "{:.2%}"),
         ("joint clips / episode", "joint_clips_per_episode", "{:.1f}"),
         ("motion cost (rad / episode)", "motion_cost_rad_per_episode", "{:.2f}"),

@@ -16,13 +16,15 @@ import numpy as np
 from marl_arms.rewards import RewardTerms
 
 KERNEL_IDS = {"position_error_l2": 0, "position_error_tanh": 1, "motion_l1": 2, "collision": 3,
-              "clearance_hinge": 4, "self_collision": 5, "clearance_barrier": 6}
-PARAM_NAMES = {"position_error_tanh": "std", "clearance_hinge": "margin", "clearance_barrier": "rate"}
+              "clearance_hinge": 4, "self_collision": 5, "clearance_barrier": 6, "orientation_error": 7,
+              "orientation_error_tanh": 8}
+PARAM_NAMES = {"position_error_tanh": "std", "clearance_hinge": "margin", "clearance_barrier": "rate",
+               "orientation_error_tanh": "std"}
 
 
 @numba.njit(cache=True)
-def _reward_kernel(ids, weights, params, pos_error, dq, clearance, prev_clearance, self_distance, threshold, values,
-                   total):  # pragma: no cover - compiled
+def _reward_kernel(ids, weights, params, pos_error, dq, clearance, prev_clearance, self_distance, threshold,
+                   orient_error, values, total):  # pragma: no cover - compiled
     total[:] = 0.0
     for k in range(ids.shape[0]):
         for arm in range(2):
@@ -40,6 +42,10 @@ def _reward_kernel(ids, weights, params, pos_error, dq, clearance, prev_clearanc
             elif term == 4:
                 gap = (threshold + params[k]) - clearance
                 v = gap if gap > 0.0 else 0.0
+            elif term == 7:
+                v = orient_error[arm]
+            elif term == 8:
+                v = 1.0 - math.tanh(orient_error[arm] / params[k])
             elif term == 6:
                 violation = (1.0 - params[k]) * (prev_clearance - threshold) - (clearance - threshold)
                 v = violation if violation > 0.0 else 0.0
@@ -47,6 +53,10 @@ def _reward_kernel(ids, weights, params, pos_error, dq, clearance, prev_clearanc
                 v = 1.0 if self_distance[arm] < threshold else 0.0
             values[k, arm] = weights[k] * v
             total[arm] += values[k, arm]
+
+
+ZERO_ORIENT = np.zeros(2)
+"""The orientation error with position targets."""
 
 
 class CompiledRewardTerms:
@@ -69,9 +79,10 @@ class CompiledRewardTerms:
         return all(name in KERNEL_IDS for name, _, _ in terms.resolved)
 
     def __call__(self, pos_error: np.ndarray, dq: np.ndarray, clearance: float, prev_clearance: float,
-                 self_distance: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+                 self_distance: np.ndarray, threshold: float, orient_error: np.ndarray = ZERO_ORIENT
+                 ) -> tuple[np.ndarray, np.ndarray]:
         """``(reward (2,), weighted value of each term (K, 2))`` for one environment."""
         values, total = np.empty((len(self._ids), 2)), np.empty(2)
         _reward_kernel(self._ids, self._weights, self._params, pos_error, dq, clearance, prev_clearance, self_distance,
-                       threshold, values, total)
+                       threshold, orient_error, values, total)
         return total, values

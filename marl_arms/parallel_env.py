@@ -80,6 +80,7 @@ safety cost).
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any
 
 import numpy as np
@@ -88,7 +89,7 @@ from pettingzoo import ParallelEnv
 
 from marl_arms.config import EnvConfig
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
-from marl_arms.simulator import OBS_DIM, STATE_DIM, DualArmSim, Episode
+from marl_arms.simulator import OBS_DIM, STATE_DIM, DualArmSim, Episode, observation_dim, state_dim
 
 AGENTS = ("arm_0", "arm_1")
 POS_BOUND = 2.0
@@ -100,21 +101,24 @@ def make_config(config: EnvConfig | dict | None, overrides: dict[str, Any]) -> E
     return EnvConfig.from_dict({**base, **overrides})
 
 
-def _observation_bounds() -> tuple[np.ndarray, np.ndarray]:
-    low, high = np.full(OBS_DIM, -POS_BOUND), np.full(OBS_DIM, POS_BOUND)
+def _observation_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+    low, high = np.full(observation_dim(config), -POS_BOUND), np.full(observation_dim(config), POS_BOUND)
     low[0:7], high[0:7] = JOINT_LOWER, JOINT_UPPER
     low[7:14], high[7:14] = JOINT_LOWER, JOINT_UPPER
     low[29], high[29] = -1.0, 3.0
     low[30], high[30] = 0.0, 1.0
     low[37], high[37] = -1.0, 1.0
+    low[OBS_DIM:OBS_DIM + 3], high[OBS_DIM:OBS_DIM + 3] = -math.pi, math.pi  # rotation error (target: pose)
+    low[OBS_DIM + 3:], high[OBS_DIM + 3:] = -1.0, 1.0
     return low, high
 
 
-def _state_bounds() -> tuple[np.ndarray, np.ndarray]:
-    low, high = np.full(STATE_DIM, -POS_BOUND), np.full(STATE_DIM, POS_BOUND)
+def _state_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+    low, high = np.full(state_dim(config), -POS_BOUND), np.full(state_dim(config), POS_BOUND)
     low[0:14], high[0:14] = np.tile(JOINT_LOWER, 2), np.tile(JOINT_UPPER, 2)
     low[32], high[32] = -1.0, 3.0
     low[33], high[33] = 0.0, 1.0
+    low[STATE_DIM:], high[STATE_DIM:] = -math.pi, math.pi
     return low, high
 
 
@@ -167,15 +171,15 @@ class DualArmParallelEnv(ParallelEnv):
         self.base_poses = {a: self.sim.base_poses[i].copy() for i, a in enumerate(AGENTS)}
         self._rng = np.random.default_rng()
         self._renderer = None
-        low, high = _state_bounds()
+        low, high = _state_bounds(self.config)
         self.state_space = spaces.Box(low, high, dtype=np.float64)
 
     # PettingZoo checks that these return the same object every call
     @functools.cache  # noqa: B019 - two agents, lives as long as the env
     def observation_space(self, agent: str) -> spaces.Box:
-        """Observation space of ``agent`` (shape (38,))."""
+        """Observation space of ``agent`` (shape (38,), or (44,) with ``target: pose``)."""
         self._check_agent(agent)
-        low, high = _observation_bounds()
+        low, high = _observation_bounds(self.config)
         return spaces.Box(low, high, dtype=np.float64)
 
     @functools.cache  # noqa: B019
@@ -244,12 +248,14 @@ class DualArmParallelEnv(ParallelEnv):
                 "pos_error": error[i], "clearance": clearance, "collision": clearance < d,
                 "self_distance": self_d[i], "self_collision": self_d[i] < d, "joints_clipped": clipped[i],
                 "success": error[i] < success, "reward_terms": dict(zip(names, per_agent[i])), "step": sim.t,
+                **({"target_rot": sim.target_rot[sim.t][i].copy(), "orient_error": float(sim.orient_error[i])}
+                   if self.config.target == "pose" else {}),
             }
             for i, agent in enumerate(self.possible_agents)
         }
 
     def state(self) -> np.ndarray:
-        """The global state (shape (37,))."""
+        """The global state (shape (37,), or (43,) with ``target: pose``)."""
         return self.sim.state()
 
     def render(self) -> np.ndarray | None:

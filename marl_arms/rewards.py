@@ -29,6 +29,8 @@ class StepQuantities:
         prev_clearance: The clearance before the step (m). Shape: (..., 2).
         self_distance: Signed distance between non-adjacent links of each arm (m). Shape: (..., 2).
         threshold: The collision threshold D (m).
+        orient_error: Geodesic angle between each hand's rotation and its target's (rad; zeros with position
+            targets). Shape: (..., 2).
     """
 
     pos_error: Array
@@ -37,6 +39,7 @@ class StepQuantities:
     prev_clearance: Array
     self_distance: Array
     threshold: float
+    orient_error: Array | float = 0.0
 
 
 def position_error_l2(s: StepQuantities) -> Array:
@@ -76,6 +79,17 @@ def clearance_barrier(s: StepQuantities, rate: float) -> Array:
     return violation * (violation > 0)
 
 
+def orientation_error(s: StepQuantities) -> Array:
+    """Geodesic angle between the hand and its target orientation (rad); Isaac Lab's ``orientation_command_error``.
+    Shape: (..., 2)."""
+    return s.orient_error + s.pos_error * 0.0
+
+
+def orientation_error_tanh(s: StepQuantities, std: float) -> Array:
+    """``1 - tanh(θ / std)``: near 1 within ``std`` (rad) of the target orientation. Shape: (..., 2)."""
+    return 1.0 - namespace(s.pos_error).tanh((s.orient_error + s.pos_error * 0.0) / std)
+
+
 def self_collision(s: StepQuantities) -> Array:
     """Own arm: 1 when its non-adjacent links are closer than D, else 0. Shape: (..., 2)."""
     return (s.self_distance < s.threshold) * 1.0
@@ -84,7 +98,7 @@ def self_collision(s: StepQuantities) -> Array:
 TERMS: dict[str, Callable[..., Array]] = {
     f.__name__: f
     for f in (position_error_l2, position_error_tanh, motion_l1, collision, clearance_hinge, clearance_barrier,
-              self_collision)
+              self_collision, orientation_error, orientation_error_tanh)
 }
 """Every reward function by name."""
 

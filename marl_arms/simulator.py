@@ -20,6 +20,7 @@ from marl_arms.config import STATIC_TASKS, EnvConfig
 from marl_arms.fast_fk import DualArmFK
 from marl_arms.fast_rewards import CompiledRewardTerms
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
+from marl_arms.orientation import rotation_error
 from marl_arms.rewards import RewardTerms, StepQuantities
 from marl_arms.task_space import TaskSpaceMap
 from marl_arms.tasks import mid_plane, on_side, past_mid_plane, trajectory_from_uniform, trajectory_q, uniform_configs
@@ -34,6 +35,21 @@ SIDE_BATCH = 64
 """Configurations one round of the per-arm side sampling of the ``cross`` task draws."""
 NEAR_CONTACT_SCALE = 0.02
 """Width of the magnified clearance (m): observation slot 37 holds ``clip((clearance - D) / w, -1, 1)``."""
+POSE_SLOTS = 6
+"""Extra slots of ``target: pose``: the observation's 38-43 (own rotation error in the own base frame, then magnified),
+the state's 37-42 (both arms' rotation errors, world frame)."""
+FINE_ORIENT_RADIUS = 0.05
+"""Radius of the magnified rotation error (rad): observation slots 41-43 hold ``e / max(|e|, r)``."""
+
+
+def observation_dim(config: EnvConfig) -> int:
+    """Length of an agent's observation: 38, or 44 with ``target: pose``."""
+    return OBS_DIM + (POSE_SLOTS if config.target == "pose" else 0)
+
+
+def state_dim(config: EnvConfig) -> int:
+    """Length of the global state: 37, or 43 with ``target: pose``."""
+    return STATE_DIM + (POSE_SLOTS if config.target == "pose" else 0)
 
 
 def _observation_index() -> np.ndarray:
@@ -238,6 +254,10 @@ class DualArmSim:
         self._half_range = 0.5 * (JOINT_UPPER - JOINT_LOWER)
         self._mid = 0.5 * (JOINT_UPPER + JOINT_LOWER)
         self._obs_matrix, self._obs_offset = observation_map(self.base_poses)
+        self._pose = config.target == "pose"
+        self.target_rot = np.zeros((config.max_steps + 1, 2, 3, 3))
+        self.orient_error = np.zeros(2)
+        """Geodesic angle of each hand to its target rotation (rad; zeros with position targets). Shape: (2,)."""
         self._mid_plane = mid_plane(self.base_poses)
 
     # ------------------------------------------------------------------ distances
@@ -323,6 +343,7 @@ class DualArmSim:
         tips = np.broadcast_to(tips, (len(episode.target_q), *tips.shape[1:]))
         self.target_pos = tips[..., :3, 3]
         self.target_euler = euler_zyx(tips[..., :3, :3])
+        self.target_rot = tips[..., :3, :3]
         self._measure(self.q)
         self._refresh()
 
@@ -355,24 +376,35 @@ class DualArmSim:
         prev_clearance = self.clearance
         self._measure(q)
         pos_error = self._refresh()
-        reward, terms = self._rewards(pos_error, dq, prev_clearance)
+        reward, terms = self._rewards(pos_error, dq, prev_clearance, self.orient_error)
         return StepResult(reward, terms, pos_error, self.clearance, self.self_distance, clipped)
 
-    def _rewards(self, pos_error: np.ndarray, dq: np.ndarray, prev_clearance: float) -> tuple[np.ndarray, np.ndarray]:
+    def _rewards(self, pos_error: np.ndarray, dq: np.ndarray, prev_clearance: float, orient_error: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
         """The configured reward terms (compiled when every term has a compiled twin)."""
         d = self.config.collision_threshold
         if self._compiled_rewards is not None:
-            return self._compiled_rewards(pos_error, dq, self.clearance, prev_clearance, self.self_distance, d)
+            return self._compiled_rewards(pos_error, dq, self.clearance, prev_clearance, self.self_distance, d,
+                                          orient_error)
         self._clearance2.fill(self.clearance)
-        quantities = StepQuantities(pos_error, dq, self._clearance2, np.full(2, prev_clearance), self.self_distance, d)
+        quantities = StepQuantities(pos_error, dq, self._clearance2, np.full(2, prev_clearance), self.self_distance, d,
+                                    orient_error)
         reward, terms = self.rewards(quantities)
         return reward, np.array(terms).reshape(len(terms), 2)
 
     def _refresh(self) -> np.ndarray:
         """Recomputes end effectors, the global state and the errors to this step's target (returned, (2,))."""
-        self.ee_pos, self.pos_error, self._state = np.empty((2, 3)), np.empty(2), np.empty(STATE_DIM)
+        self.ee_pos, self.pos_error = np.empty((2, 3)), np.empty(2)
+        self._state = np.empty(state_dim(self.config))
         _views(self.q, self.fk.frames, self.target_pos[self.t], self.current_target(), self.clearance,
                1.0 - self.t / self.config.max_steps, self.separation, self.ee_pos, self.pos_error, self._state)
+        if self._pose:
+            hand = self.fk.frames[:, NUM_JOINTS, :3, :3]
+            now = rotation_error(self.target_rot[self.t], hand)
+            self.orient_error = np.sqrt((now * now).sum(-1))
+            upcoming = now if self.config.task in STATIC_TASKS else rotation_error(
+                self.target_rot[min(self.t + 1, self.config.max_steps)], hand)
+            self._state[STATE_DIM:] = upcoming.reshape(-1)
         return self.pos_error
 
     # ------------------------------------------------------------------ views
@@ -385,13 +417,18 @@ class DualArmSim:
         near-contact clearance.
 
         Returns:
-            Shape: (2, 38).
+            Shape: (2, 38), or (2, 44) with ``target: pose`` (the rotation errors appended).
         """
-        out = np.empty((2, OBS_DIM))
+        out = np.empty((2, observation_dim(self.config)))
         _observe(self._obs_matrix, self._obs_offset, self._state, ERROR_SLOT, FINE_ERROR_RADIUS, CLEARANCE_SLOT,
                  self.config.collision_threshold, NEAR_CONTACT_SCALE, out)
+        if self._pose:
+            local = np.einsum("aji,aj->ai", self.base_poses[:, :3, :3], self._state[STATE_DIM:].reshape(2, 3))
+            out[:, OBS_DIM:OBS_DIM + 3] = local
+            out[:, OBS_DIM + 3:] = fine_error(local, FINE_ORIENT_RADIUS)
         return out
 
     def state(self) -> np.ndarray:
-        """The global state for a centralised critic (see the env card). Shape: (37,)."""
+        """The global state for a centralised critic (see the env card). Shape: (37,), or (43,) with ``target:
+        pose``."""
         return self._state.copy()

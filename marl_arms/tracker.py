@@ -13,9 +13,16 @@ frame: ``Δp`` and the turn ``J_ω Δq`` it brings (holding the hand's orientati
 limits over a trajectory, since position targets leave the orientation free), with no elbow term. Either goes
 through the env's own speed limit: an action too large for it is scaled down as a whole (its direction kept). On a
 static target the feed-forward term is zero after the first step.
+
+With ``target: pose`` the same law runs on the rotations too (``⊖`` the rotation error of
+:mod:`marl_arms.orientation`; the target rotations are recovered from the observed rotation errors and the hand's
+FK), and the joint step solves the full 6-D DLS ``Jᵀ (J Jᵀ + λ² I)⁻¹ (Δp, Δφ)``; under ``action_mode="task"`` the
+twist is ``(Δp, Δφ)`` itself.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -24,6 +31,8 @@ from marl_arms.config import EnvConfig
 from marl_arms.evaluation import Controller
 from marl_arms.ik import dls_step, geometric_jacobian
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, forward_kinematics
+from marl_arms.orientation import rotation_error, rotation_matrix
+from marl_arms.simulator import STATE_DIM
 
 TARGETS, HANDS, TIME_LEFT = slice(14, 20), slice(20, 26), 33
 """Slots of the global state: the targets l_{t+1}, the end effectors (world, m), the share of the episode left."""
@@ -48,6 +57,18 @@ def _to_base(bases: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     return np.einsum("aji,eaj->eai", bases[:, :3, :3], vectors)
 
 
+def _step(memory: dict, key: str, target: np.ndarray, hand: np.ndarray, starting: np.ndarray, gain: float,
+          feedforward: bool, minus: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
+    """``(l_{t+1} ⊖ l_t) + k · (l_t ⊖ p_t)`` with ``l_t`` from ``memory[key]`` (the hand at an episode's start);
+    stores ``l_{t+1}``. ``minus`` is the difference of the space (vectors, or rotation errors on SO(3))."""
+    previous = memory.get(key)
+    if previous is None or previous.shape != target.shape:
+        previous = hand.copy()
+    previous[starting] = hand[starting]
+    memory[key] = target.copy()
+    return (minus(target, previous) if feedforward else 0.0) + gain * minus(previous, hand)
+
+
 def resolved_rate_tracker(config: EnvConfig, gain: float = 0.5, feedforward: bool = True,
                           damping: float = 0.01) -> Controller:
     """The tracker of the module docstring as a step controller.
@@ -62,24 +83,27 @@ def resolved_rate_tracker(config: EnvConfig, gain: float = 0.5, feedforward: boo
         ``controller(obs (E, 2, 38), state (E, 37)) -> actions (E, 2, 7)``.
     """
     check_tracker(gain, damping)
-    bases = config.resolved_base_poses()
+    bases, pose = config.resolved_base_poses(), config.target == "pose"
     joint_step = config.max_joint_speed * config.dt
     memory: dict[str, np.ndarray] = {}
 
     def controller(obs: np.ndarray, state: np.ndarray) -> np.ndarray:
         target, hand = state[:, TARGETS].reshape(-1, 2, 3), state[:, HANDS].reshape(-1, 2, 3)
-        previous = memory.get("target")
-        if previous is None or previous.shape != target.shape:
-            previous = hand.copy()
-        starting = state[:, TIME_LEFT] >= 1.0
-        previous[starting] = hand[starting]
-        motion = (target - previous if feedforward else 0.0) + gain * (previous - hand)
-        memory["target"] = target.copy()
         q = torch.as_tensor(state[:, : 2 * NUM_JOINTS].reshape(-1, 2, NUM_JOINTS))
-        jac = geometric_jacobian(forward_kinematics(q, torch.as_tensor(bases)))  # world: (E, 2, 6, 7)
-        dq = dls_step(jac[..., :3, :], torch.as_tensor(motion), damping)
-        if config.action_mode == "task":  # the twist of that joint step: its hand motion and the turn it brings
-            turn = (jac[..., 3:, :] @ dq[..., None])[..., 0].numpy()
+        frames = forward_kinematics(q, torch.as_tensor(bases))
+        starting = state[:, TIME_LEFT] >= 1.0
+        motion = _step(memory, "target", target, hand, starting, gain, feedforward, np.subtract)
+        jac = geometric_jacobian(frames)  # world: (E, 2, 6, 7)
+        if pose:  # the same law on SO(3): target rotations from the observed rotation errors
+            hand_rot = frames[..., -1, :3, :3].numpy()
+            target_rot = rotation_matrix(state[:, STATE_DIM:].reshape(-1, 2, 3)) @ hand_rot
+            turn = _step(memory, "target_rot", target_rot, hand_rot, starting, gain, feedforward,
+                         lambda a, b: rotation_error(a, b))
+            dq = dls_step(jac, torch.as_tensor(np.concatenate([motion, turn], -1)), damping)
+        else:
+            dq = dls_step(jac[..., :3, :], torch.as_tensor(motion), damping)
+            turn = (jac[..., 3:, :] @ dq[..., None])[..., 0].numpy()  # the turn that joint step brings
+        if config.action_mode == "task":
             linear = _to_base(bases, motion) / (config.max_ee_speed * config.dt)
             angular = _to_base(bases, turn) / (config.max_ee_angular_speed * config.dt)
             return _scaled(np.concatenate([linear, angular, np.zeros((len(state), 2, 1))], -1))

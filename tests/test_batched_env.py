@@ -46,9 +46,17 @@ def test_equal_to_parallel_env_with_coal_backend(task: str) -> None:
     _check_equal(task, "delta", torch.float64, 1e-9, "coal")
 
 
-def _check_equal(task: str, action_mode: str, dtype: torch.dtype, tol: float, backend: str) -> None:
+@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
+@pytest.mark.parametrize("task", ["reach", "cross", "track"])
+@pytest.mark.parametrize("action_mode", ["delta", "task"])
+def test_equal_to_parallel_env_with_pose_targets(task: str, action_mode: str, dtype: torch.dtype, tol: float) -> None:
+    _check_equal(task, action_mode, dtype, tol, "torch", target="pose")
+
+
+def _check_equal(task: str, action_mode: str, dtype: torch.dtype, tol: float, backend: str,
+                 target: str = "position") -> None:
     """Whole consecutive episodes from the same Episodes and actions: every step's outputs agree to ``tol``."""
-    config = EnvConfig(task=task, action_mode=action_mode, max_steps=MAX_STEPS)
+    config = EnvConfig(task=task, action_mode=action_mode, max_steps=MAX_STEPS, target=target)
     reference_env = DualArmParallelEnv(config)
     rng = np.random.default_rng(7)
     env = BatchedDualArmEnv(config, NUM_ENVS, dtype=dtype, seed=3, collision_backend=backend)
@@ -86,6 +94,7 @@ def test_torch_fk_equals_forward_kinematics() -> None:
     origins = env.fk.origins(q)
     for k, o in enumerate(origins):
         torch.testing.assert_close(o.permute(2, 1, 0), frames[:, :, k, :3, 3], atol=1e-12, rtol=0)
+    torch.testing.assert_close(env.fk.hand_rotation(q), frames[:, :, -1, :3, :3], atol=1e-12, rtol=0)
 
 
 def test_torch_and_coal_backends_agree_on_10000_configurations() -> None:

@@ -19,7 +19,7 @@ from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
 from marl_arms.cli import main
-from marl_arms.controllers import CRITIC_INPUT
+from marl_arms.controllers import critic_inputs
 from trainers.config import TrainConfig
 from trainers.defaults import default_config
 from trainers.policy import build_actor
@@ -38,7 +38,7 @@ def small_config(trainer: str, max_steps: int = 10) -> TrainConfig:
 def build_critic(config: TrainConfig) -> torch.nn.Module:
     """An untrained critic of ``config``'s trainer."""
     critic_class, critic_cfg = resolve_class(dict(config.runner["critic"]))
-    dummy = TensorDict({"critic": torch.zeros(1, CRITIC_INPUT[config.trainer])}, batch_size=[1])
+    dummy = TensorDict({"critic": torch.zeros(1, critic_inputs(config.env_config())[config.trainer])}, batch_size=[1])
     return critic_class(dummy, {"critic": ["critic"]}, "critic", 1, **critic_cfg)
 
 

@@ -13,7 +13,7 @@ from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
 from marl_arms.evaluation import Controller
-from marl_arms.simulator import OBS_DIM, STATE_DIM
+from marl_arms.simulator import observation_dim, state_dim
 from trainers.config import TrainConfig
 from trainers.runner import latest_checkpoint, safe_load_checkpoint
 
@@ -30,7 +30,8 @@ def trainer_module(name: str) -> ModuleType:
 def build_actor(config: TrainConfig) -> MLPModel:
     """An untrained actor with the architecture of ``config``."""
     module = trainer_module(config.trainer)
-    dummy = module.policy_observations(np.zeros((1, 2, OBS_DIM)), np.zeros((1, STATE_DIM)))
+    env = config.env_config()
+    dummy = module.policy_observations(np.zeros((1, 2, observation_dim(env))), np.zeros((1, state_dim(env))))
     actor_class, actor_cfg = resolve_class(dict(config.runner["actor"]))
     obs_groups = {"actor": list(config.runner["obs_groups"]["actor"])}
     return actor_class(dummy, obs_groups, "actor", ACTION_DIMS[config.trainer], **actor_cfg)
