@@ -4,8 +4,8 @@
 Import             ``from marl_arms import parallel_env, env, raw_env``
 Agents             ``arm_0`` (right shoulder), ``arm_1`` (left shoulder)
 Action (each)      ``Box(-1, 1, (7,), float32)``
-Observation        ``Box((38,), float64)``
-State              ``Box((37,), float64)``
+Observation        ``Box((38,), float64)``; ``Box((44,), float64)`` with ``target="pose"``
+State              ``Box((37,), float64)``; ``Box((43,), float64)`` with ``target="pose"``
 =================  ==========================================================================================
 
 Two arms with Table 1's kinematics sit on a torso whose shoulders are 0.30 m apart and turned 70° inward, so their
@@ -18,6 +18,21 @@ link capsules.
 ``a_t ≡ q_{t+1}``): ``a ∈ [-1, 1]`` maps linearly onto Table 1's range. Finite actions outside [-1, 1] are clipped
 to it; the result is clipped to the joint limits and ``infos[agent]["joints_clipped"]`` counts the clipped joints.
 NaN/inf, a wrong shape or a non-float dtype raise ``ValueError`` and leave the env unchanged.
+
+``task`` mode (task-space control, :mod:`marl_arms.task_space`): the same 7-D box read, in the arm's own base
+frame, as the end effector's linear velocity ``a[0:3] · max_ee_speed`` (0.5 m/s: 25 mm per step), its angular
+velocity ``a[3:6] · max_ee_angular_speed`` (2 rad/s) and the elbow's self-motion ``a[6]`` (joint 3's step projected
+into the Jacobian's null space, ``· max_joint_speed · dt``). Damped least squares on the analytic Jacobian
+(``task_damping``) turns it into a joint step; where a joint would exceed ``max_joint_speed`` the whole step is
+scaled down (direction kept); then the joint limits clip as in ``delta`` mode. With position targets the angular
+part is free for the policy to use (the hand's orientation is not scored).
+
+**Targets.** ``target="position"`` (default): each arm's target is a point. ``target="pose"``: a full pose
+⟨p, φ⟩ (FK of the same collision-free target configurations), scored by the position error and the **geodesic
+angle** between the hand's rotation R and the target's R_t, ``θ = |log(R_t Rᵀ)|`` in [0, π] (through the unit
+quaternion: no Euler wrap-around or gimbal lock; :mod:`marl_arms.orientation`). It appends six observation slots
+and six state slots (below) and the reward terms ``orientation_error`` (θ, Isaac Lab's ``orientation_command_error``)
+and ``orientation_error_tanh`` (coarse, std 0.2 rad, and fine, std 0.02 rad) to the default terms.
 
 **Observation of agent i** (j is the other arm; metres, radians). Points and directions are expressed in arm i's
 own base frame (Table 1's frame 0: ``p_i = R_i^T (p - t_i)`` with ``(R_i, t_i)`` the base pose, see
@@ -45,11 +60,16 @@ index    meaning                             unit   range
 37       near contact: ``clip((clearance     1      [-1, 1]
          - D) / 2 cm, -1, 1)`` (slot 29
          magnified around D)
+38-40    (pose) own rotation error           rad    [-π, π]
+         ``log(R_t(t+1) Rᵀ)``, base frame
+         (norm: the geodesic angle)
+41-43    (pose) ``e / max(|e|, 0.05 rad)``   1      [-1, 1]
 =======  ==================================  =====  ===================
 
 **State** (``state()``, for a centralised critic): ``q_0, q_1`` (0-13), targets of arm 0 and 1 (14-19), end
 effectors (20-25), errors target - end effector (26-31), clearance (32), share of the episode left (33), the
-separation direction from arm 0 to arm 1 (34-36; the axis of the closest capsule pair, coal's ``normal``).
+separation direction from arm 0 to arm 1 (34-36; the axis of the closest capsule pair, coal's ``normal``); with
+``target="pose"`` the rotation errors of arm 0 and arm 1 in the world frame (37-42).
 
 **Reward of agent i**: the weighted terms of ``config.rewards`` (:mod:`marl_arms.rewards`): its own position error
 (``position_error_l2``, ``position_error_tanh``), its own motion cost ``sum |Δq|`` (``motion_l1``), the *shared*
@@ -68,13 +88,15 @@ motion from start to target collides in 46.8 % of 1,000 such episodes (``reach``
 
 **infos[agent]**: ``q`` (rad), ``ee_pos``, ``target_pos`` (world, m), ``target_euler`` (Z-Y-X, rad), ``pos_error``
 (m), ``clearance`` (m), ``collision`` (clearance < D), ``self_distance`` (m), ``self_collision``,
-``joints_clipped``, ``success`` (pos_error < success_threshold), ``reward_terms``, ``step``.
+``joints_clipped``, ``success`` (pos_error < success_threshold), ``reward_terms``, ``step``; with ``target="pose"``
+also ``target_rot`` (world rotation matrix) and ``orient_error`` (geodesic angle, rad).
 
 **Arguments**: ``parallel_env(config=None, render_mode=None, **overrides)``; ``config`` is an
 :class:`~marl_arms.config.EnvConfig` or a dict of its fields, and keyword overrides win.
 
 Version history: v0 — first release; v0.1 — task ``cross`` (``cross_margin``), ``cost_margin`` (the batched env's
-safety cost).
+safety cost); v0.2 — ``action_mode="task"`` (``max_ee_speed``, ``max_ee_angular_speed``, ``task_damping``) and
+``target="pose"`` (default layouts unchanged).
 """
 
 from __future__ import annotations
