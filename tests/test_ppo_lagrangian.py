@@ -50,6 +50,28 @@ def test_cost_returns_come_from_the_same_gae_as_the_rewards():
     torch.testing.assert_close(st.advantages, (raw - raw.mean()) / raw.std(), rtol=1e-4, atol=1e-5)
 
 
+def test_combined_advantage_keeps_unit_scale_whatever_lambda():
+    """At a large λ the combined advantage is (A − λ A_c) / (1 + λ) restandardised: the policy step does not shrink
+    as 1 / (1 + λ) (which let the entropy bonus blow the action std up in a real run)."""
+    runner = tiny_runner()
+    alg, g = runner.alg, torch.Generator().manual_seed(2)
+    st, obs = alg.storage, runner.env.get_observations()
+    for step in range(st.num_transitions_per_env):
+        st.observations[step].copy_(obs)
+        st.rewards[step] = torch.rand(st.num_envs, 1, generator=g)
+        st.costs[step] = (torch.rand(st.num_envs, 1, generator=g) < 0.05).float()
+        st.values[step] = st.cost_values[step] = torch.zeros(st.num_envs, 1)
+        st.dones[step] = torch.zeros(st.num_envs, 1, dtype=torch.uint8)
+    alg.lagrangian, alg._finished_costs = 9.0, []
+    with torch.inference_mode():
+        alg.compute_returns(obs)
+    assert float(st.advantages.std()) == pytest.approx(1.0, abs=1e-4)
+    assert float(st.advantages.mean()) == pytest.approx(0.0, abs=1e-5)
+    reward_adv = (st.returns - st.values - (st.returns - st.values).mean()) / (st.returns - st.values).std()
+    expected = reward_adv - 9.0 * st.cost_advantages
+    torch.testing.assert_close(st.advantages, (expected - expected.mean()) / expected.std(), rtol=1e-4, atol=1e-4)
+
+
 def test_lambda_rises_when_episodes_cost_more_than_the_limit_and_falls_below():
     runner = tiny_runner("runner.algorithm.cost_limit=0.0", "runner.algorithm.lagrangian_init=0.0")
     costs = torch.ones(runner.env.num_envs)  # every step costs: far above a limit of 0

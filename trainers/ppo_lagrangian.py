@@ -12,7 +12,10 @@ Intelligence 2023) for this project's agent-row batches (``class_name: trainers.
   run on the cost buffers, so it is the same estimator as the reward's; centred, not scaled (as OmniSafe and SafePO
   do): when a batch holds almost no cost, scaling to unit variance would turn the cost critic's noise into a full-size
   advantage;
-* **actor**: rsl-rl's clipped surrogate on ``(A − λ·A_c) / (1 + λ)``;
+* **actor**: rsl-rl's clipped surrogate on ``(A − λ·A_c) / (1 + λ)``, standardised again over the batch. Without
+  that last step the policy gradient shrinks as ``1 / (1 + λ)`` while the entropy bonus does not: at λ ≈ 9 (a reach
+  run with cost limit 0.05, 2026-12-16) the action std grew from 0.6 to 6.3 and the final error stalled at 22 mm.
+  Standardised, λ only weighs cost against reward;
 * **λ ≥ 0**: dual ascent once per iteration, ``λ ← max(0, λ + lagrangian_lr · (J_c − cost_limit))``, with ``J_c``
   the mean cost of the episodes that ended during the rollout (steps near contact per episode).
 
@@ -145,7 +148,8 @@ class PPOLagrangian(PPO):
         if len(finished):
             self.last_episode_cost = float(finished.mean())
             self.lagrangian = dual_ascent(self.lagrangian, self.last_episode_cost, self.cost_limit, self.lagrangian_lr)
-        st.advantages = (st.advantages - self.lagrangian * st.cost_advantages) / (1.0 + self.lagrangian)
+        combined = (st.advantages - self.lagrangian * st.cost_advantages) / (1.0 + self.lagrangian)
+        st.advantages = (combined - combined.mean()) / (combined.std() + 1e-8)
 
     def update(self) -> dict[str, float]:
         """rsl-rl's update of actor and critic, then the cost critic's epochs; adds the cost figures to the losses."""
