@@ -75,7 +75,7 @@ separation direction from arm 0 to arm 1 (34-36; the axis of the closest capsule
 (``position_error_l2``, ``position_error_tanh``), its own motion cost ``sum |Δq|`` (``motion_l1``), the *shared*
 collision penalty (``collision``, ``clearance_hinge`` near D, ``clearance_barrier`` for closing in on the other arm
 fast: both agents get the same value) and its own self-collision.
-``infos[agent]["reward_terms"]`` holds each weighted term.
+``infos[agent]["reward/<term>"]`` holds each weighted term (:func:`reward_terms` collects them).
 
 **Episode.** Targets and starts are collision-free (inter-arm and self), drawn as in the paper's step 2
 (:mod:`marl_arms.tasks`). No termination; truncation after ``max_steps``.
@@ -88,14 +88,15 @@ motion from start to target collides in 46.8 % of 1,000 such episodes (``reach``
 
 **infos[agent]**: ``q`` (rad), ``ee_pos``, ``target_pos`` (world, m), ``target_euler`` (Z-Y-X, rad), ``pos_error``
 (m), ``clearance`` (m), ``collision`` (clearance < D), ``self_distance`` (m), ``self_collision``,
-``joints_clipped``, ``success`` (pos_error < success_threshold), ``reward_terms``, ``step``; with ``target="pose"``
+``joints_clipped``, ``success`` (pos_error < success_threshold), ``step``, ``reward/<term>`` per reward term (flat: every
+info value is a number or an array, as TorchRL's ``PettingZooWrapper`` needs); with ``target="pose"``
 also ``target_rot`` (world rotation matrix) and ``orient_error`` (geodesic angle, rad).
 
 **Arguments**: ``parallel_env(config=None, render_mode=None, **overrides)``; ``config`` is an
 :class:`~marl_arms.config.EnvConfig` or a dict of its fields, and keyword overrides win.
 
 Version history: v0 — first release; v0.1 — task ``cross`` (``cross_margin``), ``cost_margin`` (the batched env's
-safety cost); v0.2 — ``action_mode="task"`` (``max_ee_speed``, ``max_ee_angular_speed``, ``task_damping``) and
+safety cost); v0.2 — flat ``reward/<term>`` infos instead of the nested ``reward_terms``, ``action_mode="task"`` (``max_ee_speed``, ``max_ee_angular_speed``, ``task_damping``) and
 ``target="pose"`` (default layouts unchanged).
 """
 
@@ -115,6 +116,15 @@ from marl_arms.simulator import OBS_DIM, STATE_DIM, DualArmSim, Episode, observa
 
 AGENTS = ("arm_0", "arm_1")
 POS_BOUND = 2.0
+
+
+REWARD_PREFIX = "reward/"
+"""Prefix of the info keys that hold the weighted reward terms."""
+
+
+def reward_terms(info: dict) -> dict[str, float]:
+    """The weighted reward terms of one agent's ``info`` (its ``reward/<term>`` entries) by term name."""
+    return {k[len(REWARD_PREFIX):]: v for k, v in info.items() if k.startswith(REWARD_PREFIX)}
 
 
 def make_config(config: EnvConfig | dict | None, overrides: dict[str, Any]) -> EnvConfig:
@@ -269,7 +279,8 @@ class DualArmParallelEnv(ParallelEnv):
                 "q": q[i], "ee_pos": ee[i], "target_pos": target[i], "target_euler": euler[i],
                 "pos_error": error[i], "clearance": clearance, "collision": clearance < d,
                 "self_distance": self_d[i], "self_collision": self_d[i] < d, "joints_clipped": clipped[i],
-                "success": error[i] < success, "reward_terms": dict(zip(names, per_agent[i])), "step": sim.t,
+                "success": error[i] < success, "step": sim.t,
+                **{f"{REWARD_PREFIX}{name}": value for name, value in zip(names, per_agent[i])},
                 **({"target_rot": sim.target_rot[sim.t][i].copy(), "orient_error": float(sim.orient_error[i])}
                    if self.config.target == "pose" else {}),
             }

@@ -9,6 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import marl_arms  # noqa: F401 - registers the id
 from marl_arms.gym_env import ENV_ID
+from marl_arms.parallel_env import reward_terms
 from marl_arms.simulator import STATE_DIM
 
 
@@ -22,7 +23,7 @@ def test_reward_is_the_sum_of_both_agents():
     env = gym.make(ENV_ID, max_steps=5).unwrapped
     env.reset(seed=0)
     _, reward, terminated, truncated, info = env.step(np.full(14, 0.3, np.float32))
-    parts = [sum(info[a]["reward_terms"].values()) for a in ("arm_0", "arm_1")]
+    parts = [sum(reward_terms(info[a]).values()) for a in ("arm_0", "arm_1")]
     assert np.isclose(reward, sum(parts)) and not terminated and not truncated
 
 

@@ -56,7 +56,7 @@ def test_pose_target_observations_and_infos() -> None:
     assert env.observation_space("arm_0").shape == (44,)
     _, _, _, _, infos = env.step({a: np.zeros(7) for a in env.agents})
     angle = infos["arm_0"]["orient_error"]
-    assert 0.0 < angle <= math.pi and "orientation_error" in infos["arm_0"]["reward_terms"]
+    assert 0.0 < angle <= math.pi and "reward/orientation_error" in infos["arm_0"]
     # slots 38-40: the rotation error in the arm's base frame, of the geodesic angle
     assert np.linalg.norm(env.sim.observations()[0, 38:41]) == pytest.approx(angle, abs=1e-9)
 

@@ -10,6 +10,7 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, ren
 
 from marl_arms import env, parallel_env
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, end_effector_position
+from marl_arms.parallel_env import reward_terms
 from marl_arms.tasks import mid_plane, past_mid_plane
 
 TASKS = ["reach", "cross", "track"]
@@ -60,10 +61,10 @@ def test_infos_have_the_documented_keys(small_env):
     for agent in ("arm_0", "arm_1"):
         info = infos[agent]
         assert {"q", "ee_pos", "target_pos", "pos_error", "clearance", "collision", "joints_clipped",
-                "reward_terms", "self_distance", "success"} <= set(info)
+                "reward/collision", "self_distance", "success"} <= set(info)
         assert np.isclose(info["pos_error"], np.linalg.norm(info["target_pos"] - info["ee_pos"]))
     assert infos["arm_0"]["clearance"] == infos["arm_1"]["clearance"]
-    shared = infos["arm_0"]["reward_terms"]["collision"], infos["arm_1"]["reward_terms"]["collision"]
+    shared = infos["arm_0"]["reward/collision"], infos["arm_1"]["reward/collision"]
     assert shared[0] == shared[1]
 
 
@@ -98,7 +99,7 @@ def test_reward_is_sum_of_reported_terms(small_env):
     small_env.reset(seed=1)
     _, rewards, _, _, infos = small_env.step({a: np.ones(7, np.float32) for a in small_env.agents})
     for agent in small_env.possible_agents:
-        assert np.isclose(rewards[agent], sum(infos[agent]["reward_terms"].values()))
+        assert np.isclose(rewards[agent], sum(reward_terms(infos[agent]).values()))
 
 
 def test_start_and_targets_are_collision_free():
