@@ -88,16 +88,16 @@ motion from start to target collides in 46.8 % of 1,000 such episodes (``reach``
 
 **infos[agent]**: ``q`` (rad), ``ee_pos``, ``target_pos`` (world, m), ``target_euler`` (Z-Y-X, rad), ``pos_error``
 (m), ``clearance`` (m), ``collision`` (clearance < D), ``self_distance`` (m), ``self_collision``,
-``joints_clipped``, ``success`` (pos_error < success_threshold), ``step``, ``reward/<term>`` per reward term (flat: every
-info value is a number or an array, as TorchRL's ``PettingZooWrapper`` needs); with ``target="pose"``
-also ``target_rot`` (world rotation matrix) and ``orient_error`` (geodesic angle, rad).
+``joints_clipped``, ``success`` (pos_error < success_threshold), ``step``, and ``reward/<term>`` per reward term
+(flat: every info value is a number or an array, as TorchRL's ``PettingZooWrapper`` needs); with
+``target="pose"`` also ``target_rot`` (world rotation matrix) and ``orient_error`` (geodesic angle, rad).
 
 **Arguments**: ``parallel_env(config=None, render_mode=None, **overrides)``; ``config`` is an
 :class:`~marl_arms.config.EnvConfig` or a dict of its fields, and keyword overrides win.
 
 Version history: v0 — first release; v0.1 — task ``cross`` (``cross_margin``), ``cost_margin`` (the batched env's
-safety cost); v0.2 — flat ``reward/<term>`` infos instead of the nested ``reward_terms``, ``action_mode="task"`` (``max_ee_speed``, ``max_ee_angular_speed``, ``task_damping``) and
-``target="pose"`` (default layouts unchanged).
+safety cost); v0.2 — flat ``reward/<term>`` infos instead of the nested ``reward_terms``, ``action_mode="task"``
+(``max_ee_speed``, ``max_ee_angular_speed``, ``task_damping``) and ``target="pose"`` (default layouts unchanged).
 """
 
 from __future__ import annotations
