@@ -13,6 +13,9 @@ from typing import Any
 
 import numpy as np
 
+from marl_arms.layout import torso_base_poses
+from marl_arms.rewards import validate_reward_terms
+
 TASKS = ("reach", "cross", "track")
 STATIC_TASKS = ("reach", "cross")
 """Tasks with one static target per arm (the others follow a target trajectory)."""
@@ -142,14 +145,10 @@ class EnvConfig:
         self.link_radii = tuple(float(r) for r in radii)
         if self.base_poses is not None:
             self.base_poses = validate_base_poses(self.base_poses).tolist()
-        from marl_arms.rewards import validate_reward_terms
-
         validate_reward_terms(self.rewards)
 
     def resolved_base_poses(self) -> np.ndarray:
         """The two base poses in use. Shape: (2, 4, 4)."""
-        from marl_arms.layout import torso_base_poses
-
         if self.base_poses is not None:
             return np.asarray(self.base_poses, dtype=np.float64)
         return torso_base_poses(self.shoulder_separation, self.shoulder_yaw_deg, self.shoulder_height)

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, forward_kinematics
+from marl_arms.segment_distance import capsule_distances
 
 
 @dataclass
@@ -207,8 +208,6 @@ def pair_distances(q: torch.Tensor, base_poses: torch.Tensor, link_radii: tuple[
     Returns:
         ``(clearance (...,), self_distance (..., 2))`` in metres.
     """
-    from marl_arms.segment_distance import capsule_distances
-
     return capsule_distances(forward_kinematics(q, base_poses), link_radii)
 
 

@@ -20,9 +20,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from marl_arms.batched_env import BatchedDualArmEnv
 from marl_arms.config import EnvConfig
 from marl_arms.controllers import actions_towards
-from marl_arms.evaluation import Controller
+from marl_arms.evaluation import Controller, evaluate
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
 from marl_arms.safe_motion import (
     DEFAULT_LEVELS,
@@ -48,8 +49,6 @@ class SafetyFilter:
     def __init__(self, config: EnvConfig, margin: float = DEFAULT_MARGIN,
                  levels: tuple[float, ...] = DEFAULT_LEVELS) -> None:
         check_safety_filter(margin, tuple(levels))
-        from marl_arms.batched_env import BatchedDualArmEnv  # the torch distance kernels, as a geometry engine
-
         self.config, self.margin = config, float(margin)
         self._geometry = BatchedDualArmEnv(config, 1, dtype=torch.float64).geometry
         self._pairs = speed_pairs(levels)  # (C, 2): (1, 1) first, (0, 0) last
@@ -139,8 +138,6 @@ def evaluate_with_filter(controller: Controller, config: EnvConfig, episodes: in
         The evaluation metrics plus ``safety_filter_interventions`` (share of env-steps changed) and
         ``safety_filter_margin_m``.
     """
-    from marl_arms.evaluation import evaluate
-
     filtered = FilteredController(controller, config, margin)
     metrics = evaluate(filtered, config, episodes, seed)
     metrics.update(safety_filter_interventions=filtered.intervention_rate, safety_filter_margin_m=float(margin))

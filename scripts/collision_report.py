@@ -14,9 +14,9 @@ import argparse
 
 import numpy as np
 
-from marl_arms.controllers import load_controller
 from marl_arms.parallel_env import AGENTS, DualArmParallelEnv
 from marl_arms.safety import FilteredController
+from trainers.loading import load_controller
 
 
 def clearance_traces(controller, config, episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:

@@ -18,10 +18,10 @@ import yaml
 from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
-from marl_arms.cli import main
-from marl_arms.controllers import critic_inputs
+from trainers.cli import main
 from trainers.config import TrainConfig
 from trainers.defaults import default_config
+from trainers.loading import critic_inputs
 from trainers.policy import build_actor
 
 ROOT = Path(__file__).resolve().parents[1]

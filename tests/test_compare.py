@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from marl_arms.cli import main
+from trainers.cli import main
 from trainers.compare import CompareSettings, markdown_table, mean_ci, run_config, summarise_runs
 
 

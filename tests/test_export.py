@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from marl_arms.export import onnx_controller, read_metadata
 from marl_arms.parallel_env import DualArmParallelEnv
 from marl_arms.simulator import OBS_DIM, STATE_DIM
 from tests.test_cli import make_run, run_cli
+from trainers.export import onnx_controller, read_metadata
 from trainers.policy import load_run, make_controller
 
 

@@ -6,7 +6,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from marl_arms.cli import main as cli_main
+from trainers.cli import main as cli_main
 from trainers.config import TrainConfig, apply_overrides
 from trainers.defaults import default_config
 from trainers.ppo_lagrangian import PPOLagrangian, dual_ascent

@@ -27,9 +27,14 @@ import numpy as np
 from scipy import stats
 
 from marl_arms.config import TASKS
+from marl_arms.controllers import ik_reference, with_task
+from marl_arms.metrics import jsonable
+from marl_arms.referee import evaluate_loaded
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
+from trainers.loading import from_fk_model, load_controller
 from trainers.runner import atomic_write_text
+from trainers.train import train
 
 HEADLINE = ("pos_error_mm_mean", "pos_error_mm_median", "pos_error_mm_p95", "success_rate_5mm", "collision_rate",
             "min_clearance_m", "paper_accuracy", "tracking_rms_mm", "train_seconds", "env_steps")
@@ -85,10 +90,6 @@ def run_config(settings: CompareSettings, trainer: str, seed: int) -> TrainConfi
 
 def train_and_evaluate(settings: CompareSettings, trainer: str, seed: int, runs_dir: Path) -> dict:
     """Trains one run, evaluates it like ``marl-arms eval`` and returns its row."""
-    from marl_arms.cli import evaluate_loaded
-    from marl_arms.controllers import load_controller
-    from trainers.train import train
-
     config = run_config(settings, trainer, seed)
     run_dir = runs_dir / f"{trainer}_{settings.task}_s{seed}"
     start = time.perf_counter()
@@ -104,9 +105,6 @@ def train_and_evaluate(settings: CompareSettings, trainer: str, seed: int, runs_
 
 def reference_rows(settings: CompareSettings) -> list[dict]:
     """Rows of the IK reference and the fk_supervised model (deterministic: evaluated once)."""
-    from marl_arms.cli import evaluate_loaded
-    from marl_arms.controllers import from_fk_model, ik_reference, with_task
-
     env = run_config(settings, settings.trainers[0] if settings.trainers else "mappo", 0).env_config()
     loaded = []
     if settings.with_ik:
@@ -233,7 +231,6 @@ def _band(ax, runs: list[dict[str, np.ndarray]], axis: str, metric: str, label: 
 # ---------------------------------------------------------------------------------------------- outputs
 def write_results(rows: list[dict], settings: CompareSettings, out_dir: Path, command: str) -> dict[str, Path]:
     """Writes the table, CSV/JSON of all runs, the summary and the plots into ``out_dir``."""
-    from marl_arms.metrics import jsonable
 
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = summarise_runs(rows)

@@ -18,12 +18,22 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
+import torch
+
 from marl_arms.config import ACTION_MODES, TASKS
-from marl_arms.controllers import FACTORIES, REFERENCES, LoadedController, load_controller, reference_controller
+from marl_arms.controllers import REFERENCES, LoadedController, reference_controller
+from marl_arms.evaluation import format_table
+from marl_arms.gif import render_gif
 from marl_arms.metrics import jsonable
+from marl_arms.referee import evaluate_loaded
+from trainers.compare import main as compare_main
+from trainers.config import TrainConfig
+from trainers.export import env_dims, export_onnx, max_abs_difference
+from trainers.loading import FACTORIES, load_controller
+from trainers.policy import load_run
+from trainers.runner import atomic_write_text
 
 
 def _eval_parser(sub: argparse._SubParsersAction) -> None:
@@ -90,8 +100,6 @@ def resolve_controller(args: argparse.Namespace) -> LoadedController:
 def _check_onnx_matches_run(path: str | None, loaded: LoadedController) -> None:
     if not path:
         return
-    from trainers.config import TrainConfig
-
     config_path = Path(path) / "config.yaml" if Path(path).is_dir() else Path(path).parent / "config.yaml"
     if not config_path.is_file():
         raise ValueError(f"{path}: no config.yaml to check --onnx {loaded.source} against")
@@ -100,32 +108,8 @@ def _check_onnx_matches_run(path: str | None, loaded: LoadedController) -> None:
         raise ValueError(f"--onnx {loaded.source} holds a {loaded.name!r} policy but {config_path} is {trainer!r}")
 
 
-def evaluate_loaded(loaded: LoadedController, episodes: int, seed: int,
-                    safety_margin: float | None = None) -> dict:
-    """Runs the evaluation (behind the safety filter with ``safety_margin``, m, unless None) and adds
-    ``controller``, ``source``, ``seed`` and ``eval_seconds``."""
-    from marl_arms.evaluation import evaluate
-    from marl_arms.safety import evaluate_with_filter
-
-    if episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {episodes}")
-    start = time.perf_counter()
-    if safety_margin is None:
-        metrics = evaluate(loaded.controller, loaded.env_config, episodes, seed)
-    else:
-        metrics = evaluate_with_filter(loaded.controller, loaded.env_config, episodes, seed, safety_margin)
-    metrics.update(controller=loaded.name, source=loaded.source, seed=seed,
-                   eval_seconds=time.perf_counter() - start)
-    return metrics
-
-
 def run_eval(args: argparse.Namespace) -> int:
     """``marl-arms eval``."""
-    import torch
-
-    from marl_arms.evaluation import format_table
-    from trainers.runner import atomic_write_text
-
     torch.set_num_threads(max(1, args.threads))
     loaded = resolve_controller(args)
     metrics = evaluate_loaded(loaded, args.episodes, args.seed, args.safety_margin if args.safety_filter else None)
@@ -137,8 +121,6 @@ def run_eval(args: argparse.Namespace) -> int:
         atomic_write_text(json.dumps(jsonable(metrics), indent=2, allow_nan=False), args.json)
         print(f"wrote {args.json}")
     if args.render:
-        from marl_arms.gif import render_gif
-
         render_gif(loaded.controller, loaded.env_config, args.render, args.render_episodes, args.seed)
         print(f"wrote {args.render}")
     return 0
@@ -146,9 +128,6 @@ def run_eval(args: argparse.Namespace) -> int:
 
 def run_export(args: argparse.Namespace) -> int:
     """``marl-arms export``: writes the ONNX file and prints its largest difference from torch."""
-    from marl_arms.export import env_dims, export_onnx, max_abs_difference
-    from trainers.policy import load_run
-
     config, actor, checkpoint = load_run(args.path)
     out = Path(args.out) if args.out else checkpoint.parent / "policy.onnx"
     if out.suffix != ".onnx":
@@ -163,8 +142,6 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``marl-arms``; returns the exit status (2 for bad inputs)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["compare"]:
-        from trainers.compare import main as compare_main
-
         return compare_main(argv[1:])
     args = build_parser().parse_args(argv)
     try:

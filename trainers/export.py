@@ -21,7 +21,7 @@ from marl_arms.config import EnvConfig
 from marl_arms.evaluation import Controller
 from marl_arms.simulator import OBS_DIM, STATE_DIM, observation_dim, state_dim
 from trainers.config import TrainConfig
-from trainers.policy import trainer_module
+from trainers.policy import make_controller, trainer_module
 
 TRAINER_KEY = "marl_arms.trainer"
 CONFIG_KEY = "marl_arms.config"
@@ -120,17 +120,15 @@ def onnx_controller(path: str | Path, trainer: str) -> Controller:
 
 
 def env_dims(config: EnvConfig) -> dict[str, int]:
-    """``obs_dim`` and ``state_dim`` of :func:`max_abs_difference` for ``config``'s env."""
-    return {"obs_dim": observation_dim(config), "state_dim": state_dim(config)}
+    """``obs_size`` and ``state_size`` of :func:`max_abs_difference` for ``config``'s env."""
+    return {"obs_size": observation_dim(config), "state_size": state_dim(config)}
 
 
 def max_abs_difference(actor: MLPModel, trainer: str, path: str | Path, episodes: int = 64, seed: int = 0,
-                       obs_dim: int = OBS_DIM, state_dim: int = STATE_DIM) -> float:
+                       obs_size: int = OBS_DIM, state_size: int = STATE_DIM) -> float:
     """Largest |onnxruntime - torch| action over random observations of ``episodes`` envs (a parity check; the
     observation and state lengths of the env, :func:`marl_arms.simulator.observation_dim` and ``state_dim``)."""
-    from trainers.policy import make_controller
-
     rng = np.random.default_rng(seed)
-    obs, state = rng.normal(size=(episodes, 2, obs_dim)), rng.normal(size=(episodes, state_dim))
+    obs, state = rng.normal(size=(episodes, 2, obs_size)), rng.normal(size=(episodes, state_size))
     reference = make_controller(actor, trainer)(obs, state)
     return float(np.abs(onnx_controller(path, trainer)(obs, state) - reference).max())
