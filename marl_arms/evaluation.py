@@ -37,6 +37,8 @@ class EpisodeRecord:
     motion: np.ndarray
     last_q: np.ndarray
     """Shape: (E, 2, 7)."""
+    cost: np.ndarray
+    """Safety cost summed over the episode (near-contact steps). Shape: (E,)."""
     final_orient: np.ndarray
     """Geodesic angle to the target rotation at the last step (rad; zeros with position targets)."""
     squared_orient_sum: np.ndarray
@@ -46,7 +48,7 @@ def _new_record(n: int) -> EpisodeRecord:
     zeros = np.zeros((n, 2))
     return EpisodeRecord(zeros.copy(), zeros.copy(), zeros.copy(), np.full((n, 2), np.nan), zeros.copy(),
                          np.zeros(n, bool), np.full(n, np.inf), np.zeros((n, 2), bool), zeros.copy(), zeros.copy(),
-                         np.zeros((n, 2, 7)), zeros.copy(), zeros.copy())
+                         np.zeros((n, 2, 7)), np.zeros(n), zeros.copy(), zeros.copy())
 
 
 def _observe(envs: list[DualArmParallelEnv]) -> tuple[np.ndarray, np.ndarray]:
@@ -91,6 +93,7 @@ def _record_step(rec: EpisodeRecord, envs: list[DualArmParallelEnv], infos: list
     rec.final_error = err
     rec.squared_error_sum += err**2
     rec.max_error = np.maximum(rec.max_error, err)
+    rec.cost += np.array([info[AGENTS[0]]["cost"] for info in infos])
     if "orient_error" in infos[0][AGENTS[0]]:
         rec.final_orient = np.array([[info[a]["orient_error"] for a in AGENTS] for info in infos])
         rec.squared_orient_sum += rec.final_orient**2
@@ -151,6 +154,7 @@ def summarise(rec: EpisodeRecord, config: EnvConfig) -> dict:
     out["target"] = config.target
     out.update(_arm_metrics(rec, both, config.task, config.max_steps, pose))
     out["collision_rate"] = float(rec.collided.mean())
+    out["episode_cost_mean"] = float(rec.cost.mean())
     clean = ~rec.collided & ~rec.self_collided.any(-1)
     out["success_10mm_no_collision_rate"] = float((clean & (rec.final_error <= 0.01).all(-1)).mean())
     out["min_clearance_m"] = float(rec.min_clearance.min())
@@ -196,6 +200,7 @@ def format_table(metrics: dict) -> str:
         values = [metrics[key]] + [metrics["per_arm"][a].get(key, float("nan")) for a in arms]
         lines.append(f"{label:<30}" + "".join(f"{fmt.format(v):>12}" for v in values))
     lines.append(f"{'collision rate (episodes)':<30}{metrics['collision_rate']:>12.2%}")
+    lines.append(f"{'safety cost (steps / episode)':<30}{metrics['episode_cost_mean']:>12.3f}")
     lines.append(f"{'success 10 mm, no collision':<30}{metrics['success_10mm_no_collision_rate']:>12.1%}")
     lines.append(f"{'min clearance (mm)':<30}{metrics['min_clearance_m'] * 1000:>12.1f}")
     if "safety_filter_interventions" in metrics:

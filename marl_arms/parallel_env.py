@@ -88,7 +88,8 @@ motion from start to target collides in 46.8 % of 1,000 such episodes (``reach``
 
 **infos[agent]**: ``q`` (rad), ``ee_pos``, ``target_pos`` (world, m), ``target_euler`` (Z-Y-X, rad), ``pos_error``
 (m), ``clearance`` (m), ``collision`` (clearance < D), ``self_distance`` (m), ``self_collision``,
-``joints_clipped``, ``success`` (pos_error < success_threshold), ``step``, and ``reward/<term>`` per reward term
+``joints_clipped``, ``success`` (pos_error < success_threshold), ``step``, ``cost`` (the shared safety cost of
+:mod:`marl_arms.costs`: 1 when a distance is below D + ``cost_margin``), and ``reward/<term>`` per reward term
 (flat: every info value is a number or an array, as TorchRL's ``PettingZooWrapper`` needs); with
 ``target="pose"`` also ``target_rot`` (world rotation matrix) and ``orient_error`` (geodesic angle, rad).
 
@@ -111,6 +112,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from marl_arms.config import EnvConfig
+from marl_arms.costs import near_collision
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
 from marl_arms.simulator import OBS_DIM, STATE_DIM, DualArmSim, Episode, observation_dim, state_dim
 
@@ -274,12 +276,13 @@ class DualArmParallelEnv(ParallelEnv):
         names = sim.rewards.names
         per_agent = terms.T.tolist() if terms is not None else [[0.0] * len(names)] * 2
         success = self.config.success_threshold
+        cost = float(near_collision(np.float64(clearance), sim.self_distance, d, self.config.cost_margin))
         return {
             agent: {
                 "q": q[i], "ee_pos": ee[i], "target_pos": target[i], "target_euler": euler[i],
                 "pos_error": error[i], "clearance": clearance, "collision": clearance < d,
                 "self_distance": self_d[i], "self_collision": self_d[i] < d, "joints_clipped": clipped[i],
-                "success": error[i] < success, "step": sim.t,
+                "success": error[i] < success, "step": sim.t, "cost": cost,
                 **{f"{REWARD_PREFIX}{name}": value for name, value in zip(names, per_agent[i])},
                 **({"target_rot": sim.target_rot[sim.t][i].copy(), "orient_error": float(sim.orient_error[i])}
                    if self.config.target == "pose" else {}),

@@ -23,13 +23,15 @@ def _reference(env: DualArmParallelEnv, episode, actions: np.ndarray) -> dict[st
     """One ParallelEnv episode: observations (T+1, 2, 37), rewards (T, 2), clearance (T,), done flags (T,)."""
     agents = env.possible_agents
     obs, _ = env.reset(options={"episode": episode})
-    out = {"obs": [np.stack([obs[a] for a in agents])], "reward": [], "clearance": [], "done": [], "state": []}
+    out = {"obs": [np.stack([obs[a] for a in agents])], "reward": [], "clearance": [], "done": [], "state": [],
+           "cost": []}
     for a in actions:
         obs, rewards, terms, truncs, infos = env.step({agent: a[i] for i, agent in enumerate(agents)})
         out["obs"].append(np.stack([obs[agent] for agent in agents]))
         out["state"].append(env.state())
         out["reward"].append([rewards[agent] for agent in agents])
         out["clearance"].append(infos["arm_0"]["clearance"])
+        out["cost"].append(infos["arm_0"]["cost"])
         out["done"].append(truncs["arm_0"] or terms["arm_0"])
     return {k: np.array(v) for k, v in out.items()}
 
@@ -82,6 +84,7 @@ def _check_equal(task: str, action_mode: str, dtype: torch.dtype, tol: float, ba
             close(step.info["final_state"] if done else step.info["state"], "state", k)
             close(step.reward, "reward", k)
             close(step.info["clearance"], "clearance", k)
+            close(step.info["cost"], "cost", k)
             assert step.truncated.tolist() == [r["done"][k] for r in ref]
             assert not step.terminated.any()
         assert (env.t == 0).all()  # auto-reset
