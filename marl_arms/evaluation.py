@@ -69,6 +69,8 @@ def run_episodes(controller: Controller, config: EnvConfig, episodes: int, seed:
         rec = _new_record(n)
         rec.last_q = np.stack([e.sim.q for e in envs])
         _record_distances(rec, envs)
+        if on_frame is not None and start == 0:
+            on_frame(envs, 0)
         for t in range(config.max_steps):
             obs, state = _observe(envs)
             actions = np.asarray(controller(obs, state), dtype=np.float64)

@@ -1,8 +1,9 @@
 """Animated GIFs of whole evaluation episodes (both arms, targets, the clearance; the paper's colours).
 
-Frames come from :class:`marl_arms.rendering.ArmRenderer` (current links magenta, the reference pose blue, targets
-as crosses, the closest link pair joined by a dashed line: green above D, red below). The episodes are the first
-ones of the evaluation (same seeds), played one after the other with an ``episode k/n`` caption.
+Frames come from :class:`marl_arms.rendering.ArmRenderer` (arm_0 magenta, arm_1 orange, each with its target cross;
+the reference poses blue, dashed; the torso grey; the closest link pair dotted: green above D, red below; each
+arm's error and the clearance in the title). The episodes are the first ones of the evaluation (same seeds), played
+one after the other from step 0, with an ``episode k/n`` caption.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ def record_frames(controller: Controller, config: EnvConfig, episodes: int, seed
     frames: list[list[Image.Image]] = [[] for _ in range(episodes)]
 
     def on_frame(envs: list, t: int) -> None:
-        if t % stride and t != config.max_steps:
+        if t % stride and t not in (0, config.max_steps):
             return
         for k, env in enumerate(envs[:episodes]):
             frames[k].append(caption(renderer.draw(env.sim), f"episode {k + 1}/{episodes}"))

@@ -32,9 +32,9 @@ from marl_arms.metrics import jsonable
 from marl_arms.referee import evaluate_loaded
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
-from trainers.loading import from_fk_model, load_controller
+from trainers.jobs import Job, LocalLauncher, RayLauncher, run_job
+from trainers.loading import from_fk_model
 from trainers.runner import atomic_write_text
-from trainers.train import train
 
 HEADLINE = ("pos_error_mm_mean", "pos_error_mm_median", "pos_error_mm_p95", "success_rate_5mm", "collision_rate",
             "min_clearance_m", "paper_accuracy", "tracking_rms_mm", "train_seconds", "env_steps")
@@ -67,6 +67,16 @@ class CompareSettings:
     """Add the IK reference row."""
     fk_model: str | None = None
     """Add a row for this fk_supervised model file."""
+    jobs: int = 1
+    """Local processes running jobs side by side (``launcher: local``)."""
+    launcher: str = "local"
+    """``local`` or ``ray`` (:mod:`trainers.jobs`)."""
+    address: str | None = None
+    """``HOST:PORT`` of an existing Ray cluster (``launcher: ray``; None: a local Ray instance)."""
+    cpus_per_job: int = 2
+    """CPUs each Ray task reserves."""
+    gpus_per_job: float = 0.0
+    """GPUs each Ray task reserves (set ``--device cuda`` with it)."""
 
     @classmethod
     def quick(cls, **kwargs) -> CompareSettings:
@@ -83,24 +93,27 @@ def run_config(settings: CompareSettings, trainer: str, seed: int) -> TrainConfi
     for key in ("num_envs", "iterations"):
         if getattr(settings, key) is not None:
             values[key] = getattr(settings, key)
+    values["time_limit_minutes"] = 0.0  # the same env-step budget for every run, however fast the machine is
     values = apply_overrides(values, settings.overrides)
-    values["runner"]["save_interval"] = max(values["iterations"], 1)
     return TrainConfig.from_dict(values)
 
 
-def train_and_evaluate(settings: CompareSettings, trainer: str, seed: int, runs_dir: Path) -> dict:
-    """Trains one run, evaluates it like ``marl-arms eval`` and returns its row."""
-    config = run_config(settings, trainer, seed)
-    run_dir = runs_dir / f"{trainer}_{settings.task}_s{seed}"
-    start = time.perf_counter()
-    train(config, run_dir, evaluate_after=False)
-    seconds = time.perf_counter() - start
-    metrics = evaluate_loaded(load_controller(run_dir, task=settings.task), settings.eval_episodes,
-                              settings.eval_seed)
-    env_steps = config.iterations * config.num_envs * config.runner["num_steps_per_env"]
-    metrics.update(trainer=trainer, seed=seed, run_dir=str(run_dir), train_seconds=seconds, env_steps=env_steps,
-                   seconds_per_iteration=seconds / config.iterations)
-    return metrics
+def jobs_of(settings: CompareSettings, out_dir: Path) -> list[Job]:
+    """The comparison's jobs, trainer-major: one per (trainer, seed), each with its run folder under
+    ``out_dir/runs``."""
+    return [Job(trainer, seed, run_config(settings, trainer, seed).to_dict(),
+                str(out_dir / "runs" / f"{trainer}_{settings.task}_s{seed}"), settings.eval_episodes,
+                settings.eval_seed)
+            for trainer in settings.trainers for seed in range(settings.seeds)]
+
+
+def make_launcher(settings: CompareSettings) -> LocalLauncher | RayLauncher:
+    """The launcher of ``settings`` (``local`` with ``jobs`` processes, or ``ray`` at ``address``)."""
+    if settings.launcher == "ray":
+        return RayLauncher(settings.address, settings.cpus_per_job, settings.gpus_per_job)
+    if settings.launcher != "local":
+        raise ValueError(f"--launcher must be local or ray, got {settings.launcher!r}")
+    return LocalLauncher(settings.jobs)
 
 
 def reference_rows(settings: CompareSettings) -> list[dict]:
@@ -256,15 +269,10 @@ def _write_csv(rows: list[dict], path: Path) -> None:
 
 
 def compare(settings: CompareSettings, out_dir: str | Path, command: str = "scripts/compare.py") -> dict[str, Path]:
-    """Trains and evaluates every (trainer, seed), adds the reference rows and writes ``out_dir``."""
+    """Trains and evaluates every (trainer, seed) as a resumable job (finished ones are skipped, interrupted ones
+    resumed: :mod:`trainers.jobs`), adds the reference rows and writes ``out_dir``."""
     out_dir = Path(out_dir)
-    rows = []
-    for trainer in settings.trainers:
-        for seed in range(settings.seeds):
-            print(f"[compare] {trainer} seed {seed}", flush=True)
-            row = train_and_evaluate(settings, trainer, seed, out_dir / "runs")
-            row["iterations_done"] = run_config(settings, trainer, seed).iterations
-            rows.append(row)
+    rows = make_launcher(settings).map(run_job, jobs_of(settings, out_dir))
     rows += reference_rows(settings)
     paths = write_results(rows, settings, out_dir, command)
     print(paths["table"].read_text(), flush=True)
@@ -289,6 +297,12 @@ def parse_args(argv: list[str] | None = None):
     p.add_argument("--with-ik", action="store_true", help="add the IK reference row")
     p.add_argument("--fk-model", help="add a row for this fk_supervised model file")
     p.add_argument("--out", default="results", help="results folder (default results/)")
+    p.add_argument("--jobs", type=int, default=1, help="local processes running jobs side by side (default 1)")
+    p.add_argument("--launcher", choices=("local", "ray"), default="local",
+                   help="run the jobs locally or as Ray tasks (pip install -e '.[ray]')")
+    p.add_argument("--address", help="HOST:PORT of an existing Ray cluster (default: a local Ray instance)")
+    p.add_argument("--cpus-per-job", type=int, default=2, help="CPUs each Ray task reserves (default 2)")
+    p.add_argument("--gpus-per-job", type=float, default=0.0, help="GPUs each Ray task reserves (default 0)")
     return p.parse_args(argv)
 
 
@@ -296,7 +310,9 @@ def settings_from_args(args) -> CompareSettings:
     """:class:`CompareSettings` from parsed arguments (``--quick`` fills in the tiny budget)."""
     given = dict(trainers=tuple(args.trainers) if args.trainers else None, seeds=args.seeds, task=args.task,
                  num_envs=args.num_envs, iterations=args.iterations, eval_episodes=args.eval_episodes,
-                 device=args.device, overrides=args.overrides, with_ik=args.with_ik, fk_model=args.fk_model)
+                 device=args.device, overrides=args.overrides, with_ik=args.with_ik, fk_model=args.fk_model,
+                 jobs=args.jobs, launcher=args.launcher, address=args.address, cpus_per_job=args.cpus_per_job,
+                 gpus_per_job=args.gpus_per_job)
     if args.quick:
         settings = CompareSettings.quick(**given)
     else:

@@ -1,0 +1,58 @@
+"""The comparison's jobs: finished ones are skipped, interrupted ones resumed, and Ray runs them like the local
+launcher."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from trainers.compare import CompareSettings, jobs_of
+from trainers.jobs import ROW_FILE, LocalLauncher, RayLauncher, job_state, run_job
+
+FAST = ["compile_env=false", "runner.torch_compile_mode=null", "torch_threads=1", "env.max_steps=20"]
+
+
+def _jobs(out: Path, seeds: int = 1) -> list:
+    settings = CompareSettings.quick(trainers=("mappo",), seeds=seeds, overrides=FAST)
+    return jobs_of(settings, out)
+
+
+def test_finished_jobs_are_skipped_and_interrupted_ones_resumed(tmp_path: Path) -> None:
+    (job,) = _jobs(tmp_path)
+    assert job_state(job) == "new"
+    row = run_job(job)
+    assert job_state(job) == "done" and run_job(job) == row  # read back, not retrained
+    (Path(job.run_dir) / ROW_FILE).unlink()  # as if the process died after training, before its row was written
+    assert job_state(job) == "resume"
+    resumed = run_job(job)
+    assert resumed["resumed"] and resumed["pos_error_mm_mean"] == row["pos_error_mm_mean"]  # same checkpoint
+
+
+def test_a_run_folder_of_another_config_is_refused(tmp_path: Path) -> None:
+    (job,) = _jobs(tmp_path)
+    run_job(job)
+    (Path(job.run_dir) / ROW_FILE).unlink()
+    other = replace(job, config={**job.config, "seed": 7})
+    with pytest.raises(ValueError, match="another config"):
+        job_state(other)
+
+
+def test_bad_job_count_is_an_error() -> None:
+    with pytest.raises(ValueError, match="--jobs must be an integer >= 1, got 0"):
+        LocalLauncher(0)
+
+
+def test_ray_launcher_gives_the_local_launchers_rows(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    local = LocalLauncher(1).map(run_job, _jobs(tmp_path / "local", seeds=2))
+    try:
+        remote = RayLauncher(cpus_per_job=1, init_kwargs={"num_cpus": 2, "include_dashboard": False}).map(
+            run_job, _jobs(tmp_path / "ray", seeds=2))
+    finally:
+        ray.shutdown()
+    keys = ("pos_error_mm_mean", "pos_error_mm_p95", "collision_rate", "env_steps", "seed", "trainer")
+    assert [{k: r[k] for k in keys} for r in remote] == [{k: r[k] for k in keys} for r in local]
+    assert json.loads((Path(_jobs(tmp_path / "ray")[0].run_dir) / ROW_FILE).read_text())["row"]["seed"] == 0

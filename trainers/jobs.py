@@ -1,0 +1,147 @@
+"""The comparison's runs as independent, resumable jobs, and the launchers that run them.
+
+A :class:`Job` is one (trainer, task, seed): a resolved train config and its own run folder. :func:`run_job` makes a
+job idempotent:
+
+* ``row.json`` in the run folder, written atomically after the evaluation, holds the job's result and the config it
+  came from: a job whose ``row.json`` matches its config is **skipped** (its row is read back);
+* a run folder with checkpoints of the same ``config.yaml`` but no ``row.json`` was interrupted: it is **resumed**
+  from its latest checkpoint (optimizer, normalisers and iteration restored by :func:`trainers.train.train`);
+* anything else starts fresh (a run folder of another config is refused rather than overwritten).
+
+Launchers run a list of jobs and return their rows in order: :class:`LocalLauncher` (``--jobs N`` local processes;
+1 runs them in this process) and :class:`RayLauncher` (``--launcher ray [--address HOST:PORT]``: Ray tasks on an
+existing cluster, or a local Ray instance, each pinned to ``cpus_per_job`` CPUs and ``gpus_per_job`` GPUs; an
+optional extra, ``pip install -e ".[ray]"``). Each job's training runs on the devices of the process it lands in
+(a job's ``device: cuda`` trains on the GPU Ray gave it); multi-GPU training of one run stays rsl-rl's torchrun path.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from marl_arms.metrics import jsonable
+from marl_arms.referee import evaluate_loaded
+from trainers.config import TrainConfig
+from trainers.loading import load_controller
+from trainers.runner import atomic_write_text, latest_checkpoint
+from trainers.train import train
+
+ROW_FILE = "row.json"
+"""A finished job's result in its run folder."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run of the comparison.
+
+    Attributes:
+        trainer: ``mappo``, ``ippo``, ``joint`` or ``mappo_lagrangian``.
+        seed: The run's seed.
+        config: The resolved train config as a plain dict (``TrainConfig.to_dict()``).
+        run_dir: The run folder.
+        eval_episodes: Evaluation episodes on the coal ParallelEnv.
+        eval_seed: First evaluation seed (every job meets the same episodes).
+    """
+
+    trainer: str
+    seed: int
+    config: dict
+    run_dir: str
+    eval_episodes: int
+    eval_seed: int
+
+
+def job_state(job: Job) -> str:
+    """``done`` (a matching ``row.json``), ``resume`` (checkpoints of the same config) or ``new``.
+
+    Raises:
+        ValueError: when the run folder holds a run of another config.
+    """
+    run_dir = Path(job.run_dir)
+    row_path, config_path = run_dir / ROW_FILE, run_dir / "config.yaml"
+    if row_path.is_file() and json.loads(row_path.read_text()).get("config") == jsonable(job.config):
+        return "done"
+    if config_path.is_file() and latest_checkpoint(run_dir) is not None:
+        if yaml.safe_load(config_path.read_text()) != job.config:
+            raise ValueError(f"{run_dir}: holds a run of another config; use another --out or remove it")
+        return "resume"
+    return "new"
+
+
+def run_job(job: Job) -> dict:
+    """Trains (or resumes, or skips) ``job``, evaluates it like ``marl-arms eval`` and returns its row."""
+    run_dir = Path(job.run_dir)
+    state = job_state(job)
+    print(f"[compare] {job.trainer} seed {job.seed}: {state} ({run_dir})", flush=True)
+    if state == "done":
+        return json.loads((run_dir / ROW_FILE).read_text())["row"]
+    config = TrainConfig.from_dict(job.config)
+    start = time.perf_counter()
+    train(config, run_dir, resume=state == "resume", evaluate_after=False)
+    seconds = time.perf_counter() - start
+    metrics = evaluate_loaded(load_controller(run_dir, task=config.env["task"]), job.eval_episodes, job.eval_seed)
+    env_steps = config.iterations * config.num_envs * config.runner["num_steps_per_env"]
+    metrics.update(trainer=job.trainer, seed=job.seed, run_dir=str(run_dir), train_seconds=seconds,
+                   env_steps=env_steps, seconds_per_iteration=seconds / config.iterations,
+                   iterations_done=config.iterations, resumed=state == "resume")
+    row = jsonable(metrics)
+    atomic_write_text(json.dumps({"config": jsonable(job.config), "row": row}, indent=2), run_dir / ROW_FILE)
+    return row
+
+
+class LocalLauncher:
+    """Runs jobs in ``jobs`` local processes (1: one after the other in this process).
+
+    Args:
+        jobs: Number of processes (>= 1). On a 2-core machine 1 is fastest: each training uses both cores.
+    """
+
+    def __init__(self, jobs: int = 1) -> None:
+        if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+            raise ValueError(f"--jobs must be an integer >= 1, got {jobs!r}")
+        self.jobs = jobs
+
+    def map(self, fn: Callable[[Job], dict], jobs: Sequence[Job]) -> list[dict]:
+        """``[fn(job) for job in jobs]``, in order."""
+        if self.jobs == 1:
+            return [fn(job) for job in jobs]
+        with ProcessPoolExecutor(self.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            return list(pool.map(fn, jobs))
+
+
+class RayLauncher:
+    """Runs jobs as Ray tasks (an existing cluster at ``address``, or a local instance when None).
+
+    Args:
+        address: ``HOST:PORT`` of a running Ray cluster; None starts (or joins) a local one.
+        cpus_per_job: CPUs each task reserves (and its training uses).
+        gpus_per_job: GPUs each task reserves (0 on CPU-only clusters).
+        init_kwargs: Extra arguments of ``ray.init`` (e.g. ``num_cpus`` for a local instance).
+    """
+
+    def __init__(self, address: str | None = None, cpus_per_job: int = 1, gpus_per_job: float = 0.0,
+                 init_kwargs: dict[str, Any] | None = None) -> None:
+        try:
+            import ray  # optional extra: pip install -e ".[ray]"
+        except ImportError as exc:
+            raise ValueError('--launcher ray needs Ray: pip install -e ".[ray]"') from exc
+        if cpus_per_job < 1 or gpus_per_job < 0:
+            raise ValueError(f"cpus_per_job must be >= 1 and gpus_per_job >= 0, got {cpus_per_job}, {gpus_per_job}")
+        self.ray, self.cpus_per_job, self.gpus_per_job = ray, cpus_per_job, gpus_per_job
+        if not ray.is_initialized():
+            ray.init(address=address, **(init_kwargs or {}))
+
+    def map(self, fn: Callable[[Job], dict], jobs: Sequence[Job]) -> list[dict]:
+        """``[fn(job) for job in jobs]`` as Ray tasks, in order (Ray sets each worker's thread count to its CPUs)."""
+        remote = self.ray.remote(num_cpus=self.cpus_per_job, num_gpus=self.gpus_per_job)(fn)
+        return self.ray.get([remote.remote(job) for job in jobs])
