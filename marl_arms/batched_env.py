@@ -57,7 +57,7 @@ from marl_arms.simulator import (
     near_contact,
     observation_map,
 )
-from marl_arms.task_space import TaskSpaceMap
+from marl_arms.task_space import jacobian_map, joint_step_of
 from marl_arms.tasks import (
     TrajectoryParams,
     is_collision_free,
@@ -172,6 +172,34 @@ class TorchDualArmFK:
             x, y, z = xr, _combine(ca, yr, sa, z), _combine(ca, z, -sa, yr)
         return torch.stack([x, y, z], 1).expand(3, 3, 2, q.shape[0]).permute(3, 2, 0, 1)
 
+    def jacobian(self, q: torch.Tensor) -> torch.Tensor:
+        """World geometric Jacobian of each hand (:func:`marl_arms.ik.geometric_jacobian`, from the same recursion
+        as :meth:`origins`).
+
+        Args:
+            q: Joint angles of both arms (rad). Shape: (B, 2, 7).
+
+        Returns:
+            Shape: (B, 2, 6, 7).
+        """
+        theta = (q.permute(2, 1, 0) + self._offset[:, None, None]).contiguous()  # (7, 2, B)
+        cos, sin = theta.cos(), theta.sin()
+        x, y, z, p = self._base_cols
+        axes, origins = [], []
+        for i, (d, a, ca, sa) in enumerate(self._joints):
+            axes.append(z.expand(3, 2, q.shape[0]))
+            origins.append(p.expand(3, 2, q.shape[0]))
+            c, s = cos[i], sin[i]
+            xr, yr = x * c + y * s, y * c - x * s
+            if a:
+                p = p + a * xr
+            if d:
+                p = p + d * z
+            x, y, z = xr, _combine(ca, yr, sa, z), _combine(ca, z, -sa, yr)
+        axis, lever = torch.stack(axes, 1), p[:, None] - torch.stack(origins, 1)  # (3, 7, 2, B)
+        linear = torch.linalg.cross(axis, lever, dim=0)
+        return torch.cat([linear, axis], 0).permute(3, 2, 0, 1)
+
     def origins_joint_first(self, q: torch.Tensor) -> list[torch.Tensor]:
         """:meth:`origins` for joint angles laid out joint first. ``q``: (7, 2, B); returns eight (3, 2, B)."""
         theta = (q + self._offset[:, None, None]).contiguous()  # (7, 2, B)
@@ -276,6 +304,7 @@ class BatchedDualArmEnv:
         use_compile = compile and collision_backend == "torch"
         self._transition_fn = torch.compile(self._transition, dynamic=False) if use_compile else self._transition
         self._observe_fn = torch.compile(self.observe, dynamic=False) if use_compile else self.observe
+        self._task_fn = torch.compile(self._task_actions, dynamic=False) if use_compile else self._task_actions
 
     # ------------------------------------------------------------------ setup
     def _setup_constants(self) -> None:
@@ -288,7 +317,7 @@ class BatchedDualArmEnv:
         self._scale = c.max_joint_speed * c.dt
         self._joint_mode = "delta" if c.action_mode == "task" else c.action_mode
         """How the joint update reads the (task-space actions' equivalent) joint actions: ``delta`` or ``absolute``."""
-        self._task_space = TaskSpaceMap(c, torch.as_tensor(self.base_poses), **kw) if c.action_mode == "task" else None
+        self._task_mode = c.action_mode == "task"
         radii = torch.as_tensor(c.link_radii, **kw)
         self._inter_radii = (radii[:, None] + radii[None, :])[..., None]  # (3, 3, 1)
         (i, j), = SELF_PAIRS
@@ -579,6 +608,11 @@ class BatchedDualArmEnv:
                              f"{a[env, arm].tolist()}")
         return a
 
+    def _task_actions(self, q: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """The ``delta`` actions of task-space ``actions`` at ``q`` (compiled when asked). Shapes: (N, 2, 7)."""
+        matrix = jacobian_map(self.fk.jacobian(q), self._base_rot, self.config)
+        return joint_step_of(matrix, actions, self._scale)
+
     def next_q(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Joint angles after validated actions, clipped to the limits, and the number of clipped joints.
 
@@ -646,8 +680,8 @@ class BatchedDualArmEnv:
     def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
         """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""
         actions = self.check_actions(actions)
-        if self._task_space is not None:  # from here on, the equivalent ``delta`` actions
-            actions = self._task_space.joint_actions(self.q, actions)
+        if self._task_mode:  # from here on, the equivalent ``delta`` actions
+            actions = self._task_fn(self.q, actions)
         slowdown = None
         if self.safety_filter_margin is not None:
             actions, slowdown = self.filter_actions(actions)

@@ -46,7 +46,20 @@ def task_space_matrix(frames: torch.Tensor, base_rotations: torch.Tensor, config
     Returns:
         ``M`` with ``Δq = M a`` (rad per step). Shape: (..., 2, 7, 7).
     """
-    jac = geometric_jacobian(frames)  # world: (..., 2, 6, 7)
+    return jacobian_map(geometric_jacobian(frames), base_rotations, config)
+
+
+def jacobian_map(jac: torch.Tensor, base_rotations: torch.Tensor, config: EnvConfig) -> torch.Tensor:
+    """:func:`task_space_matrix` from the world geometric Jacobians of both arms.
+
+    Args:
+        jac: ``(dp/dq; dω/dq)`` in the world. Shape: (..., 2, 6, 7).
+        base_rotations: Each arm's base rotation in the world. Shape: (2, 3, 3).
+        config: The env config.
+
+    Returns:
+        Shape: (..., 2, 7, 7).
+    """
     to_base = base_rotations.transpose(-1, -2).to(jac)
     units = jac.new_tensor([config.max_ee_speed * config.dt] * 3 + [config.max_ee_angular_speed * config.dt] * 3)
     jac = torch.cat([to_base @ jac[..., :3, :], to_base @ jac[..., 3:, :]], -2) / units[:, None]

@@ -9,6 +9,7 @@ import torch
 from marl_arms.batched_env import BatchedDualArmEnv
 from marl_arms.collision import CoalCollisionChecker
 from marl_arms.config import EnvConfig
+from marl_arms.ik import geometric_jacobian
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
 from marl_arms.parallel_env import DualArmParallelEnv
 from marl_arms.simulator import OBS_DIM, SEPARATION_SLOT, STATE_DIM
@@ -98,6 +99,7 @@ def test_torch_fk_equals_forward_kinematics() -> None:
     for k, o in enumerate(origins):
         torch.testing.assert_close(o.permute(2, 1, 0), frames[:, :, k, :3, 3], atol=1e-12, rtol=0)
     torch.testing.assert_close(env.fk.hand_rotation(q), frames[:, :, -1, :3, :3], atol=1e-12, rtol=0)
+    torch.testing.assert_close(env.fk.jacobian(q), geometric_jacobian(frames), atol=1e-12, rtol=0)
 
 
 def test_torch_and_coal_backends_agree_on_10000_configurations() -> None:
