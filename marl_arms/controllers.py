@@ -130,10 +130,12 @@ def tracker_reference(config: EnvConfig | None = None, task: str | None = None, 
     return LoadedController(name, resolved_rate_tracker(config, feedforward=feedforward), config)
 
 
-def reference_controller(kind: str, task: str | None = None, action_mode: str | None = None) -> LoadedController:
+def reference_controller(kind: str, task: str | None = None, action_mode: str | None = None,
+                         target: str | None = None) -> LoadedController:
     """A classical reference by name: ``ik``, ``ik_plain``, ``tracker`` or ``tracker_no_feedforward``, on the
-    default env with ``task`` and ``action_mode`` (None: the defaults)."""
-    config = EnvConfig.from_dict({"action_mode": action_mode} if action_mode else {})
+    default env with ``task``, ``action_mode`` and ``target`` (None: the defaults)."""
+    given = {"action_mode": action_mode, "target": target}
+    config = EnvConfig.from_dict({k: v for k, v in given.items() if v is not None})
     if kind in ("ik", "ik_plain"):
         return ik_reference(config, task, collision_aware=kind == "ik")
     if kind in ("tracker", "tracker_no_feedforward"):

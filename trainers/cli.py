@@ -22,7 +22,7 @@ from pathlib import Path
 
 import torch
 
-from marl_arms.config import ACTION_MODES, TASKS
+from marl_arms.config import ACTION_MODES, TARGETS, TASKS
 from marl_arms.controllers import REFERENCES, LoadedController, reference_controller
 from marl_arms.evaluation import format_table
 from marl_arms.gif import render_gif
@@ -57,6 +57,8 @@ def _eval_parser(sub: argparse._SubParsersAction) -> None:
                         "tracker_no_feedforward are classical references that need no path")
     p.add_argument("--action-mode", choices=ACTION_MODES,
                    help="action mode of a classical reference's env (default delta); a trained run keeps its own")
+    p.add_argument("--target", choices=TARGETS,
+                   help="target of a classical reference's env (default position); a trained run keeps its own")
 
 
 def _export_parser(sub: argparse._SubParsersAction) -> None:
@@ -84,10 +86,10 @@ def resolve_controller(args: argparse.Namespace) -> LoadedController:
         ValueError: for a missing or bad path, or contradicting arguments.
     """
     if args.kind in REFERENCES:
-        return reference_controller(args.kind, args.task, args.action_mode)
-    if args.action_mode:
-        raise ValueError(f"--action-mode is for the classical references {list(REFERENCES)}; a trained controller "
-                         "runs in the action mode it was trained with")
+        return reference_controller(args.kind, args.task, args.action_mode, args.target)
+    if args.action_mode or args.target:
+        raise ValueError(f"--action-mode and --target are for the classical references {list(REFERENCES)}; a "
+                         "trained controller runs in the env it was trained for")
     if args.onnx:
         loaded = load_controller(args.onnx, kind="onnx", task=args.task)
         _check_onnx_matches_run(args.path, loaded)
