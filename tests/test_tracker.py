@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from marl_arms.config import EnvConfig
 from marl_arms.controllers import reference_controller, tracker_reference
 from marl_arms.evaluation import evaluate
 from marl_arms.tracker import resolved_rate_tracker
+from trainers.cli import main
 
 
 @pytest.mark.parametrize("action_mode", ["delta", "task"])
@@ -35,3 +38,17 @@ def test_reference_controller_names() -> None:
     assert reference_controller("tracker", task="track", action_mode="task").env_config.action_mode == "task"
     with pytest.raises(ValueError, match="unknown reference controller 'pid'"):
         reference_controller("pid")
+
+
+def test_cli_evaluates_the_tracker_with_pose_targets(tmp_path) -> None:
+    out = tmp_path / "tracker.json"
+    assert main(["eval", "--kind", "tracker", "--task", "track", "--action-mode", "task", "--target", "pose",
+                 "--episodes", "2", "--json", str(out)]) == 0
+    metrics = json.loads(out.read_text())
+    assert metrics["controller"] == "tracker" and metrics["tracking_rms_mm"] < 2.0
+    assert metrics["tracking_orient_rms_deg"] < 2.0
+
+
+def test_cli_refuses_action_mode_for_a_trained_run(tmp_path, capsys) -> None:
+    assert main(["eval", str(tmp_path), "--action-mode", "task"]) == 2
+    assert "--action-mode and --target are for the classical references" in capsys.readouterr().err
