@@ -26,7 +26,8 @@ from trainers.train import train
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", help="YAML train config (default: the embedded config of --trainer)")
-    p.add_argument("--trainer", choices=TRAINERS, help="mappo (default), ippo, joint or mappo_lagrangian")
+    p.add_argument("--trainer", choices=TRAINERS,
+                   help="mappo (default), ippo, joint, mappo_lagrangian, ippo_lagrangian")
     p.add_argument("--task", choices=TASKS, help="reach (default), cross or track")
     p.add_argument("--seed", type=int)
     p.add_argument("--device", help="cpu (default) or cuda[:k]")

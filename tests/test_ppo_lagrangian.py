@@ -6,6 +6,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from marl_arms.simulator import OBS_DIM, STATE_DIM
 from trainers.cli import main as cli_main
 from trainers.config import TrainConfig, apply_overrides
 from trainers.defaults import default_config
@@ -17,10 +18,20 @@ TINY = ["num_envs=16", "runner.num_steps_per_env=8", "runner.actor.hidden_dims=[
         "runner.torch_compile_mode=null", "compile_env=false"]
 
 
-def tiny_runner(*overrides: str):
-    config = TrainConfig.from_dict(apply_overrides(default_config("mappo_lagrangian"), [*TINY, *overrides]))
+def tiny_runner(*overrides: str, trainer: str = "mappo_lagrangian"):
+    config = TrainConfig.from_dict(apply_overrides(default_config(trainer), [*TINY, *overrides]))
     seed_everything(0)
     return build_runner(config, None, "cpu", 0)
+
+
+@pytest.mark.parametrize("trainer, width", [("mappo_lagrangian", STATE_DIM + OBS_DIM + 2),
+                                            ("ippo_lagrangian", OBS_DIM + 2)])
+def test_cost_critic_sees_what_the_critic_sees(trainer: str, width: int) -> None:
+    """MAPPO-Lagrangian's cost critic is centralised (global state + policy input); IPPO-Lagrangian's is local."""
+    alg = tiny_runner(trainer=trainer).alg
+    assert isinstance(alg, PPOLagrangian)
+    first = next(m for m in alg._raw_cost_critic.modules() if isinstance(m, torch.nn.Linear))
+    assert first.in_features == width
 
 
 def test_dual_ascent_rises_above_the_limit_and_falls_to_zero_below():

@@ -21,7 +21,7 @@ from marl_arms.batched_env import check_close_starts, check_training_filter
 from marl_arms.config import EnvConfig
 from marl_arms.safe_motion import check_safety_filter
 
-TRAINERS = ("mappo", "ippo", "joint", "mappo_lagrangian")
+TRAINERS = ("mappo", "ippo", "joint", "mappo_lagrangian", "ippo_lagrangian")
 RUNNER_KEYS = {"num_steps_per_env", "save_interval", "obs_groups", "logger", "check_for_nan", "algorithm", "actor",
                "critic", "run_name", "torch_compile_mode"}
 RUNNER_INTERNAL = {"algorithm": {"actor", "critic", "storage", "device", "multi_gpu_cfg", "self"},
@@ -34,7 +34,7 @@ class TrainConfig:
 
     trainer: str = "mappo"
     """``mappo`` (centralised critic), ``ippo`` (local critic), ``joint`` (one policy for all 14 joints) or
-    ``mappo_lagrangian`` (MAPPO with a shared safety cost, a cost critic and a learned λ)."""
+    ``mappo_lagrangian`` / ``ippo_lagrangian`` (MAPPO / IPPO with a shared safety cost, a cost critic, a learned λ)."""
     seed: int = 0
     """Seed of the env, the networks and PPO's sampling (rank r of a multi-GPU run uses seed + r)."""
     device: str = "cpu"

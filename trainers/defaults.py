@@ -20,7 +20,11 @@ OBS_GROUPS = {
     "ippo": {"actor": ["policy"], "critic": ["policy"]},
     "joint": {"actor": ["policy"], "critic": ["critic"]},
     "mappo_lagrangian": {"actor": ["policy"], "critic": ["critic"]},
+    "ippo_lagrangian": {"actor": ["policy"], "critic": ["policy"]},
 }
+
+CONSTRAINED = ("mappo_lagrangian", "ippo_lagrangian")
+"""The trainers with a safety cost, a cost critic and a learned λ (:mod:`trainers.ppo_lagrangian`)."""
 
 LAGRANGIAN = {"class_name": "trainers.ppo_lagrangian:PPOLagrangian", "cost_limit": 0.5, "lagrangian_init": 1.0,
               "lagrangian_lr": 0.05, "cost_value_loss_coef": 1.0}
@@ -84,7 +88,7 @@ def default_runner(trainer: str) -> dict[str, Any]:
         "actor": _model(stochastic=True),
         "critic": _model(stochastic=False),
     }
-    if trainer == "mappo_lagrangian":
+    if trainer in CONSTRAINED:
         runner["algorithm"].update(LAGRANGIAN)
     return runner
 
@@ -106,7 +110,7 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "close_start_clearance": 0.1,
         "eval_episodes": 1000,
         "eval_seed": 10_000,
-        **(NO_FILTER if trainer == "mappo_lagrangian" else SAFETY_FILTER_TRAINING[task]),
+        **(NO_FILTER if trainer in CONSTRAINED else SAFETY_FILTER_TRAINING[task]),
         "safety_filter_margin": 0.003,
         "eval_safety_filter": True,
         "env": env,

@@ -42,7 +42,8 @@ def critic_inputs(config: EnvConfig) -> dict[str, int]:
     """Width of the critic's input per trainer on ``config``'s env: tells a MAPPO checkpoint from an IPPO one (same
     actor)."""
     obs, state = observation_dim(config), state_dim(config)
-    return {"mappo": state + obs + 2, "ippo": obs + 2, "joint": 2 * obs, "mappo_lagrangian": state + obs + 2}
+    return {"mappo": state + obs + 2, "ippo": obs + 2, "joint": 2 * obs, "mappo_lagrangian": state + obs + 2,
+            "ippo_lagrangian": obs + 2}
 
 
 def check_trainer(checkpoint: Path, data: dict, trainer: str, config: EnvConfig) -> None:
