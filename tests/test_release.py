@@ -1,0 +1,40 @@
+"""Released policies (:mod:`trainers.release`): packing a run, and every committed release reproduces its figures."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from trainers.config import TrainConfig, apply_overrides
+from trainers.defaults import default_config
+from trainers.release import DROPPED, release, smoke_metrics
+from trainers.runner import safe_load_checkpoint
+from trainers.train import train
+
+RELEASES = sorted(p for p in (Path(__file__).resolve().parents[1] / "results" / "policies").glob("*")
+                  if (p / "smoke.json").is_file())
+TINY = ["num_envs=16", "iterations=2", "runner.num_steps_per_env=8", "env.max_steps=10", "eval_episodes=3",
+        "time_limit_minutes=0", "runner.torch_compile_mode=null", "compile_env=false", "eval_safety_filter=false"]
+
+
+def test_release_packs_a_run_without_optimizer_state(tmp_path: Path) -> None:
+    config = TrainConfig.from_dict(apply_overrides(default_config("mappo"), TINY))
+    train(config, tmp_path / "run")
+    out = release(tmp_path / "run", tmp_path / "release")
+    assert {"config.yaml", "eval.json", "policy.onnx", "smoke.json"} <= {p.name for p in out.iterdir()}
+    (checkpoint,) = out.glob("model_*.pt")
+    assert not set(DROPPED) & set(safe_load_checkpoint(checkpoint))
+    assert json.loads((out / "smoke.json").read_text()) == smoke_metrics(out, config.eval_seed)
+
+
+def test_release_needs_an_evaluated_run(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="no model_<iteration>.pt|no such run folder"):
+        release(tmp_path, tmp_path / "out")
+
+
+@pytest.mark.parametrize("folder", RELEASES, ids=[p.name for p in RELEASES])
+def test_committed_release_reproduces_its_smoke_figures(folder: Path) -> None:
+    config = TrainConfig.from_yaml(str(folder / "config.yaml"))
+    assert smoke_metrics(folder, config.eval_seed) == json.loads((folder / "smoke.json").read_text())

@@ -1,0 +1,59 @@
+"""Released policies: a trained run packed for use without training (``results/policies/<name>/``).
+
+A release holds what ``marl-arms eval`` and the ONNX runtime need and nothing else: the final checkpoint without
+optimizer state (actor, critic(s) and their normalisers, the iteration, λ for a constrained run), the run's
+``config.yaml`` and ``eval.json`` (the figures the README quotes), the ONNX export of the actor, and ``smoke.json``:
+the metrics of the first :data:`SMOKE_EPISODES` evaluation episodes, which a test recomputes from the release to the
+last digit (same episodes, same deterministic policy).
+
+    python scripts/release_policy.py RUN_DIR NAME        # -> results/policies/NAME/
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+from marl_arms.metrics import jsonable
+from marl_arms.referee import evaluate_loaded
+from trainers.export import export_onnx
+from trainers.loading import load_controller
+from trainers.policy import load_run, resolve_checkpoint
+from trainers.runner import atomic_torch_save, atomic_write_text, safe_load_checkpoint
+
+SMOKE_EPISODES = 5
+"""Evaluation episodes recorded in ``smoke.json`` (and re-run by the test)."""
+DROPPED = ("optimizer_state_dict", "cost_optimizer_state_dict")
+"""Checkpoint entries a release leaves out (only training needs them)."""
+
+
+def smoke_metrics(path: str | Path, eval_seed: int) -> dict:
+    """Metrics of the first :data:`SMOKE_EPISODES` episodes from ``eval_seed`` of the policy at ``path``."""
+    metrics = evaluate_loaded(load_controller(path), SMOKE_EPISODES, eval_seed)
+    return {k: v for k, v in jsonable(metrics).items() if k not in ("source", "eval_seconds")}
+
+
+def release(run_dir: str | Path, out_dir: str | Path) -> Path:
+    """Packs the latest checkpoint of ``run_dir`` into ``out_dir`` (see the module docstring). Returns ``out_dir``.
+
+    Raises:
+        ValueError: for a folder without a checkpoint, ``config.yaml`` or ``eval.json``.
+    """
+    run_dir, out_dir = Path(run_dir), Path(out_dir)
+    checkpoint, _ = resolve_checkpoint(run_dir)
+    for needed in ("config.yaml", "eval.json"):
+        if not (run_dir / needed).is_file():
+            raise ValueError(f"{run_dir}: no {needed} to release")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for old in out_dir.glob("model_*.pt"):
+        old.unlink()
+    data = {k: v for k, v in safe_load_checkpoint(checkpoint).items() if k not in DROPPED}
+    atomic_torch_save(data, out_dir / checkpoint.name)
+    for name in ("config.yaml", "eval.json"):
+        shutil.copyfile(run_dir / name, out_dir / name)
+    config, actor, _ = load_run(out_dir)
+    export_onnx(actor, config, out_dir / "policy.onnx")
+    smoke = smoke_metrics(out_dir, config.eval_seed)
+    atomic_write_text(json.dumps(smoke, indent=2, allow_nan=False), out_dir / "smoke.json")
+    return out_dir
