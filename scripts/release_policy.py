@@ -17,7 +17,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run", type=Path, help="run folder (its latest checkpoint is released)")
     p.add_argument("name", help="release name, e.g. main_mappo_reach")
-    p.add_argument("--out", type=Path, default=Path("results/policies"), help="parent folder (default results/policies)")
+    p.add_argument("--out", type=Path, default=Path("results/policies"), help="parent folder (results/policies)")
     args = p.parse_args(argv)
     try:
         out = release(args.run, args.out / args.name)
