@@ -2,10 +2,13 @@
 
     python scripts/summarize_runs.py results/run_records/*        # every committed run
     python scripts/summarize_runs.py runs/a runs/b --names "today" "new"
+    python scripts/summarize_runs.py --track results/run_records/mappo_track_seed0   # tracking columns
 
 Columns: iterations and env-steps; the policy alone (mean error of both arms and per arm, share within 10 mm, the
 share of episodes with an inter-arm collision and with a self-collision); the same behind the safety filter, and the
-share of steps the filter changed. A run folder without ``with_safety_filter`` gets empty filter columns.
+share of steps the filter changed. A run folder without ``with_safety_filter`` gets empty filter columns. With
+``--track``: tracking RMS per arm, the largest error of any step, the orientation RMS (pose targets), collisions,
+and the same behind the filter.
 """
 
 from __future__ import annotations
@@ -25,6 +28,29 @@ def _block(m: dict) -> list[str]:
             f"{100 * m['collision_rate']:.1f} %"]
 
 
+TRACK_HEADER = ("| run | iterations | env-steps | alone: tracking RMS (arm_0 / arm_1) mm | max mm | orientation RMS "
+                "deg | collisions | self-collisions | filter: tracking RMS (arm_0 / arm_1) mm | max mm | collisions "
+                "| steps changed |")
+
+
+def _track_block(m: dict) -> list[str]:
+    arms = m["per_arm"]
+    return [f"{m['tracking_rms_mm']:.2f} ({arms['arm_0']['tracking_rms_mm']:.2f} / "
+            f"{arms['arm_1']['tracking_rms_mm']:.2f})", f"{m['tracking_max_mm']:.1f}"]
+
+
+def track_row(name: str, metrics: dict) -> str:
+    """The markdown row of one tracking run's ``eval.json``."""
+    orient = metrics.get("tracking_orient_rms_deg")
+    cells = [name, str(metrics.get("iterations", "")), f"{metrics.get('env_steps', 0):,}", *_track_block(metrics),
+             "" if orient is None else f"{orient:.2f}", f"{100 * metrics['collision_rate']:.1f} %",
+             f"{100 * metrics['self_collision_rate']:.1f} %"]
+    filtered = metrics.get("with_safety_filter")
+    cells += ([*_track_block(filtered), f"{100 * filtered['collision_rate']:.1f} %",
+               f"{100 * filtered['safety_filter_interventions']:.2f} %"] if filtered else [""] * 4)
+    return "| " + " | ".join(cells) + " |"
+
+
 def row(name: str, metrics: dict) -> str:
     """The markdown row of one run's ``eval.json``."""
     cells = [name, str(metrics.get("iterations", "")), f"{metrics.get('env_steps', 0):,}", *_block(metrics),
@@ -38,17 +64,19 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("runs", nargs="+", type=Path, help="run folders holding eval.json")
     p.add_argument("--names", nargs="+", help="row names (default: the folder names)")
+    p.add_argument("--track", action="store_true", help="tracking columns (task track)")
     args = p.parse_args(argv)
     names = args.names or [r.name for r in args.runs]
     if len(names) != len(args.runs):
         p.error(f"--names needs one name per run: {len(names)} names for {len(args.runs)} runs")
-    print(HEADER)
-    print("|" + "---|" * HEADER.count(" | ") + "---|")
+    header, make_row = (TRACK_HEADER, track_row) if args.track else (HEADER, row)
+    print(header)
+    print("|" + "---|" * header.count(" | ") + "---|")
     for name, run in zip(names, args.runs):
         path = run / "eval.json"
         if not path.is_file():
             p.error(f"{path}: no eval.json (run the evaluation first: marl-arms eval {run} --json {path})")
-        print(row(name, json.loads(path.read_text())))
+        print(make_row(name, json.loads(path.read_text())))
 
 
 if __name__ == "__main__":

@@ -16,11 +16,11 @@ import summarize_runs  # noqa: E402
 
 def test_readme_run_tables_match_results():
     readme = (ROOT / "README.md").read_text()
-    commands = re.findall(r"`python scripts/summarize_runs.py ((?:results/run_records/\S+\s*)+)`", readme)
+    commands = re.findall(r"`python scripts/summarize_runs.py ((?:--track )?(?:results/run_records/\S+\s*)+)`", readme)
     assert commands, "the README quotes no summarize_runs command"
     for command in commands:
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
-            summarize_runs.main([str(ROOT / p) for p in command.split()])
+            summarize_runs.main([p if p.startswith("--") else str(ROOT / p) for p in command.split()])
         for line in out.getvalue().splitlines():
             assert line in readme, f"README differs from `summarize_runs.py {command}`: missing {line!r}"
