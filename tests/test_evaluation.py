@@ -71,5 +71,5 @@ def test_ik_reference_tracks() -> None:
 def test_render_gif_has_all_frames(tmp_path: Path) -> None:
     path = render_gif(still, CONFIG, tmp_path / "ep.gif", episodes=2, seed=0, stride=5)
     with Image.open(path) as gif:
-        assert gif.n_frames == 2 * 2  # steps 5 and 10 of each episode
+        assert gif.n_frames == 2 * 3  # steps 0, 5 and 10 of each episode
         assert gif.size[0] > 100
