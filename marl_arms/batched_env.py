@@ -163,14 +163,8 @@ class TorchDualArmFK:
         Returns:
             Shape: (B, 2, 3, 3).
         """
-        theta = (q.permute(2, 1, 0) + self._offset[:, None, None]).contiguous()  # (7, 2, B)
-        cos, sin = theta.cos(), theta.sin()
-        x, y, z, _ = self._base_cols
-        for i, (_, _, ca, sa) in enumerate(self._joints):
-            c, s = cos[i], sin[i]
-            xr, yr = x * c + y * s, y * c - x * s
-            x, y, z = xr, _combine(ca, yr, sa, z), _combine(ca, z, -sa, yr)
-        return torch.stack([x, y, z], 1).expand(3, 3, 2, q.shape[0]).permute(3, 2, 0, 1)
+        _, _, columns = self._chain(q.permute(2, 1, 0))
+        return torch.stack([v.expand(3, 2, q.shape[0]) for v in columns], 1).permute(3, 2, 0, 1)
 
     def jacobian(self, q: torch.Tensor) -> torch.Tensor:
         """World geometric Jacobian of each hand (:func:`marl_arms.ik.geometric_jacobian`, from the same recursion
@@ -182,31 +176,24 @@ class TorchDualArmFK:
         Returns:
             Shape: (B, 2, 6, 7).
         """
-        theta = (q.permute(2, 1, 0) + self._offset[:, None, None]).contiguous()  # (7, 2, B)
-        cos, sin = theta.cos(), theta.sin()
-        x, y, z, p = self._base_cols
-        axes, origins = [], []
-        for i, (d, a, ca, sa) in enumerate(self._joints):
-            axes.append(z.expand(3, 2, q.shape[0]))
-            origins.append(p.expand(3, 2, q.shape[0]))
-            c, s = cos[i], sin[i]
-            xr, yr = x * c + y * s, y * c - x * s
-            if a:
-                p = p + a * xr
-            if d:
-                p = p + d * z
-            x, y, z = xr, _combine(ca, yr, sa, z), _combine(ca, z, -sa, yr)
-        axis, lever = torch.stack(axes, 1), p[:, None] - torch.stack(origins, 1)  # (3, 7, 2, B)
-        linear = torch.linalg.cross(axis, lever, dim=0)
-        return torch.cat([linear, axis], 0).permute(3, 2, 0, 1)
+        origins, axes, _ = self._chain(q.permute(2, 1, 0))
+        full = lambda vs: torch.stack([v.expand(3, 2, q.shape[0]) for v in vs], 1)  # noqa: E731 - (3, k, 2, B)
+        axis, lever = full(axes), origins[-1][:, None] - full(origins[:-1])
+        return torch.cat([torch.linalg.cross(axis, lever, dim=0), axis], 0).permute(3, 2, 0, 1)
 
     def origins_joint_first(self, q: torch.Tensor) -> list[torch.Tensor]:
         """:meth:`origins` for joint angles laid out joint first. ``q``: (7, 2, B); returns eight (3, 2, B)."""
+        return [v.expand(3, 2, q.shape[-1]) for v in self._chain(q)[0]]
+
+    def _chain(self, q: torch.Tensor) -> tuple[list[torch.Tensor], list[torch.Tensor], tuple[torch.Tensor, ...]]:
+        """The recursion along the chain for joint-first ``q`` (7, 2, B): the origins of frames 0..7, the joint axes
+        z_0..z_6 and the columns (x, y, z) of frame 7, each (3, 2, B) or broadcastable to it."""
         theta = (q + self._offset[:, None, None]).contiguous()  # (7, 2, B)
         cos, sin = theta.cos(), theta.sin()
         x, y, z, p = self._base_cols
-        out = [p]
+        origins, axes = [p], []
         for i, (d, a, ca, sa) in enumerate(self._joints):
+            axes.append(z)
             c, s = cos[i], sin[i]
             xr, yr = x * c + y * s, y * c - x * s  # columns after R_z(θ)
             if a:
@@ -214,8 +201,8 @@ class TorchDualArmFK:
             if d:
                 p = p + d * z
             x, y, z = xr, _combine(ca, yr, sa, z), _combine(ca, z, -sa, yr)  # columns after R_x(α)
-            out.append(p)
-        return [v.expand(3, 2, q.shape[-1]) for v in out]
+            origins.append(p)
+        return origins, axes, (x, y, z)
 
 
 def _writable(x: torch.Tensor) -> torch.Tensor:
