@@ -91,6 +91,7 @@ runner:
     cost_limit: 0.5
     lagrangian_init: 1.0
     lagrangian_lr: 0.05
+    lagrangian_max: null
     cost_value_loss_coef: 1.0
   actor:
     class_name: MLPModel

@@ -104,10 +104,25 @@ def test_lambda_rises_when_episodes_cost_more_than_the_limit_and_falls_below():
     assert saved["lagrangian"] == runner.alg.lagrangian and "cost_critic_state_dict" in saved
 
 
+def test_lambda_stops_at_its_cap():
+    assert dual_ascent(1.9, 10.0, 0.0, 0.05, upper=2.0) == 2.0
+    assert dual_ascent(1.9, 10.0, 0.0, 0.05) == pytest.approx(2.4)
+    assert dual_ascent(2.0, 0.0, 1.0, 0.05, upper=2.0) == pytest.approx(1.95)
+    runner = tiny_runner("runner.algorithm.cost_limit=0.0", "runner.algorithm.lagrangian_init=0.0",
+                         "runner.algorithm.lagrangian_max=0.3")
+    step = runner.env.step
+    runner.env.step = lambda actions: (lambda o, r, d, e: (o, r, d, {**e, "costs": torch.ones(runner.env.num_envs)}))(
+        *step(actions))
+    runner.learn(2, init_at_random_ep_len=False)  # uncapped: 2 steps of 0.05 · 8 would give λ = 0.8
+    assert runner.alg.lagrangian == pytest.approx(0.3)
+
+
 @pytest.mark.parametrize("key, value, message", [
     ("cost_limit", -1.0, "cost_limit must be a finite number >= 0"),
     ("lagrangian_lr", 0.0, "lagrangian_lr must be a finite number > 0"),
     ("lagrangian_init", float("nan"), "lagrangian_init"),
+    ("lagrangian_max", 0.5, r"lagrangian_max must be >= lagrangian_init \(1.0\) or null, got 0.5"),
+    ("lagrangian_max", -1.0, "lagrangian_max must be a finite number > 0 or null"),
 ])
 def test_bad_lagrangian_settings_are_clear_errors(key, value, message):
     values = apply_overrides(default_config("mappo_lagrangian"), [f"runner.algorithm.{key}={value}"])

@@ -27,7 +27,7 @@ CONSTRAINED = ("mappo_lagrangian", "ippo_lagrangian")
 """The trainers with a safety cost, a cost critic and a learned λ (:mod:`trainers.ppo_lagrangian`)."""
 
 LAGRANGIAN = {"class_name": "trainers.ppo_lagrangian:PPOLagrangian", "cost_limit": 0.5, "lagrangian_init": 1.0,
-              "lagrangian_lr": 0.05, "cost_value_loss_coef": 1.0}
+              "lagrangian_lr": 0.05, "lagrangian_max": None, "cost_value_loss_coef": 1.0}
 """``mappo_lagrangian``'s algorithm settings beside PPO's: at most half a near-contact step per episode on average."""
 
 TASK_BUDGETS = {"reach": {"iterations": 1500, "max_steps": 100}, "cross": {"iterations": 1500, "max_steps": 100},

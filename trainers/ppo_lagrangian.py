@@ -17,7 +17,11 @@ Intelligence 2023) for this project's agent-row batches (``class_name: trainers.
   run with cost limit 0.05, 2026-12-16) the action std grew from 0.6 to 6.3 and the final error stalled at 22 mm.
   Standardised, λ only weighs cost against reward;
 * **λ ≥ 0**: dual ascent once per iteration, ``λ ← max(0, λ + lagrangian_lr · (J_c − cost_limit))``, with ``J_c``
-  the mean cost of the episodes that ended during the rollout (steps near contact per episode).
+  the mean cost of the episodes that ended during the rollout (steps near contact per episode), optionally capped at
+  ``lagrangian_max`` (OmniSafe's ``lagrangian_upper_bound``). Why a cap: the dual ascent sees the *stochastic*
+  training policy, whose exploration noise keeps near-contact steps above a tight limit that the deterministic policy
+  already meets, so λ rises all run (to 13.7 in a 13-minute reach run at limit 0.05) and the reward's share of the
+  standardised advantage falls to ``1 / (1 + λ)``: the final error grew from 0.9 to 2.4 mm median.
 
 Why ``lagrangian_lr`` is large (0.05 by default): the published rates (1e-7 to 1e-5 with λ₀ 0.78) leave λ
 practically constant over a run, i.e. a fixed penalty. At 0.05, an episode cost 10 above the limit raises λ by 0.5
@@ -40,19 +44,29 @@ from tensordict import TensorDict
 from trainers.ppo import PPO, IndexSelectRolloutStorage
 
 
-def check_lagrangian(cost_limit: float, lagrangian_init: float, lagrangian_lr: float) -> None:
-    """Raises ``ValueError`` naming a bad value: ``cost_limit``, ``lagrangian_init`` >= 0; ``lagrangian_lr`` > 0."""
-    for name, value, strict in (("cost_limit", cost_limit, False), ("lagrangian_init", lagrangian_init, False),
-                                ("lagrangian_lr", lagrangian_lr, True)):
+def check_lagrangian(cost_limit: float, lagrangian_init: float, lagrangian_lr: float,
+                     lagrangian_max: float | None = None) -> None:
+    """Raises ``ValueError`` naming a bad value: ``cost_limit``, ``lagrangian_init`` >= 0; ``lagrangian_lr`` > 0;
+    ``lagrangian_max`` None or >= ``lagrangian_init`` (and > 0)."""
+    checks = [("cost_limit", cost_limit, False), ("lagrangian_init", lagrangian_init, False),
+              ("lagrangian_lr", lagrangian_lr, True)]
+    if lagrangian_max is not None:
+        checks.append(("lagrangian_max", lagrangian_max, True))
+    for name, value, strict in checks:
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
         if not ok or value < 0 or (strict and value == 0):
-            raise ValueError(f"runner.algorithm.{name} must be a finite number {'> 0' if strict else '>= 0'}, "
-                             f"got {value!r}")
+            raise ValueError(f"runner.algorithm.{name} must be a finite number {'> 0' if strict else '>= 0'}"
+                             f"{' or null (no cap)' if name == 'lagrangian_max' else ''}, got {value!r}")
+    if lagrangian_max is not None and lagrangian_max < lagrangian_init:
+        raise ValueError(f"runner.algorithm.lagrangian_max must be >= lagrangian_init ({lagrangian_init!r}) or null, "
+                         f"got {lagrangian_max!r}")
 
 
-def dual_ascent(lagrangian: float, episode_cost: float, cost_limit: float, lr: float) -> float:
-    """One projected gradient step on λ: ``max(0, λ + lr · (J_c − limit))``."""
-    return max(0.0, lagrangian + lr * (episode_cost - cost_limit))
+def dual_ascent(lagrangian: float, episode_cost: float, cost_limit: float, lr: float,
+                upper: float | None = None) -> float:
+    """One projected gradient step on λ: ``max(0, λ + lr · (J_c − limit))``, at most ``upper`` when given."""
+    step = max(0.0, lagrangian + lr * (episode_cost - cost_limit))
+    return step if upper is None else min(step, upper)
 
 
 class CostRolloutStorage(IndexSelectRolloutStorage):
@@ -90,6 +104,7 @@ class PPOLagrangian(PPO):
         cost_limit: Allowed mean cost per episode (near-contact steps), ``d`` of the dual ascent.
         lagrangian_init: λ at the start of training.
         lagrangian_lr: Step size of the dual ascent on λ.
+        lagrangian_max: Upper bound of λ (None: no bound).
         cost_value_loss_coef: Weight of the cost critic's value loss.
         **kwargs: rsl-rl ``PPO`` arguments.
     """
@@ -97,11 +112,12 @@ class PPOLagrangian(PPO):
     storage_class = CostRolloutStorage
 
     def __init__(self, actor, critic, storage, cost_limit: float = 1.0, lagrangian_init: float = 0.0,
-                 lagrangian_lr: float = 0.05, cost_value_loss_coef: float = 1.0, **kwargs) -> None:
-        check_lagrangian(cost_limit, lagrangian_init, lagrangian_lr)
+                 lagrangian_lr: float = 0.05, lagrangian_max: float | None = None, cost_value_loss_coef: float = 1.0,
+                 **kwargs) -> None:
+        check_lagrangian(cost_limit, lagrangian_init, lagrangian_lr, lagrangian_max)
         super().__init__(actor, critic, storage, **kwargs)
         self.cost_limit, self.lagrangian_lr, self.cost_value_loss_coef = cost_limit, lagrangian_lr, cost_value_loss_coef
-        self.lagrangian = float(lagrangian_init)
+        self.lagrangian, self.lagrangian_max = float(lagrangian_init), lagrangian_max
         self._raw_cost_critic = copy.deepcopy(self._raw_critic).to(self.device)
         self.cost_critic = self._raw_cost_critic
         self.cost_optimizer = torch.optim.Adam(self._raw_cost_critic.parameters(), lr=self.learning_rate)
@@ -114,7 +130,8 @@ class PPOLagrangian(PPO):
     def check_config(spec: dict) -> None:
         """Checks the λ settings of an ``algorithm`` config dict (called when a train config is validated)."""
         params = inspect.signature(PPOLagrangian.__init__).parameters
-        check_lagrangian(*(spec.get(k, params[k].default) for k in ("cost_limit", "lagrangian_init", "lagrangian_lr")))
+        check_lagrangian(*(spec.get(k, params[k].default)
+                           for k in ("cost_limit", "lagrangian_init", "lagrangian_lr", "lagrangian_max")))
 
     def act(self, obs: TensorDict) -> torch.Tensor:
         actions = super().act(obs)
@@ -147,7 +164,8 @@ class PPOLagrangian(PPO):
         self._finished_costs.clear()
         if len(finished):
             self.last_episode_cost = float(finished.mean())
-            self.lagrangian = dual_ascent(self.lagrangian, self.last_episode_cost, self.cost_limit, self.lagrangian_lr)
+            self.lagrangian = dual_ascent(self.lagrangian, self.last_episode_cost, self.cost_limit, self.lagrangian_lr,
+                                          self.lagrangian_max)
         combined = (st.advantages - self.lagrangian * st.cost_advantages) / (1.0 + self.lagrangian)
         st.advantages = (combined - combined.mean()) / (combined.std() + 1e-8)
 
