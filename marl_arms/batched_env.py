@@ -107,6 +107,15 @@ def check_close_starts(config: EnvConfig, share: float, clearance: float) -> Non
         raise ValueError(f"close_start_clearance must be a number > collision_threshold={d} m, got {clearance!r}")
 
 
+def check_cross_share(config: EnvConfig, share: float) -> None:
+    """Raises ``ValueError`` naming a bad crossing-episode curriculum setting (see :class:`BatchedDualArmEnv`)."""
+    if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0.0 <= share <= 1.0:
+        raise ValueError(f"cross_share must be a number in [0, 1], got {share!r}")
+    if share and config.task != "reach":
+        raise ValueError(f"cross_share mixes crossing episodes into the reach task only, got {share!r} with "
+                         f"task={config.task!r}; set cross_share=0 (or task=cross for crossing episodes only)")
+
+
 def check_training_filter(margin: float | None, weight: float) -> None:
     """Raises ``ValueError`` naming a bad in-the-loop safety filter setting (see :class:`BatchedDualArmEnv`)."""
     if margin is not None:
@@ -256,6 +265,11 @@ class BatchedDualArmEnv:
             arms close, i.e. inter-arm clearance at most ``close_start_clearance`` (still collision-free). The rest
             start as in the ParallelEnv's ρ0. 0 (default) keeps ρ0 exactly; evaluation always uses ρ0.
         close_start_clearance: Largest start clearance of a close start (m); must exceed the threshold D.
+        cross_share: Training curriculum (``reach`` only): the share of episodes drawn as ``cross`` episodes (each
+            target past the mid-plane, each start on the own side; they never start close). In plain ``reach``
+            the arms rarely need to pass each other, so the episodes where they must (the far-off tail of the
+            final error: both arms pressed together, held apart by the filter or colliding) are rare in training
+            too. 0 (default) keeps ρ0 exactly; evaluation always uses ρ0.
         safety_filter_margin: Puts the safety filter in the loop (shielded training): each step's actions pass
             :func:`marl_arms.safe_motion.safe_step` first, the same choice as :class:`marl_arms.safety.SafetyFilter`
             makes at evaluation, so no step goes below D (m kept above D; None, the default, steps the actions as
@@ -268,9 +282,12 @@ class BatchedDualArmEnv:
     def __init__(self, config: EnvConfig | dict | None, num_envs: int, device: str | torch.device = "cpu",
                  dtype: torch.dtype = torch.float32, collision_backend: str = "torch", seed: int = 0,
                  compile: bool = False, close_start_share: float = 0.0, close_start_clearance: float = 0.1,
-                 safety_filter_margin: float | None = None, safety_filter_weight: float = 0.0) -> None:
+                 safety_filter_margin: float | None = None, safety_filter_weight: float = 0.0,
+                 cross_share: float = 0.0) -> None:
         self.config = config if isinstance(config, EnvConfig) else EnvConfig.from_dict(config)
         check_close_starts(self.config, close_start_share, close_start_clearance)
+        check_cross_share(self.config, cross_share)
+        self.cross_share = float(cross_share)
         check_training_filter(safety_filter_margin, safety_filter_weight)
         self.safety_filter_margin = None if safety_filter_margin is None else float(safety_filter_margin)
         self.safety_filter_weight = float(safety_filter_weight)
@@ -420,19 +437,33 @@ class BatchedDualArmEnv:
         """Samples new collision-free episodes for the envs ``env_ids`` (shape (k,), long)."""
         if len(env_ids) == 0:
             return
-        k, c = len(env_ids), self.config
-        if c.task in STATIC_TASKS:
-            if c.task == "reach":
-                draw_target = draw_start = lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS))  # noqa: E731
-            else:
-                draw_target, draw_start = (lambda m: self._draw_sided(m, True)), (lambda m: self._draw_sided(m, False))
-            target_q, targets = self._sample_free(k, draw_target)
-            q0, _ = self._sample_free(k, draw_start, self._start_clearance_bounds(k))
-            q0 = q0[:, 0]
+        c = self.config
+        if c.task not in STATIC_TASKS:
+            target_q, targets = self._sample_free(len(env_ids), self._draw_trajectories)
+            self._start(env_ids, target_q[:, 0], targets, target_q)
+        elif c.task == "cross":
+            self._reset_static(env_ids, sided=True)
+        elif self.cross_share == 0.0:
+            self._reset_static(env_ids, sided=False)
         else:
-            target_q, targets = self._sample_free(k, self._draw_trajectories)
-            q0 = target_q[:, 0]
-        self._start(env_ids, q0, targets, target_q)
+            crossing = self._rand(len(env_ids)) < self.cross_share
+            self._reset_static(env_ids[~crossing], sided=False)
+            self._reset_static(env_ids[crossing], sided=True)
+
+    def _reset_static(self, env_ids: torch.Tensor, sided: bool) -> None:
+        """New ``reach`` episodes (``sided``: ``cross`` episodes) for the envs ``env_ids`` (shape (k,), long)."""
+        k = len(env_ids)
+        if k == 0:
+            return
+        if sided:
+            draw_target, draw_start = (lambda m: self._draw_sided(m, True)), (lambda m: self._draw_sided(m, False))
+            bounds = None
+        else:
+            draw_target = draw_start = lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS))  # noqa: E731
+            bounds = self._start_clearance_bounds(k)
+        target_q, targets = self._sample_free(k, draw_target)
+        q0, _ = self._sample_free(k, draw_start, bounds)
+        self._start(env_ids, q0[:, 0], targets, target_q)
 
     def _start_clearance_bounds(self, k: int) -> torch.Tensor | None:
         """Largest allowed start clearance per new episode (m; inf for ρ0 starts), None without the curriculum."""

@@ -47,6 +47,35 @@ def summarise_errors(errors_m: np.ndarray, prefix: str = "pos_error_mm") -> dict
     }
 
 
+def bootstrap_mean_ci(values: np.ndarray, level: float = 0.95, resamples: int = 10_000, seed: int = 0
+                      ) -> tuple[float, float]:
+    """Percentile-bootstrap confidence interval of the mean of ``values`` over the evaluation episodes.
+
+    A mean final error is dominated by its far-off tail (a few per cent of the episodes hold most of it), so two
+    runs' means differ by more than their medians suggest; this interval says by how much the episodes alone let a
+    mean move. Pass per-episode *differences* of two controllers on the same seeded episodes for a paired interval.
+
+    Args:
+        values: One value per episode. Shape: (n,).
+        level: Coverage of the interval, in (0, 1).
+        resamples: Bootstrap resamples.
+        seed: Seed of the resampling (the interval is reproducible).
+
+    Returns:
+        ``(low, high)``.
+    """
+    x = np.asarray(values, dtype=np.float64)
+    if x.ndim != 1 or len(x) == 0:
+        raise ValueError(f"values must be a non-empty 1-D array, got shape {x.shape}")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    rng = np.random.default_rng(seed)
+    means = np.concatenate([x[rng.integers(0, len(x), (min(1000, resamples - k), len(x)))].mean(1)
+                            for k in range(0, resamples, 1000)])
+    tail = 100.0 * (1.0 - level) / 2.0
+    return float(np.percentile(means, tail)), float(np.percentile(means, 100.0 - tail))
+
+
 def jsonable(value: object) -> object:
     """``value`` with NaN/inf replaced by None and numpy scalars by Python numbers (strict JSON)."""
     if isinstance(value, dict):

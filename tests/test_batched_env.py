@@ -162,7 +162,29 @@ def test_close_start_share_zero_keeps_rho0() -> None:
     torch.testing.assert_close(off.target_pos, plain.target_pos)
 
 
+def test_cross_share_mixes_crossing_episodes_into_reach() -> None:
+    """``cross_share`` draws that share of reach episodes from the cross task's ρ0: targets past the mid-plane and
+    starts on the own side, both by ``cross_margin``, collision-free; 0 keeps ρ0 bit for bit."""
+    every = BatchedDualArmEnv(None, 256, dtype=torch.float64, seed=5, cross_share=1.0)
+    plane, margin = mid_plane(torch.as_tensor(every.base_poses)), every.config.cross_margin
+    crossing = lambda env: ((past_mid_plane(env.target_pos[:, 0], *plane) >= margin - 1e-9).all(1)  # noqa: E731
+                            & (past_mid_plane(env.ee_pos, *plane) <= -margin + 1e-9).all(1))
+    assert crossing(every).all()
+    _, clearance, self_d = every.geometry(every.q)
+    assert is_collision_free(clearance, self_d, every.config.collision_threshold).all()
+    plain = BatchedDualArmEnv(None, 2000, seed=5)
+    assert float(crossing(plain).float().mean()) < 0.02  # plain reach hardly ever crosses
+    half = BatchedDualArmEnv(None, 2000, seed=5, cross_share=0.5)
+    assert abs(float(crossing(half).float().mean()) - 0.5) < 0.05
+    half.reset_envs(torch.arange(1000))  # a partial reset mixes too, and leaves the other rows alone
+    assert abs(float(crossing(half).float().mean()) - 0.5) < 0.06
+    off = BatchedDualArmEnv(None, 64, dtype=torch.float64, seed=4, cross_share=0.0)
+    torch.testing.assert_close(off.q, BatchedDualArmEnv(None, 64, dtype=torch.float64, seed=4).q)
+
+
 @pytest.mark.parametrize("kwargs, message", [
+    ({"cross_share": -0.1}, r"cross_share must be a number in \[0, 1\], got -0.1"),
+    ({"cross_share": 0.3, "config": EnvConfig(task="cross")}, "cross_share mixes crossing episodes into the reach"),
     ({"close_start_share": 1.5}, r"close_start_share must be a number in \[0, 1\], got 1.5"),
     ({"close_start_share": 0.2, "close_start_clearance": 0.01}, "close_start_clearance must be a number > "
                                                                "collision_threshold=0.02 m, got 0.01"),

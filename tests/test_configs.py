@@ -42,6 +42,7 @@ def test_env_yaml_equals_env_defaults():
     ("runner.num_steps_per_env=0", "num_steps_per_env must be an integer >= 1"),
     ("close_start_share=2.0", "close_start_share must be a number in"),
     ("close_start_clearance=0.0", "close_start_clearance must be a number >"),
+    ("cross_share=1.5", r"cross_share must be a number in \[0, 1\], got 1.5"),
     ("safety_filter_margin=0.2", r"safety filter margin must be a number in \[0, 0.1\] m, got 0.2"),
     ("safety_filter_weight=inf", "safety_filter_weight must be of type float"),
     ("torch_threads=-1", "torch_threads must be >= 0.*-1"),

@@ -17,7 +17,7 @@ from typing import Any
 import yaml
 from rsl_rl.utils import resolve_callable
 
-from marl_arms.batched_env import check_close_starts, check_training_filter
+from marl_arms.batched_env import check_close_starts, check_cross_share, check_training_filter
 from marl_arms.config import EnvConfig
 from marl_arms.safe_motion import check_safety_filter
 
@@ -55,6 +55,8 @@ class TrainConfig:
     """Training curriculum (reach): share of episodes started with the arms close (see ``BatchedDualArmEnv``)."""
     close_start_clearance: float = 0.1
     """Largest inter-arm clearance of a close start (m)."""
+    cross_share: float = 0.0
+    """Training curriculum (reach): share of episodes drawn as crossing episodes (see ``BatchedDualArmEnv``)."""
     train_safety_filter: bool = False
     """Shielded training: the safety filter (:mod:`marl_arms.safe_motion`) in the batched env's loop, so no training
     step goes below D and the policy learns around the filter it is deployed with."""
@@ -121,6 +123,7 @@ class TrainConfig:
         if self.eval_episodes < 0:
             raise ValueError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
         check_close_starts(self.env_config(), self.close_start_share, self.close_start_clearance)
+        check_cross_share(self.env_config(), self.cross_share)
         check_safety_filter(self.safety_filter_margin)
         check_training_filter(self.safety_filter_margin if self.train_safety_filter else None,
                               self.safety_filter_weight)

@@ -108,6 +108,7 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "torch_threads": 0,
         "close_start_share": CLOSE_START_SHARE[task],
         "close_start_clearance": 0.1,
+        "cross_share": 0.0,
         "eval_episodes": 1000,
         "eval_seed": 10_000,
         **(NO_FILTER if trainer in CONSTRAINED else SAFETY_FILTER_TRAINING[task]),

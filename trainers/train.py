@@ -112,7 +112,7 @@ def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: i
     env = BatchedDualArmEnv(config.env_config(), config.num_envs, device=device,
                             collision_backend=config.collision_backend, seed=seed, compile=config.compile_env,
                             close_start_share=config.close_start_share,
-                            close_start_clearance=config.close_start_clearance,
+                            close_start_clearance=config.close_start_clearance, cross_share=config.cross_share,
                             safety_filter_margin=config.safety_filter_margin if config.train_safety_filter else None,
                             safety_filter_weight=config.safety_filter_weight)
     vec_env = trainer_module(config.trainer).make_vec_env(env)

@@ -1,0 +1,93 @@
+"""Where a controller's mean final error comes from: its far-off tail, with bootstrap intervals.
+
+    python scripts/error_tails.py RUN [RUN ...] [--episodes 1000] [--seed 10000] [--safety-filter]
+        [--far-mm 50] [--json]
+
+Runs the same seeded coal ParallelEnv episodes as ``marl-arms eval`` (policy alone, or behind the safety filter) and
+prints per controller: the mean final error (both arms) with its 95 % bootstrap interval over the episodes, the
+median, the episodes whose worse arm ends more than ``--far-mm`` off, the share of the mean they hold, and their
+signature (median of the smallest inter-arm clearance, share that collided, mean near-contact cost). A far episode
+whose clearance stays at D plus the filter's margin with a high cost is a deadlock: the arms pressed together, each
+in the other's way. With several controllers: each one's mean minus the first's, with a paired interval (the same
+episodes, so the episodes' own spread cancels). The interval covers the evaluation episodes, not the training run:
+two runs of one config at one seed differ by more.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from marl_arms.evaluation import EpisodeRecord, run_episodes
+from marl_arms.metrics import bootstrap_mean_ci, jsonable
+from marl_arms.safety import FilteredController
+from trainers.loading import load_controller
+
+
+def tail_summary(record: EpisodeRecord, far_mm: float) -> dict:
+    """The tail figures of one controller's episodes (see the module docstring)."""
+    error = record.final_error.mean(1) * 1e3
+    far = record.final_error.max(1) * 1e3 > far_mm
+    low, high = bootstrap_mean_ci(error)
+    return {
+        "episodes": len(error), "mean_mm": float(error.mean()), "mean_ci95_mm": [low, high],
+        "median_mm": float(np.median(error)), "far_episodes": int(far.sum()),
+        "far_share_of_mean": float(error[far].sum() / max(error.sum(), 1e-12)),
+        "mean_without_far_mm": float(error[~far].mean()) if (~far).any() else float("nan"),
+        "far_min_clearance_median_m": float(np.median(record.min_clearance[far])) if far.any() else float("nan"),
+        "far_collided_share": float(record.collided[far].mean()) if far.any() else float("nan"),
+        "far_cost_mean": float(record.cost[far].mean()) if far.any() else float("nan"),
+    }
+
+
+def paired_difference(record: EpisodeRecord, reference: EpisodeRecord) -> dict:
+    """Mean final error of ``record`` minus ``reference``'s on the same episodes, with a paired 95 % interval."""
+    diff = (record.final_error.mean(1) - reference.final_error.mean(1)) * 1e3
+    low, high = bootstrap_mean_ci(diff)
+    return {"difference_mm": float(diff.mean()), "difference_ci95_mm": [low, high]}
+
+
+def format_line(name: str, s: dict, far_mm: float) -> str:
+    low, high = s["mean_ci95_mm"]
+    return (f"{name}: mean {s['mean_mm']:.2f} mm (95 % CI {low:.2f}-{high:.2f}), median {s['median_mm']:.2f}; "
+            f"{s['far_episodes']} of {s['episodes']} episodes > {far_mm:g} mm hold {100 * s['far_share_of_mean']:.0f} "
+            f"% of the mean (without them {s['mean_without_far_mm']:.2f} mm); their min clearance (median) "
+            f"{1e3 * s['far_min_clearance_median_m']:.1f} mm, {100 * s['far_collided_share']:.0f} % collided, "
+            f"cost {s['far_cost_mean']:.1f} steps")
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("runs", nargs="+", help="run folders, checkpoints, ONNX files or released policies")
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=10_000)
+    p.add_argument("--safety-filter", action="store_true", help="behind the safety filter (marl_arms.safety)")
+    p.add_argument("--far-mm", type=float, default=50.0, help="an episode is far off when its worse arm is")
+    p.add_argument("--json", action="store_true", help="print JSON instead of lines")
+    args = p.parse_args(argv)
+    if args.episodes < 1:
+        p.error(f"--episodes must be >= 1, got {args.episodes}")
+    records = {}
+    for run in args.runs:
+        loaded = load_controller(run)
+        controller = FilteredController(loaded.controller, loaded.env_config) if args.safety_filter \
+            else loaded.controller
+        records[run] = run_episodes(controller, loaded.env_config, args.episodes, args.seed)
+    out = {run: tail_summary(rec, args.far_mm) for run, rec in records.items()}
+    first = args.runs[0]
+    for run in args.runs[1:]:
+        out[run].update(paired_difference(records[run], records[first]))
+    if args.json:
+        print(json.dumps(jsonable(out), indent=2))
+        return
+    for run, s in out.items():
+        print(format_line(run, s, args.far_mm))
+        if "difference_mm" in s:
+            low, high = s["difference_ci95_mm"]
+            print(f"  minus {first}: {s['difference_mm']:+.2f} mm (paired 95 % CI {low:+.2f} to {high:+.2f})")
+
+
+if __name__ == "__main__":
+    main()
