@@ -2,6 +2,7 @@
 
     python scripts/error_tails.py RUN [RUN ...] [--episodes 1000] [--seed 10000] [--safety-filter]
         [--far-mm 50] [--json]
+    python scripts/error_tails.py --markdown ALONE.json FILTER.json     # the README's table from two --json files
 
 Runs the same seeded coal ParallelEnv episodes as ``marl-arms eval`` (policy alone, or behind the safety filter) and
 prints per controller: the mean final error (both arms) with its 95 % bootstrap interval over the episodes, the
@@ -58,15 +59,46 @@ def format_line(name: str, s: dict, far_mm: float) -> str:
             f"cost {s['far_cost_mean']:.1f} steps")
 
 
+MARKDOWN_HEADER = ("| controller | alone: mean (95 % CI) mm | median | episodes > 50 mm | their share "
+                   "| mean without them | filter: mean (95 % CI) mm | episodes > 50 mm | their share "
+                   "| their min clearance (median) mm | their near-contact steps |")
+
+
+def _cells(s: dict) -> list[str]:
+    low, high = s["mean_ci95_mm"]
+    return [f"{s['mean_mm']:.2f} ({low:.2f}–{high:.2f})", f"{s['far_episodes']}",
+            f"{100 * s['far_share_of_mean']:.0f} %"]
+
+
+def markdown(alone: dict, behind: dict) -> str:
+    """The README's table from an ``--json`` output of the policy alone and one behind the filter (50 mm far)."""
+    lines = [MARKDOWN_HEADER, "|" + "---|" * MARKDOWN_HEADER.count(" | ") + "---|"]
+    for name, a in alone.items():
+        b = behind[name]
+        first, *rest = _cells(a)
+        lines.append("| " + " | ".join([name, first, f"{a['median_mm']:.2f}", *rest, f"{a['mean_without_far_mm']:.2f}",
+                                        *_cells(b), f"{1e3 * b['far_min_clearance_median_m']:.1f}",
+                                        f"{b['far_cost_mean']:.1f}"]) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("runs", nargs="+", help="run folders, checkpoints, ONNX files or released policies")
+    p.add_argument("runs", nargs="*", help="run folders, checkpoints, ONNX files or released policies")
+    p.add_argument("--markdown", nargs=2, metavar=("ALONE_JSON", "FILTER_JSON"),
+                   help="print the table of two saved --json outputs (alone, behind the filter) instead")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--seed", type=int, default=10_000)
     p.add_argument("--safety-filter", action="store_true", help="behind the safety filter (marl_arms.safety)")
     p.add_argument("--far-mm", type=float, default=50.0, help="an episode is far off when its worse arm is")
     p.add_argument("--json", action="store_true", help="print JSON instead of lines")
     args = p.parse_args(argv)
+    if args.markdown:
+        alone, behind = (json.loads(open(f).read()) for f in args.markdown)
+        print(markdown(alone, behind))
+        return
+    if not args.runs:
+        p.error("give at least one run (or --markdown ALONE_JSON FILTER_JSON)")
     if args.episodes < 1:
         p.error(f"--episodes must be >= 1, got {args.episodes}")
     records = {}

@@ -1,4 +1,5 @@
-"""The README's run tables are what ``scripts/summarize_runs.py`` writes from ``results/run_records``."""
+"""The README's run tables are what ``scripts/summarize_runs.py`` and ``scripts/error_tails.py --markdown`` write from
+``results/``."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 
+import error_tails  # noqa: E402
 import summarize_runs  # noqa: E402
 
 
@@ -24,3 +26,15 @@ def test_readme_run_tables_match_results():
             summarize_runs.main([p if p.startswith("--") else str(ROOT / p) for p in command.split()])
         for line in out.getvalue().splitlines():
             assert line in readme, f"README differs from `summarize_runs.py {command}`: missing {line!r}"
+
+
+def test_readme_error_tail_tables_match_results():
+    readme = (ROOT / "README.md").read_text()
+    commands = re.findall(r"`python scripts/error_tails.py --markdown (results/\S+) (results/\S+)`", readme)
+    assert commands, "the README quotes no error_tails --markdown command"
+    for alone, behind in commands:
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            error_tails.main(["--markdown", str(ROOT / alone), str(ROOT / behind)])
+        for line in out.getvalue().splitlines():
+            assert line in readme, f"README differs from `error_tails.py --markdown {alone} {behind}`: {line!r}"
