@@ -1,7 +1,7 @@
 """Where a controller's mean final error comes from: its far-off tail, with bootstrap intervals.
 
     python scripts/error_tails.py RUN [RUN ...] [--episodes 1000] [--seed 10000] [--safety-filter]
-        [--far-mm 50] [--json]
+        [--far-mm 50] [--figure final|tracking_rms] [--json]
     python scripts/error_tails.py --markdown ALONE.json FILTER.json     # the README's table from two --json files
 
 Runs the same seeded coal ParallelEnv episodes as ``marl-arms eval`` (policy alone, or behind the safety filter) and
@@ -11,7 +11,8 @@ signature (median of the smallest inter-arm clearance, share that collided, mean
 whose clearance stays at D plus the filter's margin with a high cost is a deadlock: the arms pressed together, each
 in the other's way. With several controllers: each one's mean minus the first's, with a paired interval (the same
 episodes, so the episodes' own spread cancels). The interval covers the evaluation episodes, not the training run:
-two runs of one config at one seed differ by more.
+two runs of one config at one seed differ by more. ``--figure tracking_rms`` splits the per-episode tracking RMS
+(over the episode's steps, per arm) instead of the final error: the figure of the ``track`` task.
 """
 
 from __future__ import annotations
@@ -26,11 +27,23 @@ from marl_arms.metrics import bootstrap_mean_ci, jsonable
 from marl_arms.safety import FilteredController
 from trainers.loading import load_controller
 
+FIGURES = ("final", "tracking_rms")
 
-def tail_summary(record: EpisodeRecord, far_mm: float) -> dict:
+
+def per_arm_error_mm(record: EpisodeRecord, figure: str = "final", max_steps: int = 100) -> np.ndarray:
+    """Each episode's error per arm (mm): the final error, or the RMS over its ``max_steps`` steps. Shape: (E, 2)."""
+    if figure not in FIGURES:
+        raise ValueError(f"figure must be one of {list(FIGURES)}, got {figure!r}")
+    if figure == "final":
+        return record.final_error * 1e3
+    return np.sqrt(record.squared_error_sum / max_steps) * 1e3
+
+
+def tail_summary(record: EpisodeRecord, far_mm: float, figure: str = "final", max_steps: int = 100) -> dict:
     """The tail figures of one controller's episodes (see the module docstring)."""
-    error = record.final_error.mean(1) * 1e3
-    far = record.final_error.max(1) * 1e3 > far_mm
+    arms = per_arm_error_mm(record, figure, max_steps)
+    error = arms.mean(1)
+    far = arms.max(1) > far_mm
     low, high = bootstrap_mean_ci(error)
     return {
         "episodes": len(error), "mean_mm": float(error.mean()), "mean_ci95_mm": [low, high],
@@ -43,9 +56,10 @@ def tail_summary(record: EpisodeRecord, far_mm: float) -> dict:
     }
 
 
-def paired_difference(record: EpisodeRecord, reference: EpisodeRecord) -> dict:
-    """Mean final error of ``record`` minus ``reference``'s on the same episodes, with a paired 95 % interval."""
-    diff = (record.final_error.mean(1) - reference.final_error.mean(1)) * 1e3
+def paired_difference(record: EpisodeRecord, reference: EpisodeRecord, figure: str = "final", max_steps: int = 100
+                      ) -> dict:
+    """Mean error of ``record`` minus ``reference``'s on the same episodes, with a paired 95 % interval."""
+    diff = per_arm_error_mm(record, figure, max_steps).mean(1) - per_arm_error_mm(reference, figure, max_steps).mean(1)
     low, high = bootstrap_mean_ci(diff)
     return {"difference_mm": float(diff.mean()), "difference_ci95_mm": [low, high]}
 
@@ -91,6 +105,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=10_000)
     p.add_argument("--safety-filter", action="store_true", help="behind the safety filter (marl_arms.safety)")
     p.add_argument("--far-mm", type=float, default=50.0, help="an episode is far off when its worse arm is")
+    p.add_argument("--figure", choices=FIGURES, default="final",
+                   help="final error (default) or the per-episode tracking RMS (task track)")
     p.add_argument("--json", action="store_true", help="print JSON instead of lines")
     args = p.parse_args(argv)
     if args.markdown:
@@ -101,16 +117,17 @@ def main(argv: list[str] | None = None) -> None:
         p.error("give at least one run (or --markdown ALONE_JSON FILTER_JSON)")
     if args.episodes < 1:
         p.error(f"--episodes must be >= 1, got {args.episodes}")
-    records = {}
+    records, steps = {}, {}
     for run in args.runs:
         loaded = load_controller(run)
         controller = FilteredController(loaded.controller, loaded.env_config) if args.safety_filter \
             else loaded.controller
         records[run] = run_episodes(controller, loaded.env_config, args.episodes, args.seed)
-    out = {run: tail_summary(rec, args.far_mm) for run, rec in records.items()}
+        steps[run] = loaded.env_config.max_steps
+    out = {run: tail_summary(rec, args.far_mm, args.figure, steps[run]) for run, rec in records.items()}
     first = args.runs[0]
     for run in args.runs[1:]:
-        out[run].update(paired_difference(records[run], records[first]))
+        out[run].update(paired_difference(records[run], records[first], args.figure, steps[run]))
     if args.json:
         print(json.dumps(jsonable(out), indent=2))
         return

@@ -61,6 +61,17 @@ def test_tail_summary_finds_the_far_episodes_and_their_share() -> None:
     assert error_tails.tail_summary(hand_record(), far_mm=500.0)["far_episodes"] == 0
 
 
+def test_tracking_rms_figure_is_the_per_episode_rms() -> None:
+    rec = hand_record()
+    rec.squared_error_sum[:] = 100 * 0.002**2  # 2 mm at every one of 100 steps
+    rec.squared_error_sum[5] = (100 * 0.002**2, 100 * 0.08**2)  # one arm 80 mm off all episode
+    s = error_tails.tail_summary(rec, far_mm=50.0, figure="tracking_rms", max_steps=100)
+    assert s["far_episodes"] == 1 and s["median_mm"] == pytest.approx(2.0)
+    assert s["mean_mm"] == pytest.approx((9 * 2.0 + 41.0) / 10)
+    with pytest.raises(ValueError, match="figure must be one of"):
+        error_tails.per_arm_error_mm(rec, "rms")
+
+
 def test_paired_difference_of_a_controller_with_itself_is_zero_and_signs_right() -> None:
     rec, better = hand_record(), hand_record()
     better.final_error[3] = (0.001, 0.001)  # the deadlock solved
