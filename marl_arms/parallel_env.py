@@ -74,7 +74,8 @@ separation direction from arm 0 to arm 1 (34-36; the axis of the closest capsule
 **Reward of agent i**: the weighted terms of ``config.rewards`` (:mod:`marl_arms.rewards`): its own position error
 (``position_error_l2``, ``position_error_tanh``), its own motion cost ``sum |Δq|`` (``motion_l1``), the *shared*
 collision penalty (``collision``, ``clearance_hinge`` near D, ``clearance_barrier`` for closing in on the other arm
-fast: both agents get the same value) and its own self-collision.
+fast: both agents get the same value) and its own self-collision. Not in the defaults: ``joint_pos_limits`` (rad
+inside ``margin`` of the joint limits, Isaac Lab's term of that name).
 ``infos[agent]["reward/<term>"]`` holds each weighted term (:func:`reward_terms` collects them).
 
 **Episode.** Targets and starts are collision-free (inter-arm and self), drawn as in the paper's step 2

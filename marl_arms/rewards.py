@@ -14,7 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from marl_arms.backend import Array, namespace
+from marl_arms.backend import Array, as_like, namespace
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
 
 
 @dataclass
@@ -31,6 +32,7 @@ class StepQuantities:
         threshold: The collision threshold D (m).
         orient_error: Geodesic angle between each hand's rotation and its target's (rad; zeros with position
             targets). Shape: (..., 2).
+        q: Joint angles after the step (rad); None where no term reads them. Shape: (..., 2, 7).
     """
 
     pos_error: Array
@@ -40,6 +42,7 @@ class StepQuantities:
     self_distance: Array
     threshold: float
     orient_error: Array | float = 0.0
+    q: Array | None = None
 
 
 def position_error_l2(s: StepQuantities) -> Array:
@@ -90,6 +93,20 @@ def orientation_error_tanh(s: StepQuantities, std: float) -> Array:
     return 1.0 - namespace(s.pos_error).tanh((s.orient_error + s.pos_error * 0.0) / std)
 
 
+def joint_pos_limits(s: StepQuantities, margin: float) -> Array:
+    """Own arm: how far its joints are inside ``margin`` (rad) of Table 1's limits, summed over the joints (rad);
+    Isaac Lab's ``joint_pos_limits`` with soft limits ``margin`` inside the hard ones. Zero in the interior.
+
+    A policy that only sees its end-effector error can let the redundant joints drift towards a limit, where the arm
+    then cannot follow a moving target (the tracking task's far-off tail). Shape: (..., 2).
+    """
+    if s.q is None:
+        raise ValueError("reward term joint_pos_limits needs the joint angles (StepQuantities.q)")
+    lo, hi = as_like(JOINT_LOWER, s.q) + margin, as_like(JOINT_UPPER, s.q) - margin
+    below, above = lo - s.q, s.q - hi
+    return (below * (below > 0) + above * (above > 0)).sum(-1)
+
+
 def self_collision(s: StepQuantities) -> Array:
     """Own arm: 1 when its non-adjacent links are closer than D, else 0. Shape: (..., 2)."""
     return (s.self_distance < s.threshold) * 1.0
@@ -98,7 +115,7 @@ def self_collision(s: StepQuantities) -> Array:
 TERMS: dict[str, Callable[..., Array]] = {
     f.__name__: f
     for f in (position_error_l2, position_error_tanh, motion_l1, collision, clearance_hinge, clearance_barrier,
-              self_collision, orientation_error, orientation_error_tanh)
+              self_collision, orientation_error, orientation_error_tanh, joint_pos_limits)
 }
 """Every reward function by name."""
 

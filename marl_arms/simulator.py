@@ -385,10 +385,10 @@ class DualArmSim:
         d = self.config.collision_threshold
         if self._compiled_rewards is not None:
             return self._compiled_rewards(pos_error, dq, self.clearance, prev_clearance, self.self_distance, d,
-                                          orient_error)
+                                          orient_error, self.q)
         self._clearance2.fill(self.clearance)
         quantities = StepQuantities(pos_error, dq, self._clearance2, np.full(2, prev_clearance), self.self_distance, d,
-                                    orient_error)
+                                    orient_error, self.q)
         reward, terms = self.rewards(quantities)
         return reward, np.array(terms).reshape(len(terms), 2)
 

@@ -8,7 +8,7 @@ import torch
 
 from marl_arms.batched_env import BatchedDualArmEnv
 from marl_arms.collision import CoalCollisionChecker
-from marl_arms.config import EnvConfig
+from marl_arms.config import EnvConfig, default_rewards
 from marl_arms.ik import geometric_jacobian
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
 from marl_arms.parallel_env import DualArmParallelEnv
@@ -56,10 +56,18 @@ def test_equal_to_parallel_env_with_pose_targets(task: str, action_mode: str, dt
     _check_equal(task, action_mode, dtype, tol, "torch", target="pose")
 
 
+@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
+@pytest.mark.parametrize("task", ["reach", "track"])
+def test_equal_to_parallel_env_with_the_joint_limit_term(task: str, dtype: torch.dtype, tol: float) -> None:
+    rewards = {**default_rewards(), "joint_pos_limits": {"weight": -1.0, "margin": 0.2}}
+    _check_equal(task, "delta", dtype, tol, "torch", rewards=rewards)
+
+
 def _check_equal(task: str, action_mode: str, dtype: torch.dtype, tol: float, backend: str,
-                 target: str = "position") -> None:
+                 target: str = "position", rewards: dict | None = None) -> None:
     """Whole consecutive episodes from the same Episodes and actions: every step's outputs agree to ``tol``."""
-    config = EnvConfig(task=task, action_mode=action_mode, max_steps=MAX_STEPS, target=target)
+    config = EnvConfig(task=task, action_mode=action_mode, max_steps=MAX_STEPS, target=target,
+                       **({} if rewards is None else {"rewards": rewards}))
     reference_env = DualArmParallelEnv(config)
     rng = np.random.default_rng(7)
     env = BatchedDualArmEnv(config, NUM_ENVS, dtype=dtype, seed=3, collision_backend=backend)

@@ -7,6 +7,7 @@ import pytest
 
 from marl_arms.config import default_rewards
 from marl_arms.fast_rewards import CompiledRewardTerms
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
 from marl_arms.rewards import RewardTerms, StepQuantities
 
 ALL_TERMS = {
@@ -14,6 +15,7 @@ ALL_TERMS = {
     "coarse": {"term": "position_error_tanh", "weight": 0.3, "std": 0.2},
     "wide_hinge": {"term": "clearance_hinge", "weight": -3.0, "margin": 0.2},
     "slow_barrier": {"term": "clearance_barrier", "weight": -40.0, "rate": 0.1},
+    "joint_pos_limits": {"weight": -2.0, "margin": 0.3},
 }
 
 
@@ -28,9 +30,10 @@ def test_kernel_equals_reward_terms(seed):
         clearance = float(rng.uniform(-0.05, 0.2))
         prev = clearance + float(rng.uniform(-0.05, 0.05))
         self_d = rng.uniform(-0.02, 0.2, 2)
-        quantities = StepQuantities(pos_error, dq, np.full(2, clearance), np.full(2, prev), self_d, 0.02)
+        q = rng.uniform(JOINT_LOWER - 0.05, JOINT_UPPER + 0.05, (2, 7))  # near and past the limits too
+        quantities = StepQuantities(pos_error, dq, np.full(2, clearance), np.full(2, prev), self_d, 0.02, q=q)
         expected_total, expected = terms(quantities)
-        total, values = compiled(pos_error, dq, clearance, prev, self_d, 0.02)
+        total, values = compiled(pos_error, dq, clearance, prev, self_d, 0.02, q=q)
         np.testing.assert_allclose(values, np.array(expected), rtol=0, atol=1e-14)
         np.testing.assert_allclose(total, expected_total, rtol=0, atol=1e-13)
 

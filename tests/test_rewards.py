@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from marl_arms import rewards as R
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
 
 
 def hand_built(to_torch: bool = False) -> R.StepQuantities:
@@ -37,6 +38,20 @@ def test_terms_on_hand_built_state(to_torch):
     # h went from 3 cm to -1 cm; with rate 0.5 it may only shrink to 1.5 cm: violation 2.5 cm, shared
     np.testing.assert_allclose(as_list(R.clearance_barrier(s, rate=0.5)), [0.025, 0.025])
     assert as_list(R.self_collision(s)) == [0.0, 0.0]
+
+
+@pytest.mark.parametrize("to_torch", [False, True])
+def test_joint_pos_limits_counts_how_far_inside_the_margin(to_torch):
+    """Arm 0: joint 0 0.05 rad above its lower limit, joint 6 0.02 below its upper one; arm 1 mid-range."""
+    q = np.tile(0.5 * (JOINT_LOWER + JOINT_UPPER), (2, 1))
+    q[0, 0], q[0, 6] = JOINT_LOWER[0] + 0.05, JOINT_UPPER[6] - 0.02
+    s = hand_built(to_torch)
+    s.q = torch.tensor(q) if to_torch else q
+    np.testing.assert_allclose(np.asarray(R.joint_pos_limits(s, margin=0.1)), [0.05 + 0.08, 0.0], atol=1e-12)
+    np.testing.assert_allclose(np.asarray(R.joint_pos_limits(s, margin=0.01)), [0.0, 0.0], atol=1e-12)
+    s.q = None
+    with pytest.raises(ValueError, match="joint_pos_limits needs the joint angles"):
+        R.joint_pos_limits(s, margin=0.1)
 
 
 def test_hinge_is_zero_beyond_margin_and_collision_off_when_clear():
