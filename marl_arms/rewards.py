@@ -17,6 +17,9 @@ from typing import Any
 from marl_arms.backend import Array, as_like, namespace
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
 
+_LIMITS = (JOINT_LOWER.tolist(), JOINT_UPPER.tolist())
+"""Table 1's joint limits as Python lists: ``torch.compile`` traces them as constants (a numpy array would not)."""
+
 
 @dataclass
 class StepQuantities:
@@ -102,7 +105,7 @@ def joint_pos_limits(s: StepQuantities, margin: float) -> Array:
     """
     if s.q is None:
         raise ValueError("reward term joint_pos_limits needs the joint angles (StepQuantities.q)")
-    lo, hi = as_like(JOINT_LOWER, s.q) + margin, as_like(JOINT_UPPER, s.q) - margin
+    lo, hi = as_like(_LIMITS[0], s.q) + margin, as_like(_LIMITS[1], s.q) - margin
     below, above = lo - s.q, s.q - hi
     return (below * (below > 0) + above * (above > 0)).sum(-1)
 

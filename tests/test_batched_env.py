@@ -63,6 +63,21 @@ def test_equal_to_parallel_env_with_the_joint_limit_term(task: str, dtype: torch
     _check_equal(task, "delta", dtype, tol, "torch", rewards=rewards)
 
 
+def test_compiled_step_with_the_joint_limit_term_equals_eager() -> None:
+    """``compile_env`` (the training default) traces the reward terms too, and rsl-rl steps the env under inference
+    mode: a term that turned a numpy array into a tensor there failed dynamo's guards on its first step."""
+    config = EnvConfig(rewards={**default_rewards(), "joint_pos_limits": {"weight": -1.0, "margin": 0.3}})
+    eager, compiled = (BatchedDualArmEnv(config, 16, seed=2, compile=c) for c in (False, True))
+    actions = torch.rand(4, 16, 2, 7, generator=torch.Generator().manual_seed(0)) * 2.6 - 1.3
+    for a in actions:
+        with torch.inference_mode():
+            ours, theirs = compiled.step(a), eager.step(a)
+        torch.testing.assert_close(ours.reward, theirs.reward, atol=1e-5, rtol=0)
+        torch.testing.assert_close(ours.info["reward_terms"]["joint_pos_limits"],
+                                   theirs.info["reward_terms"]["joint_pos_limits"], atol=1e-6, rtol=0)
+    assert float(theirs.info["reward_terms"]["joint_pos_limits"].abs().sum()) > 0  # the term was exercised
+
+
 def _check_equal(task: str, action_mode: str, dtype: torch.dtype, tol: float, backend: str,
                  target: str = "position", rewards: dict | None = None) -> None:
     """Whole consecutive episodes from the same Episodes and actions: every step's outputs agree to ``tol``."""
