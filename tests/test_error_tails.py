@@ -85,3 +85,12 @@ def test_script_runs_on_the_released_policy(capsys) -> None:
     error_tails.main([policy, policy, "--episodes", "3", "--json"])
     out = json.loads(capsys.readouterr().out)
     assert out[policy]["episodes"] == 3 and out[policy]["difference_mm"] == 0.0
+
+
+@pytest.mark.parametrize("argv, message", [([], "give at least one run"),
+                                           (["results/policies/main_mappo_reach", "--episodes", "0"],
+                                            "--episodes must be >= 1, got 0")])
+def test_script_rejects_bad_arguments(argv, message, capsys) -> None:
+    with pytest.raises(SystemExit):
+        error_tails.main(argv)
+    assert message in capsys.readouterr().err
