@@ -94,10 +94,15 @@ SAMPLING_BATCH = 1 << 15
 """Most candidate configurations one rejection-sampling round draws (bounds memory; small resets stay one call)."""
 
 
+def _check_share(name: str, share: float) -> None:
+    """Raises ``ValueError`` unless ``share`` is a number in [0, 1]."""
+    if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0.0 <= share <= 1.0:
+        raise ValueError(f"{name} must be a number in [0, 1], got {share!r}")
+
+
 def check_close_starts(config: EnvConfig, share: float, clearance: float) -> None:
     """Raises ``ValueError`` naming a bad close-start curriculum setting (see :class:`BatchedDualArmEnv`)."""
-    if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0.0 <= share <= 1.0:
-        raise ValueError(f"close_start_share must be a number in [0, 1], got {share!r}")
+    _check_share("close_start_share", share)
     if share and config.task != "reach":
         raise ValueError(f"close_start_share applies to the reach task only (track episodes start on their "
                          f"trajectory, cross episodes on the own side), got {share!r} with task={config.task!r}; "
@@ -109,8 +114,7 @@ def check_close_starts(config: EnvConfig, share: float, clearance: float) -> Non
 
 def check_cross_share(config: EnvConfig, share: float) -> None:
     """Raises ``ValueError`` naming a bad crossing-episode curriculum setting (see :class:`BatchedDualArmEnv`)."""
-    if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0.0 <= share <= 1.0:
-        raise ValueError(f"cross_share must be a number in [0, 1], got {share!r}")
+    _check_share("cross_share", share)
     if share and config.task != "reach":
         raise ValueError(f"cross_share mixes crossing episodes into the reach task only, got {share!r} with "
                          f"task={config.task!r}; set cross_share=0 (or task=cross for crossing episodes only)")

@@ -100,8 +100,9 @@ def joint_pos_limits(s: StepQuantities, margin: float) -> Array:
     """Own arm: how far its joints are inside ``margin`` (rad) of Table 1's limits, summed over the joints (rad);
     Isaac Lab's ``joint_pos_limits`` with soft limits ``margin`` inside the hard ones. Zero in the interior.
 
-    A policy that only sees its end-effector error can let the redundant joints drift towards a limit, where the arm
-    then cannot follow a moving target (the tracking task's far-off tail). Shape: (..., 2).
+    A policy that only sees its end-effector error can let its redundant joints drift towards a limit, where the arm
+    can no longer move freely. (On ``track`` it cut the joint clips from 73 to 6 per episode but did not improve the
+    tracking, whose far-off episodes are near contact with the other arm; see the README.) Shape: (..., 2).
     """
     if s.q is None:
         raise ValueError("reward term joint_pos_limits needs the joint angles (StepQuantities.q)")

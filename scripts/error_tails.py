@@ -49,11 +49,16 @@ def tail_summary(record: EpisodeRecord, far_mm: float, figure: str = "final", ma
         "episodes": len(error), "mean_mm": float(error.mean()), "mean_ci95_mm": [low, high],
         "median_mm": float(np.median(error)), "far_episodes": int(far.sum()),
         "far_share_of_mean": float(error[far].sum() / max(error.sum(), 1e-12)),
-        "mean_without_far_mm": float(error[~far].mean()) if (~far).any() else float("nan"),
-        "far_min_clearance_median_m": float(np.median(record.min_clearance[far])) if far.any() else float("nan"),
-        "far_collided_share": float(record.collided[far].mean()) if far.any() else float("nan"),
-        "far_cost_mean": float(record.cost[far].mean()) if far.any() else float("nan"),
+        "mean_without_far_mm": _over(np.mean, error, ~far),
+        "far_min_clearance_median_m": _over(np.median, record.min_clearance, far),
+        "far_collided_share": _over(np.mean, record.collided, far),
+        "far_cost_mean": _over(np.mean, record.cost, far),
     }
+
+
+def _over(statistic, values: np.ndarray, rows: np.ndarray) -> float:
+    """``statistic`` of ``values[rows]``, NaN when no row is selected."""
+    return float(statistic(values[rows])) if rows.any() else float("nan")
 
 
 def paired_difference(record: EpisodeRecord, reference: EpisodeRecord, figure: str = "final", max_steps: int = 100
