@@ -89,7 +89,7 @@ runner:
     schedule: adaptive
     desired_kl: 0.01
     use_mixed_precision: true
-    cost_limit: 0.5
+    cost_limit: 0.05
     lagrangian_init: 1.0
     lagrangian_lr: 0.05
     lagrangian_max: null

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from trainers.cli import main
-from trainers.compare import CompareSettings, markdown_table, mean_ci, run_config, summarise_runs
+from trainers.compare import CompareSettings, markdown_table, mean_ci, reading, run_config, summarise_runs
 
 
 def test_mean_ci_uses_student_t() -> None:
@@ -34,6 +34,23 @@ def test_table_has_ci_and_reference_without() -> None:
     assert "| mappo | 2 | 1.50 ± " in table and "| ik | 1 | 0.50 |" in table
 
 
+def test_reading_names_what_differs_and_what_does_not() -> None:
+    rows = [{"trainer": "mappo", "pos_error_mm_mean": m, "collision_rate": c} for m, c in ((1.0, 0.01), (1.1, 0.03))]
+    rows += [{"trainer": "joint", "pos_error_mm_mean": m, "collision_rate": c} for m, c in ((9.0, 0.02), (9.1, 0.01))]
+    rows.append({"trainer": "ik", "pos_error_mm_mean": 0.0, "collision_rate": 0.1})  # one row: not tested
+    text = reading(rows)
+    differs, same = text.split("; not in ")
+    assert "joint vs mappo: differs in pos_error_mm_mean" in differs and "collision_rate" in same
+    assert "ik" not in text
+
+
+def test_the_budget_is_env_steps_unless_iterations_are_given() -> None:
+    config = run_config(CompareSettings(), "mappo", 0)
+    assert config.iterations == 204 and config.iterations * config.num_envs * 24 >= 5_000_000
+    assert run_config(CompareSettings(iterations=3), "joint", 0).iterations == 3
+    assert run_config(CompareSettings(), "mappo_lagrangian", 0).time_limit_minutes == 0.0
+
+
 def test_quick_compare_writes_results(tmp_path: Path) -> None:
     out = tmp_path / "results"
     assert main(["compare", "--quick", "--with-ik", "--out", str(out)]) == 0
@@ -42,8 +59,11 @@ def test_quick_compare_writes_results(tmp_path: Path) -> None:
                  "collision_rate_vs_wall_time.png"):
         assert (out / name).is_file(), name
     table = (out / "compare.md").read_text()
+    alone, behind = table.split("**Behind the safety filter**")
     for trainer in ("mappo", "ippo", "joint", "ik"):
-        assert f"| {trainer} |" in table
+        assert f"| {trainer} |" in alone and f"| {trainer} |" in behind
+    assert "safety_filter_interventions" in behind and "safety_filter_interventions" not in alone
+    assert len(list((out / "rows").glob("*.json"))) == 3 * 2
     runs = json.loads((out / "runs.json").read_text())["runs"]
     assert len(runs) == 3 * 2 + 1
     assert {r["env_steps"] for r in runs if r["trainer"] != "ik"} == {16 * 2 * 24}

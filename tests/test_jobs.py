@@ -4,6 +4,7 @@ launcher."""
 from __future__ import annotations
 
 import json
+import shutil
 from dataclasses import replace
 from pathlib import Path
 
@@ -25,16 +26,31 @@ def test_finished_jobs_are_skipped_and_interrupted_ones_resumed(tmp_path: Path) 
     assert job_state(job) == "new"
     row = run_job(job)
     assert job_state(job) == "done" and run_job(job) == row  # read back, not retrained
-    (Path(job.run_dir) / ROW_FILE).unlink()  # as if the process died after training, before its row was written
+    (Path(job.run_dir) / ROW_FILE).unlink()
+    assert job_state(job) == "done"  # the committed copy under rows/ is enough
+    Path(job.row_copy).unlink()  # as if the process died after training, before its row was written
     assert job_state(job) == "resume"
     resumed = run_job(job)
     assert resumed["resumed"] and resumed["pos_error_mm_mean"] == row["pos_error_mm_mean"]  # same checkpoint
+
+
+def test_a_row_copy_survives_a_fresh_machine(tmp_path: Path) -> None:
+    (job,) = _jobs(tmp_path)
+    row = run_job(job)
+    assert Path(job.row_copy).parent == tmp_path / "rows"
+    shutil.rmtree(job.run_dir)  # runs/ is not kept in git: a fresh clone has only rows/
+    assert job_state(job) == "done" and run_job(job) == row
+    assert not Path(job.run_dir).exists()  # skipped, not retrained
+    assert {"pos_error_mm", "collision_rate", "env_steps", "wall_seconds"} <= set(row["curves"])
+    assert row["curves"]["env_steps"][-1] == row["env_steps"]
+    assert "filtered_pos_error_mm_mean" in row and "filtered_safety_filter_interventions" in row
 
 
 def test_a_run_folder_of_another_config_is_refused(tmp_path: Path) -> None:
     (job,) = _jobs(tmp_path)
     run_job(job)
     (Path(job.run_dir) / ROW_FILE).unlink()
+    Path(job.row_copy).unlink()
     other = replace(job, config={**job.config, "seed": 7})
     with pytest.raises(ValueError, match="another config"):
         job_state(other)

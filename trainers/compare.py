@@ -2,14 +2,18 @@
 
 Each trainer is trained over several seeds with :func:`trainers.train.train` (the same default config apart from
 the trainer, so the networks, PPO settings and ``num_envs × num_steps_per_env × iterations`` env-steps are equal),
-then every run is evaluated on the coal ParallelEnv with the ``marl-arms eval`` code (same episodes for all). The
-``results/`` folder gets:
+then every run is evaluated on the coal ParallelEnv with the ``marl-arms eval`` code (same episodes for all), the
+policy alone and behind the safety filter. The output folder (``results/compare/<task>`` by default) gets:
 
-- ``compare.md``: mean ± 95 % CI (Student t, n - 1 dof) of each headline metric, wall time and env-steps;
-- ``runs.csv`` / ``runs.json``: every run's metrics; ``summary.json``: the table's numbers;
-- ``<metric>_vs_<axis>.png``: the training curves read from each run's TensorBoard events
-  (``Metrics/pos_error_mm``, ``Metrics/collision_rate``) against env-steps and wall time, one line per trainer
-  with its 95 % CI band (the analogues of the paper's Figs. 6 and 7).
+- ``compare.md``: two tables (policy alone, behind the safety filter) of mean ± 95 % CI (Student t, n - 1 dof) of
+  each headline metric, wall time and env-steps, and a reading: which differences from MAPPO are significant
+  (Welch's t-test, p < 0.05) and which are not;
+- ``rows/<trainer>_<task>_s<seed>.json``: each finished job's row (kept in git, so that a later sitting on a fresh
+  machine skips it); the run folders under ``runs/`` are not kept;
+- ``runs.csv`` / ``runs.json``: every run's metrics; ``summary.json``: the tables' numbers;
+- ``<metric>_vs_<axis>.png``: the training curves kept in each row (``Metrics/pos_error_mm``,
+  ``Metrics/collision_rate`` of the TensorBoard events) against env-steps and wall time, one line per trainer with
+  its 95 % CI band (the analogues of the paper's Figs. 6 and 7), the error on a log scale.
 
 ``quick`` mode (for tests) uses 2 seeds, 16 envs, 2 iterations, 20-step episodes and 4 evaluation episodes; the
 full mode is ≥ 5 seeds of the default budget (see the README for its run time).
@@ -30,35 +34,48 @@ from marl_arms.config import TASKS
 from marl_arms.controllers import ik_reference, with_task
 from marl_arms.metrics import jsonable
 from marl_arms.referee import evaluate_loaded
+from marl_arms.safety import DEFAULT_MARGIN
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
-from trainers.jobs import Job, LocalLauncher, RayLauncher, run_job
+from trainers.jobs import CURVES, FILTERED, Job, LocalLauncher, RayLauncher, run_job
 from trainers.loading import from_fk_model
 from trainers.runner import atomic_write_text
 
-HEADLINE = ("pos_error_mm_mean", "pos_error_mm_median", "pos_error_mm_p95", "success_rate_5mm", "collision_rate",
-            "min_clearance_m", "paper_accuracy", "tracking_rms_mm", "train_seconds", "env_steps")
-CURVES = {"pos_error_mm": "Metrics/pos_error_mm", "collision_rate": "Metrics/collision_rate"}
+HEADLINE = ("pos_error_mm_mean", "pos_error_mm_median", "pos_error_mm_p95", "success_rate_5mm", "success_rate_10mm",
+            "collision_rate", "self_collision_rate", "safety_filter_interventions", "paper_accuracy", "tracking_rms_mm",
+            "train_seconds", "env_steps")
+"""The tables' columns (those present in the rows)."""
+SHARED = ("train_seconds", "env_steps")
+"""Columns that are the run's, not the evaluation's (the same in both tables)."""
+READING = ("pos_error_mm_mean", "pos_error_mm_p95", "success_rate_10mm", "collision_rate")
+"""The figures the reading tests against the first trainer (MAPPO)."""
+PERCENT = ("success_rate_5mm", "success_rate_10mm", "collision_rate", "self_collision_rate",
+           "safety_filter_interventions")
 
 
 @dataclass
 class CompareSettings:
     """What to compare and with which budget."""
 
-    trainers: tuple[str, ...] = ("mappo", "ippo", "joint")
-    """Trainers to train (each over ``seeds`` seeds; any of ``TRAINERS``)."""
+    trainers: tuple[str, ...] = ("mappo", "ippo", "joint", "mappo_lagrangian")
+    """Trainers to train (each over ``seeds`` seeds; any of ``TRAINERS``; the first is the reading's baseline)."""
     seeds: int = 5
     """Seeds per trainer (0, 1, ...)."""
     task: str = "reach"
-    """``reach`` or ``track``."""
+    """``reach``, ``cross`` or ``track``."""
     num_envs: int | None = None
     """Parallel envs (None: the default config's)."""
     iterations: int | None = None
-    """PPO iterations (None: the default config's)."""
+    """PPO iterations (None: enough for ``env_steps``)."""
+    env_steps: int = 5_000_000
+    """The env-step budget of every run when ``iterations`` is None: ``ceil(env_steps / (num_envs ×
+    num_steps_per_env))`` iterations (5,013,504 env-steps at the default 1,024 envs × 24 steps)."""
     eval_episodes: int = 1000
     """Evaluation episodes per run on the coal ParallelEnv."""
     eval_seed: int = 10_000
     """First evaluation seed (all runs meet the same episodes)."""
+    safety_margin: float = DEFAULT_MARGIN
+    """Clearance (m) the safety filter keeps above D in the filtered evaluation."""
     device: str = "cpu"
     """Training device."""
     overrides: list[str] = field(default_factory=list)
@@ -81,7 +98,8 @@ class CompareSettings:
     @classmethod
     def quick(cls, **kwargs) -> CompareSettings:
         """A tiny budget for tests: 2 seeds, 16 envs, 2 iterations, 20-step episodes, 4 evaluation episodes."""
-        base = dict(seeds=2, num_envs=16, iterations=2, eval_episodes=4, overrides=["env.max_steps=20"])
+        base = dict(seeds=2, num_envs=16, iterations=2, eval_episodes=4, overrides=["env.max_steps=20"],
+                    trainers=("mappo", "ippo", "joint"))
         base.update({k: v for k, v in kwargs.items() if v is not None})
         return cls(**base)
 
@@ -90,21 +108,25 @@ def run_config(settings: CompareSettings, trainer: str, seed: int) -> TrainConfi
     """The resolved config of one run (the default config of ``trainer`` with the shared budget)."""
     values = default_config(trainer, settings.task)
     values.update(seed=seed, device=settings.device, eval_episodes=0)
-    for key in ("num_envs", "iterations"):
-        if getattr(settings, key) is not None:
-            values[key] = getattr(settings, key)
+    if settings.num_envs is not None:
+        values["num_envs"] = settings.num_envs
     values["time_limit_minutes"] = 0.0  # the same env-step budget for every run, however fast the machine is
     values = apply_overrides(values, settings.overrides)
+    per_iteration = values["num_envs"] * values["runner"]["num_steps_per_env"]
+    values["iterations"] = settings.iterations or -(-settings.env_steps // per_iteration)
     return TrainConfig.from_dict(values)
 
 
 def jobs_of(settings: CompareSettings, out_dir: Path) -> list[Job]:
-    """The comparison's jobs, trainer-major: one per (trainer, seed), each with its run folder under
-    ``out_dir/runs``."""
-    return [Job(trainer, seed, run_config(settings, trainer, seed).to_dict(),
-                str(out_dir / "runs" / f"{trainer}_{settings.task}_s{seed}"), settings.eval_episodes,
-                settings.eval_seed)
-            for trainer in settings.trainers for seed in range(settings.seeds)]
+    """The comparison's jobs, seed-major (an interrupted sitting leaves every trainer at about the same number of
+    seeds): one per (trainer, seed), each with its run folder under ``out_dir/runs`` and the copy of its row under
+    ``out_dir/rows``."""
+    names = [(trainer, seed, f"{trainer}_{settings.task}_s{seed}")
+             for seed in range(settings.seeds) for trainer in settings.trainers]
+    return [Job(trainer, seed, run_config(settings, trainer, seed).to_dict(), str(out_dir / "runs" / name),
+                settings.eval_episodes, settings.eval_seed, str(out_dir / "rows" / f"{name}.json"),
+                settings.safety_margin)
+            for trainer, seed, name in names]
 
 
 def make_launcher(settings: CompareSettings) -> LocalLauncher | RayLauncher:
@@ -128,6 +150,8 @@ def reference_rows(settings: CompareSettings) -> list[dict]:
     for item in loaded:  # the episode length of the RL runs, for the same episodes
         item.env_config = type(env).from_dict({**item.env_config.to_dict(), "max_steps": env.max_steps})
         metrics = evaluate_loaded(item, settings.eval_episodes, settings.eval_seed)
+        filtered = evaluate_loaded(item, settings.eval_episodes, settings.eval_seed, settings.safety_margin)
+        metrics.update({FILTERED + k: v for k, v in filtered.items() if isinstance(v, (int, float))})
         metrics.update(trainer=item.name, seed=0, run_dir=item.source, train_seconds=0.0, env_steps=0)
         rows.append(metrics)
     return rows
@@ -145,20 +169,51 @@ def mean_ci(values: list[float], level: float = 0.95) -> tuple[float, float]:
     return float(x.mean()), float(half)
 
 
-def summarise_runs(rows: list[dict]) -> dict[str, dict]:
-    """``{trainer: {"n": seeds, metric: [mean, ci half-width], ...}}`` over each trainer's rows."""
+def summarise_runs(rows: list[dict], prefix: str = "") -> dict[str, dict]:
+    """``{trainer: {"n": seeds, metric: [mean, ci half-width], ...}}`` over each trainer's rows, of the
+    :data:`HEADLINE` metrics read as ``prefix + metric`` (``FILTERED``: behind the safety filter; the
+    :data:`SHARED` columns are read unprefixed)."""
     out: dict[str, dict] = {}
     for trainer in dict.fromkeys(r["trainer"] for r in rows):
         group = [r for r in rows if r["trainer"] == trainer]
         out[trainer] = {"n": len(group)}
         for key in HEADLINE:
-            if any(key in r for r in group):
-                out[trainer][key] = list(mean_ci([r.get(key, float("nan")) for r in group]))
+            source = key if key in SHARED else prefix + key
+            if any(source in r for r in group):
+                out[trainer][key] = list(mean_ci([r.get(source, float("nan")) for r in group]))
     return out
 
 
+def reading(rows: list[dict], prefix: str = "", level: float = 0.05) -> str:
+    """One line: for each trainer against the first one, which :data:`READING` figures differ significantly
+    (Welch's t-test over seeds, p < ``level``) and which do not. Trainers with fewer than 2 seeds are left out."""
+    trainers = [t for t in dict.fromkeys(r["trainer"] for r in rows)
+                if sum(r["trainer"] == t for r in rows) >= 2]
+    if len(trainers) < 2:
+        return "Fewer than two trainers with ≥ 2 seeds: nothing to test."
+    base, parts = trainers[0], []
+    for other in trainers[1:]:
+        same, differ = [], []
+        for key in READING:
+            a, b = ([r[prefix + key] for r in rows if r["trainer"] == t and prefix + key in r] for t in (base, other))
+            if len(a) < 2 or len(b) < 2:
+                continue
+            p = _welch_p(a, b)
+            (differ if p < level else same).append(f"{key} (p = {p:.2g})")
+        parts.append(f"{other} vs {base}: differs in {', '.join(differ) or 'nothing'}; "
+                     f"not in {', '.join(same) or 'anything else'}")
+    return "Significant at p < " + f"{level:g} (Welch's t over seeds) — " + ". ".join(parts) + "."
+
+
+def _welch_p(a: list[float], b: list[float]) -> float:
+    """Two-sided p-value of Welch's t-test (1.0 when both samples are constant and equal)."""
+    if np.ptp(a) == 0 and np.ptp(b) == 0:
+        return 1.0 if a[0] == b[0] else 0.0
+    return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+
+
 def _fmt(key: str, mean: float, half: float) -> str:
-    scale, fmt = (100.0, "{:.1f} %") if key in ("success_rate_5mm", "collision_rate") else (1.0, "{:.2f}")
+    scale, fmt = (100.0, "{:.1f} %") if key in PERCENT else (1.0, "{:.2f}")
     if key == "min_clearance_m":
         scale, fmt = 1000.0, "{:.1f} mm"
     if key == "env_steps":
@@ -180,23 +235,6 @@ def markdown_table(summary: dict[str, dict], header: str) -> str:
 
 
 # ---------------------------------------------------------------------------------------------- curves
-def read_curves(run_dir: str | Path, per_iteration: int) -> dict[str, np.ndarray]:
-    """Training curves of one run: ``env_steps``, ``wall_seconds`` and each :data:`CURVES` tag. Shape: (iters,)."""
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
-    acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
-    acc.Reload()
-    tags = set(acc.Tags().get("scalars", []))
-    out: dict[str, np.ndarray] = {}
-    for name, tag in CURVES.items():
-        if tag in tags:
-            events = acc.Scalars(tag)
-            out[name] = np.array([e.value for e in events])
-            out["env_steps"] = np.array([(e.step + 1) * per_iteration for e in events], dtype=float)
-            out["wall_seconds"] = np.array([e.wall_time for e in events]) - acc.FirstEventTimestamp()
-    return out
-
-
 def plot_curves(rows: list[dict], out_dir: Path) -> list[Path]:
     """``<metric>_vs_env_steps.png`` and ``<metric>_vs_wall_time.png``: mean over seeds with a 95 % CI band."""
     import matplotlib
@@ -204,11 +242,10 @@ def plot_curves(rows: list[dict], out_dir: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    curves = {}
+    curves: dict[str, list[dict[str, np.ndarray]]] = {}
     for r in rows:
-        if r.get("env_steps"):
-            per_it = r["env_steps"] / max(r.get("iterations_done", 1), 1)
-            curves.setdefault(r["trainer"], []).append(read_curves(r["run_dir"], int(per_it)))
+        if r.get("curves"):
+            curves.setdefault(r["trainer"], []).append({k: np.asarray(v, dtype=float) for k, v in r["curves"].items()})
     written = []
     for metric in CURVES:
         for axis, label in (("env_steps", "env-steps"), ("wall_seconds", "wall time (s)")):
@@ -216,7 +253,9 @@ def plot_curves(rows: list[dict], out_dir: Path) -> list[Path]:
             for trainer, runs in curves.items():
                 _band(ax, [c for c in runs if metric in c], axis, metric, trainer)
             ax.set_xlabel(label)
-            ax.set_ylabel(metric.replace("_", " "))
+            ax.set_ylabel(metric.replace("_", " ") + (" (log scale)" if metric == "pos_error_mm" else ""))
+            if metric == "pos_error_mm":  # errors span decades: metres at the start, millimetres at the end
+                ax.set_yscale("log")
             ax.legend()
             ax.grid(alpha=0.3)
             path = out_dir / f"{metric}_vs_{'env_steps' if axis == 'env_steps' else 'wall_time'}.png"
@@ -246,13 +285,18 @@ def write_results(rows: list[dict], settings: CompareSettings, out_dir: Path, co
     """Writes the table, CSV/JSON of all runs, the summary and the plots into ``out_dir``."""
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    summary = summarise_runs(rows)
-    header = (f"Task `{settings.task}`, {settings.eval_episodes} evaluation episodes per run on the coal ParallelEnv; "
-              f"mean ± 95 % CI (t) over seeds. `{command}`, {time.strftime('%Y-%m-%d')}.")
+    summary = {"alone": summarise_runs(rows), "safety_filter": summarise_runs(rows, FILTERED)}
+    header = (f"Task `{settings.task}`, {settings.eval_episodes} evaluation episodes per run on the coal ParallelEnv "
+              f"(the same episodes for every run); mean ± 95 % CI (t) over seeds. `{command}`, "
+              f"{time.strftime('%Y-%m-%d')}.")
+    text = "\n".join([header, "", markdown_table(summary["alone"], "**Policy alone**"),
+                       reading(rows), "", markdown_table(summary["safety_filter"], "**Behind the safety filter**"),
+                       reading(rows, FILTERED), ""])
     paths = {"table": out_dir / "compare.md", "csv": out_dir / "runs.csv", "json": out_dir / "runs.json",
              "summary": out_dir / "summary.json"}
-    atomic_write_text(markdown_table(summary, header), paths["table"])
-    atomic_write_text(json.dumps(jsonable({"settings": asdict(settings), "runs": rows}), indent=2), paths["json"])
+    atomic_write_text(text, paths["table"])
+    flat = [{k: v for k, v in r.items() if k != "curves"} for r in rows]  # the curves stay in rows/
+    atomic_write_text(json.dumps(jsonable({"settings": asdict(settings), "runs": flat}), indent=2), paths["json"])
     atomic_write_text(json.dumps(jsonable(summary), indent=2), paths["summary"])
     _write_csv(rows, paths["csv"])
     for k, p in enumerate(plot_curves(rows, out_dir)):
@@ -290,13 +334,17 @@ def parse_args(argv: list[str] | None = None):
     p.add_argument("--seeds", type=int, help="seeds per trainer (default 5; quick 2)")
     p.add_argument("--task", choices=TASKS, default="reach")
     p.add_argument("--num-envs", type=int)
-    p.add_argument("--iterations", type=int)
+    p.add_argument("--iterations", type=int, help="PPO iterations per run (default: enough for --env-steps)")
+    p.add_argument("--env-steps", type=int, help="env-step budget per run (default 5,000,000)")
     p.add_argument("--eval-episodes", type=int, help="default 1000; quick 4")
     p.add_argument("--device", default="cpu")
     p.add_argument("--set", dest="overrides", action="append", default=None, metavar="KEY=VALUE")
     p.add_argument("--with-ik", action="store_true", help="add the IK reference row")
     p.add_argument("--fk-model", help="add a row for this fk_supervised model file")
-    p.add_argument("--out", default="results", help="results folder (default results/)")
+    p.add_argument("--out", help="results folder (default results/compare/<task>)")
+    p.add_argument("--safety-margin", type=float, default=DEFAULT_MARGIN,
+                   help=f"clearance the safety filter keeps above D in the filtered evaluation, m "
+                        f"(default {DEFAULT_MARGIN})")
     p.add_argument("--jobs", type=int, default=1, help="local processes running jobs side by side (default 1)")
     p.add_argument("--launcher", choices=("local", "ray"), default="local",
                    help="run the jobs locally or as Ray tasks (pip install -e '.[ray]')")
@@ -309,10 +357,11 @@ def parse_args(argv: list[str] | None = None):
 def settings_from_args(args) -> CompareSettings:
     """:class:`CompareSettings` from parsed arguments (``--quick`` fills in the tiny budget)."""
     given = dict(trainers=tuple(args.trainers) if args.trainers else None, seeds=args.seeds, task=args.task,
-                 num_envs=args.num_envs, iterations=args.iterations, eval_episodes=args.eval_episodes,
+                 num_envs=args.num_envs, iterations=args.iterations, env_steps=args.env_steps,
+                 eval_episodes=args.eval_episodes,
                  device=args.device, overrides=args.overrides, with_ik=args.with_ik, fk_model=args.fk_model,
                  jobs=args.jobs, launcher=args.launcher, address=args.address, cpus_per_job=args.cpus_per_job,
-                 gpus_per_job=args.gpus_per_job)
+                 gpus_per_job=args.gpus_per_job, safety_margin=args.safety_margin)
     if args.quick:
         settings = CompareSettings.quick(**given)
     else:
@@ -321,6 +370,8 @@ def settings_from_args(args) -> CompareSettings:
             print(f"[compare] warning: {settings.seeds} seeds; the issue asks for >= 5 in a full comparison")
     if settings.seeds < 1 or settings.eval_episodes < 1:
         raise ValueError(f"--seeds and --eval-episodes must be >= 1, got {settings.seeds}, {settings.eval_episodes}")
+    if settings.env_steps < 1 or (settings.iterations is not None and settings.iterations < 1):
+        raise ValueError(f"--env-steps and --iterations must be >= 1, got {settings.env_steps}, {settings.iterations}")
     return settings
 
 
@@ -332,7 +383,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     command = "python scripts/compare.py " + shlex.join(sys.argv[1:] if argv is None else argv)
     try:
-        compare(settings_from_args(args), args.out, command.strip())
+        settings = settings_from_args(args)
+        compare(settings, args.out or f"results/compare/{settings.task}", command.strip())
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

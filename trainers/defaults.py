@@ -26,9 +26,11 @@ OBS_GROUPS = {
 CONSTRAINED = ("mappo_lagrangian", "ippo_lagrangian")
 """The trainers with a safety cost, a cost critic and a learned λ (:mod:`trainers.ppo_lagrangian`)."""
 
-LAGRANGIAN = {"class_name": "trainers.ppo_lagrangian:PPOLagrangian", "cost_limit": 0.5, "lagrangian_init": 1.0,
+LAGRANGIAN = {"class_name": "trainers.ppo_lagrangian:PPOLagrangian", "cost_limit": 0.05, "lagrangian_init": 1.0,
               "lagrangian_lr": 0.05, "lagrangian_max": None, "cost_value_loss_coef": 1.0}
-"""``mappo_lagrangian``'s algorithm settings beside PPO's: at most half a near-contact step per episode on average."""
+"""``mappo_lagrangian``'s algorithm settings beside PPO's: at most 0.05 near-contact steps per episode on average
+(at 0.5 the stochastic policy met the limit within 20 iterations of a cross run and λ decayed to 0, leaving MAPPO with
+an unused cost critic; 0.05 keeps λ active on reach and cross, README "Constrained MAPPO")."""
 
 TASK_BUDGETS = {"reach": {"iterations": 1500, "max_steps": 100}, "cross": {"iterations": 1500, "max_steps": 100},
                 "track": {"iterations": 1500, "max_steps": 100}}

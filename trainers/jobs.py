@@ -3,10 +3,12 @@
 A :class:`Job` is one (trainer, task, seed): a resolved train config and its own run folder. :func:`run_job` makes a
 job idempotent:
 
-* ``row.json`` in the run folder, written atomically after the evaluation, holds the job's result and the config it
-  came from: a job whose ``row.json`` matches its config is **skipped** (its row is read back);
-* a run folder with checkpoints of the same ``config.yaml`` but no ``row.json`` was interrupted: it is **resumed**
-  from its latest checkpoint (optimizer, normalisers and iteration restored by :func:`trainers.train.train`);
+* ``row.json`` in the run folder, written atomically after the evaluation, holds the job's result (the policy alone,
+  behind the safety filter, and its training curves) and the config it came from; a copy goes to ``row_copy`` (the
+  comparison keeps them under ``<out>/rows/``, which is committed, while run folders are not). A job whose row
+  (either copy) matches its config is **skipped** (its row is read back);
+* a run folder with checkpoints of the same ``config.yaml`` but no row was interrupted: it is **resumed** from its
+  latest checkpoint (optimizer, normalisers and iteration restored by :func:`trainers.train.train`);
 * anything else starts fresh (a run folder of another config is refused rather than overwritten).
 
 Launchers run a list of jobs and return their rows in order: :class:`LocalLauncher` (``--jobs N`` local processes;
@@ -31,6 +33,7 @@ import yaml
 
 from marl_arms.metrics import jsonable
 from marl_arms.referee import evaluate_loaded
+from marl_arms.safety import DEFAULT_MARGIN
 from trainers.config import TrainConfig
 from trainers.loading import load_controller
 from trainers.runner import atomic_write_text, latest_checkpoint
@@ -38,6 +41,12 @@ from trainers.train import train
 
 ROW_FILE = "row.json"
 """A finished job's result in its run folder."""
+
+FILTERED = "filtered_"
+"""Prefix of a row's metrics behind the safety filter (``filtered_pos_error_mm_mean``, ...)."""
+
+CURVES = {"pos_error_mm": "Metrics/pos_error_mm", "collision_rate": "Metrics/collision_rate"}
+"""Training curves kept in a row: name -> TensorBoard tag."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +60,8 @@ class Job:
         run_dir: The run folder.
         eval_episodes: Evaluation episodes on the coal ParallelEnv.
         eval_seed: First evaluation seed (every job meets the same episodes).
+        row_copy: Where a second copy of ``row.json`` goes (None: none).
+        safety_margin: Clearance (m) the safety filter keeps above D in the filtered evaluation.
     """
 
     trainer: str
@@ -59,17 +70,27 @@ class Job:
     run_dir: str
     eval_episodes: int
     eval_seed: int
+    row_copy: str | None = None
+    safety_margin: float = DEFAULT_MARGIN
+
+
+def _finished_row(job: Job) -> Path | None:
+    """The first of the run folder's ``row.json`` and ``job.row_copy`` that holds a row of ``job.config``."""
+    for path in (Path(job.run_dir) / ROW_FILE, Path(job.row_copy) if job.row_copy else None):
+        if path is not None and path.is_file() and json.loads(path.read_text()).get("config") == jsonable(job.config):
+            return path
+    return None
 
 
 def job_state(job: Job) -> str:
-    """``done`` (a matching ``row.json``), ``resume`` (checkpoints of the same config) or ``new``.
+    """``done`` (a matching row), ``resume`` (checkpoints of the same config) or ``new``.
 
     Raises:
         ValueError: when the run folder holds a run of another config.
     """
     run_dir = Path(job.run_dir)
-    row_path, config_path = run_dir / ROW_FILE, run_dir / "config.yaml"
-    if row_path.is_file() and json.loads(row_path.read_text()).get("config") == jsonable(job.config):
+    config_path = run_dir / "config.yaml"
+    if _finished_row(job) is not None:
         return "done"
     if config_path.is_file() and latest_checkpoint(run_dir) is not None:
         if yaml.safe_load(config_path.read_text()) != job.config:
@@ -79,24 +100,55 @@ def job_state(job: Job) -> str:
 
 
 def run_job(job: Job) -> dict:
-    """Trains (or resumes, or skips) ``job``, evaluates it like ``marl-arms eval`` and returns its row."""
+    """Trains (or resumes, or skips) ``job``, evaluates it like ``marl-arms eval`` (alone, then behind the safety
+    filter, on the same episodes) and returns its row: the metrics alone, the filtered ones with the
+    :data:`FILTERED` prefix, and ``curves`` (:func:`read_curves`)."""
     run_dir = Path(job.run_dir)
     state = job_state(job)
     print(f"[compare] {job.trainer} seed {job.seed}: {state} ({run_dir})", flush=True)
     if state == "done":
-        return json.loads((run_dir / ROW_FILE).read_text())["row"]
+        return json.loads(_finished_row(job).read_text())["row"]
     config = TrainConfig.from_dict(job.config)
     start = time.perf_counter()
     train(config, run_dir, resume=state == "resume", evaluate_after=False)
     seconds = time.perf_counter() - start
-    metrics = evaluate_loaded(load_controller(run_dir, task=config.env["task"]), job.eval_episodes, job.eval_seed)
-    env_steps = config.iterations * config.num_envs * config.runner["num_steps_per_env"]
+    loaded = load_controller(run_dir, task=config.env["task"])
+    metrics = evaluate_loaded(loaded, job.eval_episodes, job.eval_seed)
+    filtered = evaluate_loaded(loaded, job.eval_episodes, job.eval_seed, job.safety_margin)
+    metrics.update({FILTERED + k: v for k, v in filtered.items() if isinstance(v, (int, float))})
+    per_iteration = config.num_envs * config.runner["num_steps_per_env"]
     metrics.update(trainer=job.trainer, seed=job.seed, run_dir=str(run_dir), train_seconds=seconds,
-                   env_steps=env_steps, seconds_per_iteration=seconds / config.iterations,
-                   iterations_done=config.iterations, resumed=state == "resume")
+                   env_steps=config.iterations * per_iteration, seconds_per_iteration=seconds / config.iterations,
+                   iterations_done=config.iterations, resumed=state == "resume",
+                   curves=read_curves(run_dir, per_iteration))
     row = jsonable(metrics)
-    atomic_write_text(json.dumps({"config": jsonable(job.config), "row": row}, indent=2), run_dir / ROW_FILE)
+    text = json.dumps({"config": jsonable(job.config), "row": row}, indent=2)
+    for path in (run_dir / ROW_FILE, Path(job.row_copy) if job.row_copy else None):
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(text, path)
     return row
+
+
+def read_curves(run_dir: str | Path, per_iteration: int) -> dict[str, list[float]]:
+    """Training curves of one run from its TensorBoard events: ``env_steps``, ``wall_seconds`` (from the first
+    event) and each :data:`CURVES` name, one value per logged iteration. A resumed run's events are read together;
+    a step logged twice (the iterations redone after a resume) keeps its last value."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # heavy; only here
+
+    acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
+    acc.Reload()
+    tags = set(acc.Tags().get("scalars", []))
+    out: dict[str, list[float]] = {}
+    for name, tag in CURVES.items():
+        if tag not in tags:
+            continue
+        events = {e.step: e for e in acc.Scalars(tag)}  # last write of each step wins
+        steps = sorted(events)
+        out[name] = [float(events[s].value) for s in steps]
+        out["env_steps"] = [float((s + 1) * per_iteration) for s in steps]
+        out["wall_seconds"] = [float(events[s].wall_time - acc.FirstEventTimestamp()) for s in steps]
+    return out
 
 
 class LocalLauncher:
