@@ -53,7 +53,8 @@ def test_the_budget_is_env_steps_unless_iterations_are_given() -> None:
 
 def test_quick_compare_writes_results(tmp_path: Path) -> None:
     out = tmp_path / "results"
-    assert main(["compare", "--quick", "--with-ik", "--out", str(out)]) == 0
+    args = ["compare", "--quick", "--with-ik", "--out", str(out), "--release-dir", str(tmp_path / "policies")]
+    assert main(args) == 0
     for name in ("compare.md", "runs.csv", "runs.json", "summary.json", "pos_error_mm_vs_env_steps.png",
                  "pos_error_mm_vs_wall_time.png", "collision_rate_vs_env_steps.png",
                  "collision_rate_vs_wall_time.png"):
@@ -64,6 +65,11 @@ def test_quick_compare_writes_results(tmp_path: Path) -> None:
         assert f"| {trainer} |" in alone and f"| {trainer} |" in behind
     assert "safety_filter_interventions" in behind and "safety_filter_interventions" not in alone
     assert len(list((out / "rows").glob("*.json"))) == 3 * 2
+    rows = {r["seed"]: r for r in json.loads((out / "runs.json").read_text())["runs"] if r["trainer"] == "joint"}
+    released = json.loads((tmp_path / "policies" / "joint_reach" / "eval.json").read_text())
+    median = min(rows.values(), key=lambda r: r["pos_error_mm_mean"])  # the lower middle of two seeds
+    assert released["seed"] == median["seed"] and released["pos_error_mm_mean"] == median["pos_error_mm_mean"]
+    assert released["with_safety_filter"]["pos_error_mm_mean"] == median["filtered_pos_error_mm_mean"]
     runs = json.loads((out / "runs.json").read_text())["runs"]
     assert len(runs) == 3 * 2 + 1
     assert {r["env_steps"] for r in runs if r["trainer"] != "ik"} == {16 * 2 * 24}

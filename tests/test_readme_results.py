@@ -38,3 +38,13 @@ def test_readme_error_tail_tables_match_results():
             error_tails.main(["--markdown", str(ROOT / alone), str(ROOT / behind)])
         for line in out.getvalue().splitlines():
             assert line in readme, f"README differs from `error_tails.py --markdown {alone} {behind}`: {line!r}"
+
+
+def test_readme_comparison_tables_match_results():
+    readme = (ROOT / "README.md").read_text()
+    tables = sorted((ROOT / "results" / "compare").glob("*/compare.md"))
+    assert tables, "no results/compare/<task>/compare.md"
+    for table in tables:
+        for line in table.read_text().splitlines():
+            if line.startswith("|") or line.startswith("Significant"):
+                assert line in readme, f"README differs from {table.relative_to(ROOT)}: missing {line!r}"

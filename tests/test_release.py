@@ -9,7 +9,7 @@ import pytest
 
 from trainers.config import TrainConfig, apply_overrides
 from trainers.defaults import default_config
-from trainers.release import DROPPED, release, smoke_metrics
+from trainers.release import DROPPED, median_row, release, smoke_metrics
 from trainers.runner import safe_load_checkpoint
 from trainers.train import train
 
@@ -27,6 +27,13 @@ def test_release_packs_a_run_without_optimizer_state(tmp_path: Path) -> None:
     (checkpoint,) = out.glob("model_*.pt")
     assert not set(DROPPED) & set(safe_load_checkpoint(checkpoint))
     assert json.loads((out / "smoke.json").read_text()) == smoke_metrics(out, config.eval_seed)
+
+
+def test_median_row_is_the_lower_middle_one() -> None:
+    rows = [{"seed": s, "pos_error_mm_mean": e} for s, e in enumerate((3.0, 1.0, 2.0, 9.0))]
+    assert median_row(rows)["seed"] == 2 and median_row(rows[:3])["seed"] == 2
+    with pytest.raises(ValueError, match="no rows"):
+        median_row([])
 
 
 def test_release_needs_an_evaluated_run(tmp_path: Path) -> None:

@@ -39,6 +39,7 @@ from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
 from trainers.jobs import CURVES, FILTERED, Job, LocalLauncher, RayLauncher, run_job
 from trainers.loading import from_fk_model
+from trainers.release import median_row, release_row
 from trainers.runner import atomic_write_text
 
 HEADLINE = ("pos_error_mm_mean", "pos_error_mm_median", "pos_error_mm_p95", "success_rate_5mm", "success_rate_10mm",
@@ -94,6 +95,8 @@ class CompareSettings:
     """CPUs each Ray task reserves."""
     gpus_per_job: float = 0.0
     """GPUs each Ray task reserves (set ``--device cuda`` with it)."""
+    release_dir: str | None = None
+    """Release each trainer's median-seed run (by the mean error alone) as ``<release_dir>/<trainer>_<task>``."""
 
     @classmethod
     def quick(cls, **kwargs) -> CompareSettings:
@@ -319,8 +322,28 @@ def compare(settings: CompareSettings, out_dir: str | Path, command: str = "scri
     rows = make_launcher(settings).map(run_job, jobs_of(settings, out_dir))
     rows += reference_rows(settings)
     paths = write_results(rows, settings, out_dir, command)
+    if settings.release_dir:
+        release_medians(rows, settings)
     print(paths["table"].read_text(), flush=True)
     return paths
+
+
+def release_medians(rows: list[dict], settings: CompareSettings) -> list[Path]:
+    """Releases the median-seed run of each trained trainer (:func:`trainers.release.median_row`) whose run folder
+    is still on this machine; says which it skips."""
+    released = []
+    for trainer in settings.trainers:
+        group = [r for r in rows if r["trainer"] == trainer]
+        if not group:
+            continue
+        row = median_row(group)
+        if not Path(row["run_dir"]).is_dir():
+            print(f"[compare] {trainer}: run folder {row['run_dir']} is gone; not released", flush=True)
+            continue
+        out = release_row(row, Path(settings.release_dir) / f"{trainer}_{settings.task}", FILTERED)
+        print(f"[compare] released {trainer} seed {row['seed']} (median mean error) as {out}", flush=True)
+        released.append(out)
+    return released
 
 
 def parse_args(argv: list[str] | None = None):
@@ -351,6 +374,8 @@ def parse_args(argv: list[str] | None = None):
     p.add_argument("--address", help="HOST:PORT of an existing Ray cluster (default: a local Ray instance)")
     p.add_argument("--cpus-per-job", type=int, default=2, help="CPUs each Ray task reserves (default 2)")
     p.add_argument("--gpus-per-job", type=float, default=0.0, help="GPUs each Ray task reserves (default 0)")
+    p.add_argument("--release-dir", help="release each trainer's median-seed run under this folder "
+                                         "(e.g. results/policies)")
     return p.parse_args(argv)
 
 
@@ -361,7 +386,7 @@ def settings_from_args(args) -> CompareSettings:
                  eval_episodes=args.eval_episodes,
                  device=args.device, overrides=args.overrides, with_ik=args.with_ik, fk_model=args.fk_model,
                  jobs=args.jobs, launcher=args.launcher, address=args.address, cpus_per_job=args.cpus_per_job,
-                 gpus_per_job=args.gpus_per_job, safety_margin=args.safety_margin)
+                 gpus_per_job=args.gpus_per_job, safety_margin=args.safety_margin, release_dir=args.release_dir)
     if args.quick:
         settings = CompareSettings.quick(**given)
     else:

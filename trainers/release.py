@@ -7,6 +7,10 @@ the metrics of the first :data:`SMOKE_EPISODES` evaluation episodes, which a tes
 last digit (same episodes, same deterministic policy).
 
     python scripts/release_policy.py RUN_DIR NAME        # -> results/policies/NAME/
+
+The comparison (``scripts/compare.py --release-dir results/policies``) releases one policy per trainer: the run of
+its median seed (:func:`median_row`), with an ``eval.json`` written from the job's row (:func:`eval_of_row`) when the
+run folder has none.
 """
 
 from __future__ import annotations
@@ -32,6 +36,36 @@ def smoke_metrics(path: str | Path, eval_seed: int) -> dict:
     """Metrics of the first :data:`SMOKE_EPISODES` episodes from ``eval_seed`` of the policy at ``path``."""
     metrics = evaluate_loaded(load_controller(path), SMOKE_EPISODES, eval_seed)
     return {k: v for k, v in jsonable(metrics).items() if k not in ("source", "eval_seconds")}
+
+
+def median_row(rows: list[dict], key: str = "pos_error_mm_mean") -> dict:
+    """The row whose ``key`` is the median of ``rows`` (the lower middle one for an even count).
+
+    Raises:
+        ValueError: for no rows.
+    """
+    if not rows:
+        raise ValueError("no rows to pick a median from")
+    ordered = sorted(rows, key=lambda r: r[key])
+    return ordered[(len(ordered) - 1) // 2]
+
+
+def eval_of_row(row: dict, filtered_prefix: str) -> dict:
+    """``eval.json`` in :func:`trainers.train.train`'s layout from a comparison row: the metrics alone, and
+    those behind the filter (keys with ``filtered_prefix``) under ``with_safety_filter``; the curves are left out."""
+    alone = {k: v for k, v in row.items() if not k.startswith(filtered_prefix) and k != "curves"}
+    alone["with_safety_filter"] = {k[len(filtered_prefix):]: v for k, v in row.items() if k.startswith(filtered_prefix)}
+    return jsonable(alone)
+
+
+def release_row(row: dict, out_dir: str | Path, filtered_prefix: str) -> Path:
+    """Releases the run of a comparison ``row`` into ``out_dir`` (its ``eval.json`` written from the row first when
+    the run folder has none). Returns ``out_dir``."""
+    run_dir = Path(row["run_dir"])
+    if not (run_dir / "eval.json").is_file():
+        atomic_write_text(json.dumps(eval_of_row(row, filtered_prefix), indent=2, allow_nan=False),
+                          run_dir / "eval.json")
+    return release(run_dir, out_dir)
 
 
 def release(run_dir: str | Path, out_dir: str | Path) -> Path:
