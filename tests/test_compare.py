@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -70,6 +71,13 @@ def test_quick_compare_writes_results(tmp_path: Path) -> None:
     median = min(rows.values(), key=lambda r: r["pos_error_mm_mean"])  # the lower middle of two seeds
     assert released["seed"] == median["seed"] and released["pos_error_mm_mean"] == median["pos_error_mm_mean"]
     assert released["with_safety_filter"]["pos_error_mm_mean"] == median["filtered_pos_error_mm_mean"]
+    part = tmp_path / "part"  # a later sitting's report from the committed rows alone, one job missing
+    shutil.copytree(out / "rows", part / "rows")
+    (part / "rows" / "joint_reach_s1.json").unlink()
+    assert main(["compare", "--quick", "--report-only", "--out", str(part)]) == 0
+    report = (part / "compare.md").read_text()
+    assert "Partial: 5 of 6 jobs finished" in report and "| joint | 1 |" in report and "| mappo | 2 |" in report
+    assert not (part / "runs").exists()  # nothing trained
     runs = json.loads((out / "runs.json").read_text())["runs"]
     assert len(runs) == 3 * 2 + 1
     assert {r["env_steps"] for r in runs if r["trainer"] != "ik"} == {16 * 2 * 24}

@@ -37,7 +37,7 @@ from marl_arms.referee import evaluate_loaded
 from marl_arms.safety import DEFAULT_MARGIN
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
-from trainers.jobs import CURVES, FILTERED, Job, LocalLauncher, RayLauncher, run_job
+from trainers.jobs import CURVES, FILTERED, Job, LocalLauncher, RayLauncher, finished_row, run_job
 from trainers.loading import from_fk_model
 from trainers.release import median_row, release_row
 from trainers.runner import atomic_write_text
@@ -95,6 +95,8 @@ class CompareSettings:
     """CPUs each Ray task reserves."""
     gpus_per_job: float = 0.0
     """GPUs each Ray task reserves (set ``--device cuda`` with it)."""
+    report_only: bool = False
+    """Train nothing: write the tables from the jobs that have finished (the header says how many)."""
     release_dir: str | None = None
     """Release each trainer's median-seed run (by the mean error alone) as ``<release_dir>/<trainer>_<task>``."""
 
@@ -284,14 +286,16 @@ def _band(ax, runs: list[dict[str, np.ndarray]], axis: str, metric: str, label: 
 
 
 # ---------------------------------------------------------------------------------------------- outputs
-def write_results(rows: list[dict], settings: CompareSettings, out_dir: Path, command: str) -> dict[str, Path]:
-    """Writes the table, CSV/JSON of all runs, the summary and the plots into ``out_dir``."""
+def write_results(rows: list[dict], settings: CompareSettings, out_dir: Path, command: str,
+                  partial: str = "") -> dict[str, Path]:
+    """Writes the table, CSV/JSON of all runs, the summary and the plots into ``out_dir`` (``partial``: a sentence
+    for the header when some jobs have not finished)."""
 
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = {"alone": summarise_runs(rows), "safety_filter": summarise_runs(rows, FILTERED)}
     header = (f"Task `{settings.task}`, {settings.eval_episodes} evaluation episodes per run on the coal ParallelEnv "
               f"(the same episodes for every run); mean ± 95 % CI (t) over seeds. `{command}`, "
-              f"{time.strftime('%Y-%m-%d')}.")
+              f"{time.strftime('%Y-%m-%d')}.{partial}")
     text = "\n".join([header, "", markdown_table(summary["alone"], "**Policy alone**"),
                        reading(rows), "", markdown_table(summary["safety_filter"], "**Behind the safety filter**"),
                        reading(rows, FILTERED), ""])
@@ -319,9 +323,17 @@ def compare(settings: CompareSettings, out_dir: str | Path, command: str = "scri
     """Trains and evaluates every (trainer, seed) as a resumable job (finished ones are skipped, interrupted ones
     resumed: :mod:`trainers.jobs`), adds the reference rows and writes ``out_dir``."""
     out_dir = Path(out_dir)
-    rows = make_launcher(settings).map(run_job, jobs_of(settings, out_dir))
+    jobs, partial = jobs_of(settings, out_dir), ""
+    if settings.report_only:
+        found = [finished_row(job) for job in jobs]
+        rows = [row for row in found if row is not None]
+        if len(rows) < len(jobs):
+            partial = f" Partial: {len(rows)} of {len(jobs)} jobs finished; the same command without `--report-only` "\
+                      "trains the rest."
+    else:
+        rows = make_launcher(settings).map(run_job, jobs)
     rows += reference_rows(settings)
-    paths = write_results(rows, settings, out_dir, command)
+    paths = write_results(rows, settings, out_dir, command, partial)
     if settings.release_dir:
         release_medians(rows, settings)
     print(paths["table"].read_text(), flush=True)
@@ -374,6 +386,8 @@ def parse_args(argv: list[str] | None = None):
     p.add_argument("--address", help="HOST:PORT of an existing Ray cluster (default: a local Ray instance)")
     p.add_argument("--cpus-per-job", type=int, default=2, help="CPUs each Ray task reserves (default 2)")
     p.add_argument("--gpus-per-job", type=float, default=0.0, help="GPUs each Ray task reserves (default 0)")
+    p.add_argument("--report-only", action="store_true",
+                   help="train nothing: write the tables from the jobs that have finished")
     p.add_argument("--release-dir", help="release each trainer's median-seed run under this folder "
                                          "(e.g. results/policies)")
     return p.parse_args(argv)
@@ -386,7 +400,8 @@ def settings_from_args(args) -> CompareSettings:
                  eval_episodes=args.eval_episodes,
                  device=args.device, overrides=args.overrides, with_ik=args.with_ik, fk_model=args.fk_model,
                  jobs=args.jobs, launcher=args.launcher, address=args.address, cpus_per_job=args.cpus_per_job,
-                 gpus_per_job=args.gpus_per_job, safety_margin=args.safety_margin, release_dir=args.release_dir)
+                 gpus_per_job=args.gpus_per_job, safety_margin=args.safety_margin, release_dir=args.release_dir,
+                 report_only=args.report_only)
     if args.quick:
         settings = CompareSettings.quick(**given)
     else:

@@ -82,6 +82,12 @@ def _finished_row(job: Job) -> Path | None:
     return None
 
 
+def finished_row(job: Job) -> dict | None:
+    """The row of a finished ``job`` (None when it has not finished)."""
+    path = _finished_row(job)
+    return None if path is None else json.loads(path.read_text())["row"]
+
+
 def job_state(job: Job) -> str:
     """``done`` (a matching row), ``resume`` (checkpoints of the same config) or ``new``.
 
@@ -107,7 +113,7 @@ def run_job(job: Job) -> dict:
     state = job_state(job)
     print(f"[compare] {job.trainer} seed {job.seed}: {state} ({run_dir})", flush=True)
     if state == "done":
-        return json.loads(_finished_row(job).read_text())["row"]
+        return finished_row(job)
     config = TrainConfig.from_dict(job.config)
     start = time.perf_counter()
     train(config, run_dir, resume=state == "resume", evaluate_after=False)
