@@ -56,8 +56,8 @@ def test_quick_compare_writes_results(tmp_path: Path) -> None:
     out = tmp_path / "results"
     args = ["compare", "--quick", "--with-ik", "--out", str(out), "--release-dir", str(tmp_path / "policies")]
     assert main(args) == 0
-    for name in ("compare.md", "runs.csv", "runs.json", "summary.json", "pos_error_mm_vs_env_steps.png",
-                 "pos_error_mm_vs_wall_time.png", "collision_rate_vs_env_steps.png",
+    for name in ("compare.md", "runs.csv", "runs.json", "summary.json", "final_pos_error_mm_vs_env_steps.png",
+                 "final_pos_error_mm_vs_wall_time.png", "collision_rate_vs_env_steps.png",
                  "collision_rate_vs_wall_time.png"):
         assert (out / name).is_file(), name
     table = (out / "compare.md").read_text()

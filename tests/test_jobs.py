@@ -41,8 +41,9 @@ def test_a_row_copy_survives_a_fresh_machine(tmp_path: Path) -> None:
     shutil.rmtree(job.run_dir)  # runs/ is not kept in git: a fresh clone has only rows/
     assert job_state(job) == "done" and run_job(job) == row
     assert not Path(job.run_dir).exists()  # skipped, not retrained
-    assert {"pos_error_mm", "collision_rate", "env_steps", "wall_seconds"} <= set(row["curves"])
-    assert row["curves"]["env_steps"][-1] == row["env_steps"]
+    assert set(row["curves"]) == {"final_pos_error_mm", "collision_rate"}
+    curve = row["curves"]["final_pos_error_mm"]
+    assert curve["env_steps"][-1] == row["env_steps"] and len(curve["value"]) == len(curve["wall_seconds"]) > 0
     assert "filtered_pos_error_mm_mean" in row and "filtered_safety_filter_interventions" in row
 
 

@@ -11,9 +11,10 @@ policy alone and behind the safety filter. The output folder (``results/compare/
 - ``rows/<trainer>_<task>_s<seed>.json``: each finished job's row (kept in git, so that a later sitting on a fresh
   machine skips it); the run folders under ``runs/`` are not kept;
 - ``runs.csv`` / ``runs.json``: every run's metrics; ``summary.json``: the tables' numbers;
-- ``<metric>_vs_<axis>.png``: the training curves kept in each row (``Metrics/pos_error_mm``,
-  ``Metrics/collision_rate`` of the TensorBoard events) against env-steps and wall time, one line per trainer with
-  its 95 % CI band (the analogues of the paper's Figs. 6 and 7), the error on a log scale.
+- ``<metric>_vs_<axis>.png``: the training curves kept in each row (``Metrics/final_pos_error_mm``, the error at
+  the end of the episodes that ended in an iteration, and ``Metrics/collision_rate`` of the TensorBoard events)
+  against env-steps and wall time, one line per trainer with its 95 % CI band (the analogues of the paper's Figs. 6
+  and 7), the error on a log scale (geometric mean over seeds).
 
 ``quick`` mode (for tests) uses 2 seeds, 16 envs, 2 iterations, 20-step episodes and 4 evaluation episodes; the
 full mode is ≥ 5 seeds of the default budget (see the README for its run time).
@@ -37,7 +38,7 @@ from marl_arms.referee import evaluate_loaded
 from marl_arms.safety import DEFAULT_MARGIN
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
-from trainers.jobs import CURVES, FILTERED, Job, LocalLauncher, RayLauncher, finished_row, run_job
+from trainers.jobs import CURVES, FILTERED, Job, LocalLauncher, RayLauncher, refresh_curves, run_job
 from trainers.loading import from_fk_model
 from trainers.release import median_row, release_row
 from trainers.runner import atomic_write_text
@@ -50,6 +51,8 @@ SHARED = ("train_seconds", "env_steps")
 """Columns that are the run's, not the evaluation's (the same in both tables)."""
 READING = ("pos_error_mm_mean", "pos_error_mm_p95", "success_rate_10mm", "collision_rate")
 """The figures the reading tests against the first trainer (MAPPO)."""
+LOG_CURVES = ("final_pos_error_mm",)
+"""Curves drawn on a log scale: the error falls from half a metre to millimetres."""
 PERCENT = ("success_rate_5mm", "success_rate_10mm", "collision_rate", "self_collision_rate",
            "safety_filter_interventions")
 
@@ -247,22 +250,24 @@ def plot_curves(rows: list[dict], out_dir: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    curves: dict[str, list[dict[str, np.ndarray]]] = {}
+    curves: dict[str, list[dict[str, dict[str, np.ndarray]]]] = {}
     for r in rows:
         if r.get("curves"):
-            curves.setdefault(r["trainer"], []).append({k: np.asarray(v, dtype=float) for k, v in r["curves"].items()})
+            run = {name: {k: np.asarray(v, dtype=float) for k, v in c.items()} for name, c in r["curves"].items()}
+            curves.setdefault(r["trainer"], []).append(run)
     written = []
     for metric in CURVES:
+        log = metric in LOG_CURVES
         for axis, label in (("env_steps", "env-steps"), ("wall_seconds", "wall time (s)")):
             fig, ax = plt.subplots(figsize=(6, 4))
             for trainer, runs in curves.items():
-                _band(ax, [c for c in runs if metric in c], axis, metric, trainer)
+                _band(ax, [c[metric] for c in runs if metric in c], axis, trainer, log)
             ax.set_xlabel(label)
-            ax.set_ylabel(metric.replace("_", " ") + (" (log scale)" if metric == "pos_error_mm" else ""))
-            if metric == "pos_error_mm":  # errors span decades: metres at the start, millimetres at the end
+            ax.set_ylabel(metric.replace("_", " ") + (" (geometric mean, log scale)" if log else ""))
+            if log:
                 ax.set_yscale("log")
             ax.legend()
-            ax.grid(alpha=0.3)
+            ax.grid(alpha=0.3, which="both")
             path = out_dir / f"{metric}_vs_{'env_steps' if axis == 'env_steps' else 'wall_time'}.png"
             fig.tight_layout()
             fig.savefig(path, dpi=100)
@@ -271,18 +276,24 @@ def plot_curves(rows: list[dict], out_dir: Path) -> list[Path]:
     return written
 
 
-def _band(ax, runs: list[dict[str, np.ndarray]], axis: str, metric: str, label: str) -> None:
-    """One trainer's mean line and CI band, the runs interpolated onto a common x grid."""
+def _band(ax, runs: list[dict[str, np.ndarray]], axis: str, label: str, log: bool) -> None:
+    """One trainer's mean line and 95 % CI band over its runs (each ``{axis: x, "value": y}``), interpolated onto a
+    common x grid; with ``log`` the mean and CI are those of log10(y) (a geometric mean, a band that stays > 0)."""
     if not runs:
         return
     hi = min(c[axis][-1] for c in runs)
     lo = max(c[axis][0] for c in runs)
     grid = np.linspace(lo, hi, 50) if hi > lo else np.array([lo])
-    ys = np.stack([np.interp(grid, c[axis], c[metric]) for c in runs])
+    ys = np.stack([np.interp(grid, c[axis], c["value"]) for c in runs])
+    if log:
+        ys = np.log10(np.maximum(ys, 1e-3))
     stats_ = [mean_ci(list(col)) for col in ys.T]
     mean, half = np.array([m for m, _ in stats_]), np.nan_to_num(np.array([h for _, h in stats_]))
+    low, high = mean - half, mean + half
+    if log:
+        mean, low, high = 10.0 ** mean, 10.0 ** low, 10.0 ** high
     (line,) = ax.plot(grid, mean, label=f"{label} (n={len(runs)})", marker="o" if grid.size < 3 else None)
-    ax.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.25)
+    ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.25)
 
 
 # ---------------------------------------------------------------------------------------------- outputs
@@ -324,14 +335,13 @@ def compare(settings: CompareSettings, out_dir: str | Path, command: str = "scri
     resumed: :mod:`trainers.jobs`), adds the reference rows and writes ``out_dir``."""
     out_dir = Path(out_dir)
     jobs, partial = jobs_of(settings, out_dir), ""
-    if settings.report_only:
-        found = [finished_row(job) for job in jobs]
-        rows = [row for row in found if row is not None]
-        if len(rows) < len(jobs):
-            partial = f" Partial: {len(rows)} of {len(jobs)} jobs finished; the same command without `--report-only` "\
-                      "trains the rest."
-    else:
-        rows = make_launcher(settings).map(run_job, jobs)
+    if not settings.report_only:
+        make_launcher(settings).map(run_job, jobs)
+    found = [refresh_curves(job) for job in jobs]  # the curves as the run folders' events have them
+    rows = [row for row in found if row is not None]
+    if len(rows) < len(jobs):
+        partial = f" Partial: {len(rows)} of {len(jobs)} jobs finished; the same command without `--report-only` "\
+                  "trains the rest."
     rows += reference_rows(settings)
     paths = write_results(rows, settings, out_dir, command, partial)
     if settings.release_dir:

@@ -45,8 +45,9 @@ ROW_FILE = "row.json"
 FILTERED = "filtered_"
 """Prefix of a row's metrics behind the safety filter (``filtered_pos_error_mm_mean``, ...)."""
 
-CURVES = {"pos_error_mm": "Metrics/pos_error_mm", "collision_rate": "Metrics/collision_rate"}
-"""Training curves kept in a row: name -> TensorBoard tag."""
+CURVES = {"final_pos_error_mm": "Metrics/final_pos_error_mm", "collision_rate": "Metrics/collision_rate"}
+"""Training curves kept in a row: name -> TensorBoard tag (the error at the last step of the episodes that ended in
+an iteration's rollout, the figure the evaluation reports, and the share of them with a collision)."""
 
 
 @dataclass(frozen=True)
@@ -128,33 +129,53 @@ def run_job(job: Job) -> dict:
                    iterations_done=config.iterations, resumed=state == "resume",
                    curves=read_curves(run_dir, per_iteration))
     row = jsonable(metrics)
-    text = json.dumps({"config": jsonable(job.config), "row": row}, indent=2)
-    for path in (run_dir / ROW_FILE, Path(job.row_copy) if job.row_copy else None):
-        if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            atomic_write_text(text, path)
+    _write_row(job, {"config": jsonable(job.config), "row": row})
     return row
 
 
-def read_curves(run_dir: str | Path, per_iteration: int) -> dict[str, list[float]]:
-    """Training curves of one run from its TensorBoard events: ``env_steps``, ``wall_seconds`` (from the first
-    event) and each :data:`CURVES` name, one value per logged iteration. A resumed run's events are read together;
-    a step logged twice (the iterations redone after a resume) keeps its last value."""
+def read_curves(run_dir: str | Path, per_iteration: int) -> dict[str, dict[str, list[float]]]:
+    """Training curves of one run from its TensorBoard events: for each :data:`CURVES` name, ``env_steps``,
+    ``wall_seconds`` (from the first event) and ``value``, one entry per iteration that logged it. A resumed run's
+    events are read together; a step logged twice (the iterations redone after a resume) keeps its last value."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # heavy; only here
 
     acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
     acc.Reload()
     tags = set(acc.Tags().get("scalars", []))
-    out: dict[str, list[float]] = {}
+    out: dict[str, dict[str, list[float]]] = {}
     for name, tag in CURVES.items():
         if tag not in tags:
             continue
         events = {e.step: e for e in acc.Scalars(tag)}  # last write of each step wins
         steps = sorted(events)
-        out[name] = [float(events[s].value) for s in steps]
-        out["env_steps"] = [float((s + 1) * per_iteration) for s in steps]
-        out["wall_seconds"] = [float(events[s].wall_time - acc.FirstEventTimestamp()) for s in steps]
+        out[name] = {"env_steps": [float((s + 1) * per_iteration) for s in steps],
+                     "wall_seconds": [float(events[s].wall_time - acc.FirstEventTimestamp()) for s in steps],
+                     "value": [float(events[s].value) for s in steps]}
     return out
+
+
+def refresh_curves(job: Job) -> dict | None:
+    """The row of a finished ``job`` with its curves read again from the run folder's events when the folder is
+    still here (both row files rewritten); the stored row when it is not; None when the job has not finished."""
+    path = _finished_row(job)
+    if path is None:
+        return None
+    data = json.loads(path.read_text())
+    config = TrainConfig.from_dict(job.config)
+    if not any(Path(job.run_dir).glob("events.out.tfevents.*")):
+        return data["row"]
+    data["row"]["curves"] = read_curves(job.run_dir, config.num_envs * config.runner["num_steps_per_env"])
+    _write_row(job, data)
+    return data["row"]
+
+
+def _write_row(job: Job, data: dict) -> None:
+    """Writes ``data`` (config and row) atomically to the run folder's ``row.json`` and to ``job.row_copy``."""
+    text = json.dumps(data, indent=2)
+    for path in (Path(job.run_dir) / ROW_FILE, Path(job.row_copy) if job.row_copy else None):
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(text, path)
 
 
 class LocalLauncher:
