@@ -46,7 +46,7 @@ def tail_summary(record: EpisodeRecord, far_mm: float, figure: str = "final", ma
     far = arms.max(1) > far_mm
     low, high = bootstrap_mean_ci(error)
     return {
-        "episodes": len(error), "mean_mm": float(error.mean()), "mean_ci95_mm": [low, high],
+        "episodes": len(error), "far_mm": float(far_mm), "mean_mm": float(error.mean()), "mean_ci95_mm": [low, high],
         "median_mm": float(np.median(error)), "far_episodes": int(far.sum()),
         "far_share_of_mean": float(error[far].sum() / max(error.sum(), 1e-12)),
         "mean_without_far_mm": _over(np.mean, error, ~far),
@@ -78,9 +78,10 @@ def format_line(name: str, s: dict, far_mm: float) -> str:
             f"cost {s['far_cost_mean']:.1f} steps")
 
 
-MARKDOWN_HEADER = ("| controller | alone: mean (95 % CI) mm | median | episodes > 50 mm | their share "
-                   "| mean without them | filter: mean (95 % CI) mm | episodes > 50 mm | their share "
+MARKDOWN_HEADER = ("| controller | alone: mean (95 % CI) mm | median | episodes > {far} mm | their share "
+                   "| mean without them | filter: mean (95 % CI) mm | episodes > {far} mm | their share "
                    "| their min clearance (median) mm | their near-contact steps |")
+"""The table's header; ``{far}``: the ``--far-mm`` the JSON outputs were written with (50 for files without it)."""
 
 
 def _cells(s: dict) -> list[str]:
@@ -90,8 +91,16 @@ def _cells(s: dict) -> list[str]:
 
 
 def markdown(alone: dict, behind: dict) -> str:
-    """The README's table from an ``--json`` output of the policy alone and one behind the filter (50 mm far)."""
-    lines = [MARKDOWN_HEADER, "|" + "---|" * MARKDOWN_HEADER.count(" | ") + "---|"]
+    """The README's table from an ``--json`` output of the policy alone and one behind the filter.
+
+    Raises:
+        ValueError: when the two were written with different ``--far-mm``.
+    """
+    fars = {s.get("far_mm", 50.0) for s in (*alone.values(), *behind.values())}
+    if len(fars) != 1:
+        raise ValueError(f"the two JSON files use different --far-mm values: {sorted(fars)}")
+    header = MARKDOWN_HEADER.format(far=f"{fars.pop():g}")
+    lines = [header, "|" + "---|" * header.count(" | ") + "---|"]
     for name, a in alone.items():
         b = behind[name]
         first, *rest = _cells(a)

@@ -94,3 +94,12 @@ def test_script_rejects_bad_arguments(argv, message, capsys) -> None:
     with pytest.raises(SystemExit):
         error_tails.main(argv)
     assert message in capsys.readouterr().err
+
+
+def test_markdown_header_names_the_far_threshold_of_its_files() -> None:
+    row = {"mean_mm": 2.0, "mean_ci95_mm": [1.0, 3.0], "median_mm": 1.0, "far_episodes": 1, "far_share_of_mean": 0.5,
+           "mean_without_far_mm": 1.0, "far_min_clearance_median_m": 0.02, "far_cost_mean": 3.0}
+    assert "episodes > 20 mm" in error_tails.markdown({"a": {**row, "far_mm": 20.0}}, {"a": {**row, "far_mm": 20.0}})
+    assert "episodes > 50 mm" in error_tails.markdown({"a": row}, {"a": row})  # files written before far_mm was kept
+    with pytest.raises(ValueError, match="different --far-mm values"):
+        error_tails.markdown({"a": {**row, "far_mm": 20.0}}, {"a": row})
