@@ -87,3 +87,10 @@ def test_quick_compare_writes_results(tmp_path: Path) -> None:
 
 def test_bad_seeds_exit_2(tmp_path: Path) -> None:
     assert main(["compare", "--quick", "--seeds", "0", "--out", str(tmp_path)]) == 2
+
+
+@pytest.mark.parametrize("flag, value", [("--env-steps", "0"), ("--iterations", "0")])
+def test_bad_budget_exits_2_and_trains_nothing(tmp_path: Path, flag: str, value: str, capsys) -> None:
+    assert main(["compare", flag, value, "--out", str(tmp_path / "out")]) == 2
+    assert "--env-steps and --iterations must be >= 1" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

@@ -34,11 +34,10 @@ from scipy import stats
 from marl_arms.config import TASKS
 from marl_arms.controllers import ik_reference, with_task
 from marl_arms.metrics import jsonable
-from marl_arms.referee import evaluate_loaded
 from marl_arms.safety import DEFAULT_MARGIN
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
-from trainers.jobs import CURVES, FILTERED, Job, LocalLauncher, RayLauncher, refresh_curves, run_job
+from trainers.jobs import CURVES, FILTERED, Job, LocalLauncher, RayLauncher, evaluate_both, refresh_curves, run_job
 from trainers.loading import from_fk_model
 from trainers.release import median_row, release_row
 from trainers.runner import atomic_write_text
@@ -157,9 +156,7 @@ def reference_rows(settings: CompareSettings) -> list[dict]:
     rows = []
     for item in loaded:  # the episode length of the RL runs, for the same episodes
         item.env_config = type(env).from_dict({**item.env_config.to_dict(), "max_steps": env.max_steps})
-        metrics = evaluate_loaded(item, settings.eval_episodes, settings.eval_seed)
-        filtered = evaluate_loaded(item, settings.eval_episodes, settings.eval_seed, settings.safety_margin)
-        metrics.update({FILTERED + k: v for k, v in filtered.items() if isinstance(v, (int, float))})
+        metrics = evaluate_both(item, settings.eval_episodes, settings.eval_seed, settings.safety_margin)
         metrics.update(trainer=item.name, seed=0, run_dir=item.source, train_seconds=0.0, env_steps=0)
         rows.append(metrics)
     return rows

@@ -31,6 +31,7 @@ from typing import Any
 
 import yaml
 
+from marl_arms.controllers import LoadedController
 from marl_arms.metrics import jsonable
 from marl_arms.referee import evaluate_loaded
 from marl_arms.safety import DEFAULT_MARGIN
@@ -119,10 +120,8 @@ def run_job(job: Job) -> dict:
     start = time.perf_counter()
     train(config, run_dir, resume=state == "resume", evaluate_after=False)
     seconds = time.perf_counter() - start
-    loaded = load_controller(run_dir, task=config.env["task"])
-    metrics = evaluate_loaded(loaded, job.eval_episodes, job.eval_seed)
-    filtered = evaluate_loaded(loaded, job.eval_episodes, job.eval_seed, job.safety_margin)
-    metrics.update({FILTERED + k: v for k, v in filtered.items() if isinstance(v, (int, float))})
+    metrics = evaluate_both(load_controller(run_dir, task=config.env["task"]), job.eval_episodes, job.eval_seed,
+                            job.safety_margin)
     per_iteration = config.num_envs * config.runner["num_steps_per_env"]
     metrics.update(trainer=job.trainer, seed=job.seed, run_dir=str(run_dir), train_seconds=seconds,
                    env_steps=config.iterations * per_iteration, seconds_per_iteration=seconds / config.iterations,
@@ -131,6 +130,15 @@ def run_job(job: Job) -> dict:
     row = jsonable(metrics)
     _write_row(job, {"config": jsonable(job.config), "row": row})
     return row
+
+
+def evaluate_both(loaded: LoadedController, episodes: int, seed: int, safety_margin: float) -> dict:
+    """``loaded`` on the same episodes alone and behind the safety filter: the metrics alone, and the numeric ones
+    behind the filter with the :data:`FILTERED` prefix."""
+    metrics = evaluate_loaded(loaded, episodes, seed)
+    filtered = evaluate_loaded(loaded, episodes, seed, safety_margin)
+    metrics.update({FILTERED + k: v for k, v in filtered.items() if isinstance(v, (int, float))})
+    return metrics
 
 
 def read_curves(run_dir: str | Path, per_iteration: int) -> dict[str, dict[str, list[float]]]:
