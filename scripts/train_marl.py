@@ -1,9 +1,10 @@
-"""The main job: train MAPPO (or IPPO / the joint policy) on the dual-arm task, then evaluate it with coal.
+"""The main job: train MAPPO (or another trainer) on the dual-arm task, then evaluate it with coal.
 
 With no arguments: MAPPO on ``reach`` with the embedded default config (``trainers/defaults.py``, the same values as
 ``configs/mappo.yaml``) on CPU, then a 1,000-episode evaluation on the coal ParallelEnv.
 
-    python scripts/train_marl.py [--trainer mappo|ippo|joint] [--task reach|track] [--config FILE]
+    python scripts/train_marl.py [--trainer mappo|ippo|joint|mappo_lagrangian|ippo_lagrangian]
+        [--task reach|cross|track] [--config FILE]
         [--seed S] [--device cpu|cuda] [--num-envs N] [--iterations I] [--run-dir DIR] [--resume RUN_DIR]
         [--set key.sub=value ...]
 

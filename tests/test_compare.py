@@ -65,6 +65,7 @@ def test_quick_compare_writes_results(tmp_path: Path) -> None:
     for trainer in ("mappo", "ippo", "joint", "ik"):
         assert f"| {trainer} |" in alone and f"| {trainer} |" in behind
     assert "safety_filter_interventions" in behind and "safety_filter_interventions" not in alone
+    assert "success_10mm_no_collision_rate" in alone and "success_10mm_no_collision_rate" in behind
     assert len(list((out / "rows").glob("*.json"))) == 3 * 2
     rows = {r["seed"]: r for r in json.loads((out / "runs.json").read_text())["runs"] if r["trainer"] == "joint"}
     released = json.loads((tmp_path / "policies" / "joint_reach" / "eval.json").read_text())

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from trainers.compare import CompareSettings, jobs_of
-from trainers.jobs import ROW_FILE, LocalLauncher, RayLauncher, job_state, run_job
+from trainers.jobs import ROW_FILE, LocalLauncher, RayLauncher, job_state, run_job, sittings_seconds
 
 FAST = ["compile_env=false", "runner.torch_compile_mode=null", "torch_threads=1", "env.max_steps=20"]
 
@@ -30,8 +30,11 @@ def test_finished_jobs_are_skipped_and_interrupted_ones_resumed(tmp_path: Path) 
     assert job_state(job) == "done"  # the committed copy under rows/ is enough
     Path(job.row_copy).unlink()  # as if the process died after training, before its row was written
     assert job_state(job) == "resume"
+    earlier = sittings_seconds(job.run_dir)
+    assert 0 < earlier <= row["train_seconds"]  # the first sitting's events span its iterations
     resumed = run_job(job)
     assert resumed["resumed"] and resumed["pos_error_mm_mean"] == row["pos_error_mm_mean"]  # same checkpoint
+    assert resumed["train_seconds_earlier"] == earlier and resumed["train_seconds"] > earlier  # both sittings count
 
 
 def test_a_row_copy_survives_a_fresh_machine(tmp_path: Path) -> None:

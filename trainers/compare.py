@@ -43,9 +43,10 @@ from trainers.release import median_row, release_row
 from trainers.runner import atomic_write_text
 
 HEADLINE = ("pos_error_mm_mean", "pos_error_mm_median", "pos_error_mm_p95", "success_rate_5mm", "success_rate_10mm",
-            "collision_rate", "self_collision_rate", "safety_filter_interventions", "paper_accuracy", "tracking_rms_mm",
-            "train_seconds", "env_steps")
-"""The tables' columns (those present in the rows)."""
+            "collision_rate", "self_collision_rate", "success_10mm_no_collision_rate", "safety_filter_interventions",
+            "paper_accuracy", "tracking_rms_mm", "train_seconds", "env_steps")
+"""The tables' columns (those present in the rows). ``success_rate_*`` count arm-episodes (each arm's final error);
+``success_10mm_no_collision_rate`` counts episodes: both arms within 10 mm and no inter-arm or self collision."""
 SHARED = ("train_seconds", "env_steps")
 """Columns that are the run's, not the evaluation's (the same in both tables)."""
 READING = ("pos_error_mm_mean", "pos_error_mm_p95", "success_rate_10mm", "collision_rate")
@@ -53,7 +54,7 @@ READING = ("pos_error_mm_mean", "pos_error_mm_p95", "success_rate_10mm", "collis
 LOG_CURVES = ("final_pos_error_mm",)
 """Curves drawn on a log scale: the error falls from half a metre to millimetres."""
 PERCENT = ("success_rate_5mm", "success_rate_10mm", "collision_rate", "self_collision_rate",
-           "safety_filter_interventions")
+           "success_10mm_no_collision_rate", "safety_filter_interventions")
 
 
 @dataclass

@@ -8,7 +8,8 @@ job idempotent:
   comparison keeps them under ``<out>/rows/``, which is committed, while run folders are not). A job whose row
   (either copy) matches its config is **skipped** (its row is read back);
 * a run folder with checkpoints of the same ``config.yaml`` but no row was interrupted: it is **resumed** from its
-  latest checkpoint (optimizer, normalisers and iteration restored by :func:`trainers.train.train`);
+  latest checkpoint (optimizer, normalisers and iteration restored by :func:`trainers.train.train`), and its
+  ``train_seconds`` counts the earlier sittings too (:func:`sittings_seconds`);
 * anything else starts fresh (a run folder of another config is refused rather than overwritten).
 
 Launchers run a list of jobs and return their rows in order: :class:`LocalLauncher` (``--jobs N`` local processes;
@@ -117,15 +118,16 @@ def run_job(job: Job) -> dict:
     if state == "done":
         return finished_row(job)
     config = TrainConfig.from_dict(job.config)
+    earlier = sittings_seconds(run_dir) if state == "resume" else 0.0
     start = time.perf_counter()
     train(config, run_dir, resume=state == "resume", evaluate_after=False)
-    seconds = time.perf_counter() - start
+    seconds = earlier + time.perf_counter() - start
     metrics = evaluate_both(load_controller(run_dir, task=config.env["task"]), job.eval_episodes, job.eval_seed,
                             job.safety_margin)
     per_iteration = config.num_envs * config.runner["num_steps_per_env"]
     metrics.update(trainer=job.trainer, seed=job.seed, run_dir=str(run_dir), train_seconds=seconds,
                    env_steps=config.iterations * per_iteration, seconds_per_iteration=seconds / config.iterations,
-                   iterations_done=config.iterations, resumed=state == "resume",
+                   iterations_done=config.iterations, resumed=state == "resume", train_seconds_earlier=earlier,
                    curves=read_curves(run_dir, per_iteration))
     row = jsonable(metrics)
     _write_row(job, {"config": jsonable(job.config), "row": row})
@@ -139,6 +141,19 @@ def evaluate_both(loaded: LoadedController, episodes: int, seed: int, safety_mar
     filtered = evaluate_loaded(loaded, episodes, seed, safety_margin)
     metrics.update({FILTERED + k: v for k, v in filtered.items() if isinstance(v, (int, float))})
     return metrics
+
+
+def sittings_seconds(run_dir: str | Path) -> float:
+    """Training time already spent in ``run_dir``: the sum over its TensorBoard event files (one per sitting) of the
+    span from the first to the last event. An interrupted job's ``train_seconds`` adds this to the time of the
+    sitting that finishes it (the earlier sittings' start-up before their first event is not counted: seconds)."""
+    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader  # heavy; only here
+
+    total = 0.0
+    for path in sorted(Path(run_dir).glob("events.out.tfevents.*")):
+        times = [event.wall_time for event in EventFileLoader(str(path)).Load()]
+        total += max(times) - min(times) if times else 0.0
+    return total
 
 
 def read_curves(run_dir: str | Path, per_iteration: int) -> dict[str, dict[str, list[float]]]:

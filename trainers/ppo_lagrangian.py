@@ -19,9 +19,10 @@ Intelligence 2023) for this project's agent-row batches (``class_name: trainers.
 * **λ ≥ 0**: dual ascent once per iteration, ``λ ← max(0, λ + lagrangian_lr · (J_c − cost_limit))``, with ``J_c``
   the mean cost of the episodes that ended during the rollout (steps near contact per episode), optionally capped at
   ``lagrangian_max`` (OmniSafe's ``lagrangian_upper_bound``). Why a cap: the dual ascent sees the *stochastic*
-  training policy, whose exploration noise keeps near-contact steps above a tight limit that the deterministic policy
-  already meets, so λ rises all run (to 13.7 in a 13-minute reach run at limit 0.05) and the reward's share of the
-  standardised advantage falls to ``1 / (1 + λ)``: the final error grew from 0.9 to 2.4 mm median.
+  training policy, whose exploration noise keeps near-contact steps above a tight limit (at limit 0.05 a 13-minute
+  reach run's training episodes cost 0.1-0.6 to the end, the deterministic policy 0.14 on 10,000 episodes), so λ
+  rises all run (to 12-14) and the reward's share of the standardised advantage falls to ``1 / (1 + λ)``: the final
+  error grew from 0.9 to 2.4 mm median.
 
 Why ``lagrangian_lr`` is large (0.05 by default): the published rates (1e-7 to 1e-5 with λ₀ 0.78) leave λ
 practically constant over a run, i.e. a fixed penalty. At 0.05, an episode cost 10 above the limit raises λ by 0.5

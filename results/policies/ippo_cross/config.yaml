@@ -1,5 +1,5 @@
 trainer: ippo
-seed: 0
+seed: 4
 device: cpu
 num_envs: 1024
 iterations: 204

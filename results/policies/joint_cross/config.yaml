@@ -1,5 +1,5 @@
 trainer: joint
-seed: 1
+seed: 2
 device: cpu
 num_envs: 1024
 iterations: 204

@@ -1,5 +1,5 @@
 trainer: mappo_lagrangian
-seed: 0
+seed: 2
 device: cpu
 num_envs: 1024
 iterations: 204
