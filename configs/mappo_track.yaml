@@ -20,6 +20,7 @@ eval_safety_filter: true
 env:
   task: track
   target: position
+  observe_target_motion: false
   max_steps: 100
   dt: 0.05
   action_mode: delta

@@ -51,6 +51,8 @@ from marl_arms.simulator import (
     CLEARANCE_SLOT,
     ERROR_SLOT,
     FINE_ORIENT_RADIUS,
+    MOTION_SLOTS,
+    POSE_SLOTS,
     STATE_DIM,
     Episode,
     fine_error,
@@ -748,7 +750,8 @@ class BatchedDualArmEnv:
         return self._target_rot[t.clamp(0, self.max_steps), self._rows]
 
     def _state_feature_first(self) -> torch.Tensor:
-        """The global state with the feature axis first. Shape: (37, N), or (43, N) with ``target: pose``."""
+        """The global state with the feature axis first. Shape: (S, N), S = :func:`~marl_arms.simulator.state_dim`:
+        37, plus 6 with ``target: pose``, plus 6 with ``observe_target_motion``."""
         n = self.num_envs
         target = self._target(self.t + 1)
         rows = lambda v: v.permute(1, 0, 2).reshape(-1, n)  # noqa: E731 - (k, 2, N) -> (2k, N), arm-major
@@ -757,6 +760,8 @@ class BatchedDualArmEnv:
                  time_left[None], self._sep]
         if self._pose:  # both arms' rotation errors to the next step's target, arm-major: (6, N)
             parts.append(rotation_error(self._rotation_target(self.t + 1), self._hand_rot).reshape(n, 6).T)
+        if self.config.observe_target_motion:  # both arms' target motion over the next step, arm-major: (6, N)
+            parts.append(rows(self._target(self.t + 2) - target))
         return torch.cat(parts, 0)
 
     def state(self) -> torch.Tensor:
@@ -764,16 +769,23 @@ class BatchedDualArmEnv:
         return self._state_feature_first().T
 
     def observe(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(observations (N, 2, 38), state (N, 37))`` (44 and 43 with ``target: pose``); observations: an affine
+        """``(observations (N, 2, 38), state (N, 37))`` (the longer layouts of ``target: pose`` and
+        ``observe_target_motion``: see the env card); observations: an affine
         map of the state, the fine error, the near-contact clearance and (pose) the own rotation error."""
         s = self._state_feature_first()
         affine = (self._obs_matrix @ s[:STATE_DIM] + self._obs_offset).T.reshape(self.num_envs, 2, AFFINE_OBS_DIM)
         contact = near_contact(affine[..., CLEARANCE_SLOT:CLEARANCE_SLOT + 1], self.config.collision_threshold)
         parts = [affine, fine_error(affine[..., ERROR_SLOT:ERROR_SLOT + 3]), contact]
         if self._pose:  # own rotation error in the own base frame, then magnified
-            local = (self._base_rot.transpose(-1, -2) @ s[STATE_DIM:].T.reshape(self.num_envs, 2, 3, 1))[..., 0]
+            local = self._to_base(s[STATE_DIM:STATE_DIM + POSE_SLOTS])
             parts += [local, fine_error(local, FINE_ORIENT_RADIUS)]
+        if self.config.observe_target_motion:  # own target motion in the own base frame
+            parts.append(self._to_base(s[-2 * MOTION_SLOTS:]))
         return torch.cat(parts, -1), s.T
+
+    def _to_base(self, world: torch.Tensor) -> torch.Tensor:
+        """Each arm's world direction (arm-major rows, shape (6, N)) in its own base frame. Shape: (N, 2, 3)."""
+        return (self._base_rot.transpose(-1, -2) @ world.T.reshape(self.num_envs, 2, 3, 1))[..., 0]
 
     def observations(self) -> torch.Tensor:
         """Per-agent observations. Shape: (N, 2, 38)."""

@@ -56,6 +56,10 @@ class EnvConfig:
     target: str = "position"
     """``position``: each arm's target is a point (the paper's reward); ``pose``: a full end-effector pose ⟨p, φ⟩,
     scored by the position error and the geodesic angle to the target rotation (see the env card)."""
+    observe_target_motion: bool = False
+    """Feed-forward input: append each arm's target motion over the next step, ``l(t+2) - l(t+1)`` (m), to the
+    observation (own, own base frame: 3 slots) and the state (both arms, world: 6 slots). Zero on static tasks;
+    ``False`` keeps the paper's ``s_t = <q_t, l_{t+1}>`` and the default layout."""
     max_steps: int = 100
     """Episode length; the episode is truncated after this many steps."""
     dt: float = 0.05
@@ -126,6 +130,9 @@ class EnvConfig:
         _choice("task", self.task, TASKS)
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("target", self.target, TARGETS)
+        if not isinstance(self.observe_target_motion, (bool, np.bool_)):
+            raise ValueError(f"observe_target_motion must be true or false, got {self.observe_target_motion!r}")
+        self.observe_target_motion = bool(self.observe_target_motion)
         _integer("max_steps", self.max_steps, 1)
         _integer("max_sampling_tries", self.max_sampling_tries, 1)
         for name in ("dt", "max_joint_speed", "max_ee_speed", "max_ee_angular_speed", "task_damping",

@@ -4,8 +4,8 @@
 Import             ``from marl_arms import parallel_env, env, raw_env``
 Agents             ``arm_0`` (right shoulder), ``arm_1`` (left shoulder)
 Action (each)      ``Box(-1, 1, (7,), float32)``
-Observation        ``Box((38,), float64)``; ``Box((44,), float64)`` with ``target="pose"``
-State              ``Box((37,), float64)``; ``Box((43,), float64)`` with ``target="pose"``
+Observation        ``Box((38,), float64)``; +6 with ``target="pose"``, +3 with ``observe_target_motion=True``
+State              ``Box((37,), float64)``; +6 with ``target="pose"``, +6 with ``observe_target_motion=True``
 =================  ==========================================================================================
 
 Two arms with Table 1's kinematics sit on a torso whose shoulders are 0.30 m apart and turned 70° inward, so their
@@ -64,12 +64,18 @@ index    meaning                             unit   range
          ``log(R_t(t+1) Rᵀ)``, base frame
          (norm: the geodesic angle)
 41-43    (pose) ``e / max(|e|, 0.05 rad)``   1      [-1, 1]
+last 3   (``observe_target_motion``) own     m      [-2, 2]
+         target's motion over the next
+         step ``l_i(t+2) - l_i(t+1)``, own
+         base frame (a feed-forward input;
+         0 on static tasks)
 =======  ==================================  =====  ===================
 
 **State** (``state()``, for a centralised critic): ``q_0, q_1`` (0-13), targets of arm 0 and 1 (14-19), end
 effectors (20-25), errors target - end effector (26-31), clearance (32), share of the episode left (33), the
 separation direction from arm 0 to arm 1 (34-36; the axis of the closest capsule pair, coal's ``normal``); with
-``target="pose"`` the rotation errors of arm 0 and arm 1 in the world frame (37-42).
+``target="pose"`` the rotation errors of arm 0 and arm 1 in the world frame (37-42); with
+``observe_target_motion=True`` the target motion ``l(t+2) - l(t+1)`` of arm 0 and arm 1 (world, the last 6).
 
 **Reward of agent i**: the weighted terms of ``config.rewards`` (:mod:`marl_arms.rewards`): its own position error
 (``position_error_l2``, ``position_error_tanh``), its own motion cost ``sum |Δq|`` (``motion_l1``), the *shared*
@@ -99,7 +105,8 @@ motion from start to target collides in 46.8 % of 1,000 such episodes (``reach``
 
 Version history: v0 — first release; v0.1 — task ``cross`` (``cross_margin``), ``cost_margin`` (the batched env's
 safety cost); v0.2 — flat ``reward/<term>`` infos instead of the nested ``reward_terms``, ``action_mode="task"``
-(``max_ee_speed``, ``max_ee_angular_speed``, ``task_damping``) and ``target="pose"`` (default layouts unchanged).
+(``max_ee_speed``, ``max_ee_angular_speed``, ``task_damping``) and ``target="pose"`` (default layouts unchanged);
+v0.3 — ``observe_target_motion`` (opt-in feed-forward slots; default layouts unchanged).
 """
 
 from __future__ import annotations
@@ -115,7 +122,7 @@ from pettingzoo import ParallelEnv
 from marl_arms.config import EnvConfig
 from marl_arms.costs import near_collision
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
-from marl_arms.simulator import OBS_DIM, STATE_DIM, DualArmSim, Episode, observation_dim, state_dim
+from marl_arms.simulator import OBS_DIM, POSE_SLOTS, STATE_DIM, DualArmSim, Episode, observation_dim, state_dim
 
 AGENTS = ("arm_0", "arm_1")
 POS_BOUND = 2.0
@@ -143,9 +150,10 @@ def _observation_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     low[29], high[29] = -1.0, 3.0
     low[30], high[30] = 0.0, 1.0
     low[37], high[37] = -1.0, 1.0
-    low[OBS_DIM:OBS_DIM + 3], high[OBS_DIM:OBS_DIM + 3] = -math.pi, math.pi  # rotation error (target: pose)
-    low[OBS_DIM + 3:], high[OBS_DIM + 3:] = -1.0, 1.0
-    return low, high
+    if config.target == "pose":
+        low[OBS_DIM:OBS_DIM + 3], high[OBS_DIM:OBS_DIM + 3] = -math.pi, math.pi  # rotation error
+        low[OBS_DIM + 3:OBS_DIM + POSE_SLOTS], high[OBS_DIM + 3:OBS_DIM + POSE_SLOTS] = -1.0, 1.0
+    return low, high  # the target motion (observe_target_motion, last slots) stays within POS_BOUND
 
 
 def _state_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -153,7 +161,8 @@ def _state_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     low[0:14], high[0:14] = np.tile(JOINT_LOWER, 2), np.tile(JOINT_UPPER, 2)
     low[32], high[32] = -1.0, 3.0
     low[33], high[33] = 0.0, 1.0
-    low[STATE_DIM:], high[STATE_DIM:] = -math.pi, math.pi
+    if config.target == "pose":
+        low[STATE_DIM:STATE_DIM + POSE_SLOTS], high[STATE_DIM:STATE_DIM + POSE_SLOTS] = -math.pi, math.pi
     return low, high
 
 
@@ -212,7 +221,7 @@ class DualArmParallelEnv(ParallelEnv):
     # PettingZoo checks that these return the same object every call
     @functools.cache  # noqa: B019 - two agents, lives as long as the env
     def observation_space(self, agent: str) -> spaces.Box:
-        """Observation space of ``agent`` (shape (38,), or (44,) with ``target: pose``)."""
+        """Observation space of ``agent`` (shape (:func:`~marl_arms.simulator.observation_dim`,): 38 by default)."""
         self._check_agent(agent)
         low, high = _observation_bounds(self.config)
         return spaces.Box(low, high, dtype=np.float64)
@@ -292,7 +301,7 @@ class DualArmParallelEnv(ParallelEnv):
         }
 
     def state(self) -> np.ndarray:
-        """The global state (shape (37,), or (43,) with ``target: pose``)."""
+        """The global state (shape (:func:`~marl_arms.simulator.state_dim`,): 37 by default)."""
         return self.sim.state()
 
     def render(self) -> np.ndarray | None:

@@ -42,14 +42,21 @@ FINE_ORIENT_RADIUS = 0.05
 """Radius of the magnified rotation error (rad): observation slots 41-43 hold ``e / max(|e|, r)``."""
 
 
+MOTION_SLOTS = 3
+"""Extra slots of ``observe_target_motion``, always the last ones: the observation's own target motion
+``l(t+2) - l(t+1)`` (own base frame), the state's ``2 * 3`` of both arms (world, arm-major)."""
+
+
 def observation_dim(config: EnvConfig) -> int:
-    """Length of an agent's observation: 38, or 44 with ``target: pose``."""
-    return OBS_DIM + (POSE_SLOTS if config.target == "pose" else 0)
+    """Length of an agent's observation: 38, plus 6 with ``target: pose``, plus 3 with ``observe_target_motion``."""
+    return OBS_DIM + (POSE_SLOTS if config.target == "pose" else 0) + (
+        MOTION_SLOTS if config.observe_target_motion else 0)
 
 
 def state_dim(config: EnvConfig) -> int:
-    """Length of the global state: 37, or 43 with ``target: pose``."""
-    return STATE_DIM + (POSE_SLOTS if config.target == "pose" else 0)
+    """Length of the global state: 37, plus 6 with ``target: pose``, plus 6 with ``observe_target_motion``."""
+    return STATE_DIM + (POSE_SLOTS if config.target == "pose" else 0) + (
+        2 * MOTION_SLOTS if config.observe_target_motion else 0)
 
 
 def _observation_index() -> np.ndarray:
@@ -404,7 +411,10 @@ class DualArmSim:
             self.orient_error = np.sqrt((now * now).sum(-1))
             upcoming = now if self.config.task in STATIC_TASKS else rotation_error(
                 self.target_rot[min(self.t + 1, self.config.max_steps)], hand)
-            self._state[STATE_DIM:] = upcoming.reshape(-1)
+            self._state[STATE_DIM:STATE_DIM + POSE_SLOTS] = upcoming.reshape(-1)
+        if self.config.observe_target_motion:
+            after = self.target_pos[min(self.t + 2, self.config.max_steps)]
+            self._state[-2 * MOTION_SLOTS:] = (after - self.current_target()).reshape(-1)
         return self.pos_error
 
     # ------------------------------------------------------------------ views
@@ -417,18 +427,24 @@ class DualArmSim:
         near-contact clearance.
 
         Returns:
-            Shape: (2, 38), or (2, 44) with ``target: pose`` (the rotation errors appended).
+            Shape: (2, 38), plus the rotation errors (6) with ``target: pose``, plus the own target motion (3) with
+            ``observe_target_motion``.
         """
         out = np.empty((2, observation_dim(self.config)))
         _observe(self._obs_matrix, self._obs_offset, self._state, ERROR_SLOT, FINE_ERROR_RADIUS, CLEARANCE_SLOT,
                  self.config.collision_threshold, NEAR_CONTACT_SCALE, out)
         if self._pose:
-            local = np.einsum("aji,aj->ai", self.base_poses[:, :3, :3], self._state[STATE_DIM:].reshape(2, 3))
+            local = self._to_base(self._state[STATE_DIM:STATE_DIM + POSE_SLOTS])
             out[:, OBS_DIM:OBS_DIM + 3] = local
-            out[:, OBS_DIM + 3:] = fine_error(local, FINE_ORIENT_RADIUS)
+            out[:, OBS_DIM + 3:OBS_DIM + POSE_SLOTS] = fine_error(local, FINE_ORIENT_RADIUS)
+        if self.config.observe_target_motion:
+            out[:, -MOTION_SLOTS:] = self._to_base(self._state[-2 * MOTION_SLOTS:])
         return out
 
+    def _to_base(self, world: np.ndarray) -> np.ndarray:
+        """Each arm's world direction (flat, arm-major: shape (6,)) in its own base frame. Shape: (2, 3)."""
+        return np.einsum("aji,aj->ai", self.base_poses[:, :3, :3], world.reshape(2, 3))
+
     def state(self) -> np.ndarray:
-        """The global state for a centralised critic (see the env card). Shape: (37,), or (43,) with ``target:
-        pose``."""
+        """The global state for a centralised critic (see the env card). Shape: (:func:`state_dim`,)."""
         return self._state.copy()

@@ -36,7 +36,7 @@ from marl_arms.evaluation import Controller
 from marl_arms.ik import dls_step, geometric_jacobian
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, forward_kinematics
 from marl_arms.orientation import rotation_error, rotation_matrix
-from marl_arms.simulator import STATE_DIM
+from marl_arms.simulator import POSE_SLOTS, STATE_DIM
 
 TARGETS, HANDS, TIME_LEFT = slice(14, 20), slice(20, 26), 33
 """Slots of the global state: the targets l_{t+1}, the end effectors (world, m), the share of the episode left."""
@@ -115,7 +115,7 @@ def resolved_rate_tracker(config: EnvConfig, gain: float = 0.5, feedforward: boo
         jac = geometric_jacobian(frames)  # world: (E, 2, 6, 7)
         if pose:  # the same law on SO(3): target rotations from the observed rotation errors
             hand_rot = frames[..., -1, :3, :3].numpy()
-            target_rot = rotation_matrix(state[:, STATE_DIM:].reshape(-1, 2, 3)) @ hand_rot
+            target_rot = rotation_matrix(state[:, STATE_DIM:STATE_DIM + POSE_SLOTS].reshape(-1, 2, 3)) @ hand_rot
             turn = _step(memory, "target_rot", target_rot, hand_rot, starting, gain, feedforward,
                          lambda a, b: rotation_error(a, b))
             weight = torch.tensor([1.0] * 3 + [ROTATION_LEVER] * 3, dtype=jac.dtype)  # metres per radian

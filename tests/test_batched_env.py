@@ -57,6 +57,12 @@ def test_equal_to_parallel_env_with_pose_targets(task: str, action_mode: str, dt
 
 
 @pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
+@pytest.mark.parametrize("task, target", [("reach", "position"), ("track", "position"), ("track", "pose")])
+def test_equal_to_parallel_env_with_target_motion(task: str, target: str, dtype: torch.dtype, tol: float) -> None:
+    _check_equal(task, "delta", dtype, tol, "torch", target=target, observe_target_motion=True)
+
+
+@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
 @pytest.mark.parametrize("task", ["reach", "track"])
 def test_equal_to_parallel_env_with_the_joint_limit_term(task: str, dtype: torch.dtype, tol: float) -> None:
     rewards = {**default_rewards(), "joint_pos_limits": {"weight": -1.0, "margin": 0.2}}
@@ -79,10 +85,10 @@ def test_compiled_step_with_the_joint_limit_term_equals_eager() -> None:
 
 
 def _check_equal(task: str, action_mode: str, dtype: torch.dtype, tol: float, backend: str,
-                 target: str = "position", rewards: dict | None = None) -> None:
+                 target: str = "position", rewards: dict | None = None, **options) -> None:
     """Whole consecutive episodes from the same Episodes and actions: every step's outputs agree to ``tol``."""
     config = EnvConfig(task=task, action_mode=action_mode, max_steps=MAX_STEPS, target=target,
-                       **({} if rewards is None else {"rewards": rewards}))
+                       **({} if rewards is None else {"rewards": rewards}), **options)
     reference_env = DualArmParallelEnv(config)
     rng = np.random.default_rng(7)
     env = BatchedDualArmEnv(config, NUM_ENVS, dtype=dtype, seed=3, collision_backend=backend)

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from marl_arms.config import EnvConfig
+from marl_arms.config import TASKS, EnvConfig
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
 
@@ -15,9 +15,9 @@ CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
 
 @pytest.mark.parametrize("trainer", TRAINERS)
-@pytest.mark.parametrize("task", ["reach", "track"])
+@pytest.mark.parametrize("task", TASKS)
 def test_yaml_equals_embedded_default(trainer, task):
-    name = trainer if task == "reach" else f"{trainer}_track"
+    name = trainer if task == "reach" else f"{trainer}_{task}"
     from_file = TrainConfig.from_yaml(str(CONFIGS / f"{name}.yaml"))
     assert from_file.to_dict() == TrainConfig.from_dict(default_config(trainer, task)).to_dict()
 

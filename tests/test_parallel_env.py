@@ -135,6 +135,33 @@ def test_track_targets_move_and_state_holds_next_point():
     assert step_sizes.max() < 0.05  # smooth: below 5 cm per step
 
 
+@pytest.mark.parametrize("target", ["position", "pose"])
+def test_target_motion_slots_hold_the_next_steps_motion(target):
+    e = parallel_env(task="track", target=target, observe_target_motion=True, max_steps=40)
+    obs, _ = e.reset(seed=0)
+    assert obs["arm_0"].shape == e.observation_space("arm_0").shape == (38 + 3 + (6 if target == "pose" else 0),)
+    poses, plain = e.sim.base_poses, parallel_env(task="track", target=target, max_steps=40)
+    plain_obs, _ = plain.reset(seed=0)
+    for t in range(40):
+        motion = e.sim.target_pos[min(t + 2, 40)] - e.sim.target_pos[min(t + 1, 40)]  # (2, 3), world
+        np.testing.assert_allclose(e.state()[-6:], motion.reshape(-1), atol=1e-12)
+        for i, agent in enumerate(e.agents):
+            np.testing.assert_allclose(obs[agent][-3:], poses[i, :3, :3].T @ motion[i], atol=1e-12)
+            np.testing.assert_array_equal(obs[agent][:-3], plain_obs[agent])  # the other slots are the plain layout
+        if t == 39:  # l(t+2) = l(t+1): the trajectory ends at step 40
+            assert not obs["arm_0"][-3:].any()  # past the trajectory's end the target stands still
+        actions = {a: e.action_space(a).sample() for a in e.agents}
+        obs, *_ = e.step(actions)
+        plain_obs, *_ = plain.step(actions)
+
+
+def test_target_motion_is_zero_on_static_tasks():
+    e = parallel_env(task="reach", observe_target_motion=True, max_steps=10)
+    obs, _ = e.reset(seed=0)
+    assert not obs["arm_1"][-3:].any() and not e.state()[-6:].any()
+    parallel_api_test(parallel_env(task="track", observe_target_motion=True, max_steps=30), num_cycles=40)
+
+
 def test_truncation_at_max_steps(small_env):
     small_env.reset(seed=0)
     for t in range(small_env.config.max_steps):
@@ -204,6 +231,7 @@ def test_bad_action_is_rejected_and_changes_nothing(actions, message):
     ({"collision_threshold": -0.1}, "collision_threshold.*>= 0.*-0.1"),
     ({"task": "juggle"}, "task.*reach.*cross.*track.*juggle"),
     ({"cross_margin": -0.1}, "cross_margin.*>= 0.*-0.1"),
+    ({"observe_target_motion": "yes"}, "observe_target_motion.*true or false.*'yes'"),
     ({"max_steps": 0}, "max_steps.*>= 1"),
     ({"link_radii": [0.1, 0.1]}, "link_radii.*3"),
     ({"base_poses": np.eye(4).tolist()}, "base_poses.*\\(2, 4, 4\\)"),
