@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from trainers.compare import CompareSettings, jobs_of
-from trainers.jobs import ROW_FILE, LocalLauncher, RayLauncher, job_state, run_job, sittings_seconds
+from trainers.jobs import ROW_FILE, LocalLauncher, RayLauncher, job_state, read_curves, run_job, sittings_seconds
 
 FAST = ["compile_env=false", "runner.torch_compile_mode=null", "torch_threads=1", "env.max_steps=20"]
 
@@ -35,6 +35,31 @@ def test_finished_jobs_are_skipped_and_interrupted_ones_resumed(tmp_path: Path) 
     resumed = run_job(job)
     assert resumed["resumed"] and resumed["pos_error_mm_mean"] == row["pos_error_mm_mean"]  # same checkpoint
     assert resumed["train_seconds_earlier"] == earlier and resumed["train_seconds"] > earlier  # both sittings count
+
+
+def _write_events(path: Path, events: list[tuple[float, int, float]]) -> None:
+    """An event file of ``(wall time, iteration, final error)`` scalars, written with the wall times given."""
+    from tensorboard.compat.proto.event_pb2 import Event
+    from tensorboard.compat.proto.summary_pb2 import Summary
+    from tensorboard.summary.writer.record_writer import RecordWriter
+
+    with path.open("wb") as f:
+        writer = RecordWriter(f)
+        for wall_time, step, value in events:
+            summary = Summary(value=[Summary.Value(tag="Metrics/final_pos_error_mm", simple_value=value)])
+            writer.write(Event(wall_time=wall_time, step=step, summary=summary).SerializeToString())
+
+
+def test_curves_of_a_resumed_run_leave_the_idle_gap_out(tmp_path: Path) -> None:
+    _write_events(tmp_path / "events.out.tfevents.1000.host.1.0", [(1000.0, 0, 50.0), (1010.0, 1, 40.0),
+                                                                  (1020.0, 2, 30.0)])
+    # resumed an hour later from iteration 1's checkpoint: iteration 2 is redone
+    _write_events(tmp_path / "events.out.tfevents.4600.host.2.0", [(4600.0, 2, 25.0), (4610.0, 3, 20.0)])
+    curve = read_curves(tmp_path, per_iteration=100)["final_pos_error_mm"]
+    assert curve["env_steps"] == [100.0, 200.0, 300.0, 400.0]
+    assert curve["value"] == [50.0, 40.0, 25.0, 20.0]  # the redone iteration keeps its last value
+    assert curve["wall_seconds"] == [0.0, 10.0, 20.0, 30.0]  # 20 s in the first sitting, 10 in the second
+    assert sittings_seconds(tmp_path) == 30.0
 
 
 def test_a_row_copy_survives_a_fresh_machine(tmp_path: Path) -> None:

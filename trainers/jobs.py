@@ -143,38 +143,49 @@ def evaluate_both(loaded: LoadedController, episodes: int, seed: int, safety_mar
     return metrics
 
 
+def _event_files(run_dir: str | Path) -> list[Path]:
+    """The run's TensorBoard event files, one per sitting, in the order they were written (their names start with the
+    creation time in seconds)."""
+    return sorted(Path(run_dir).glob("events.out.tfevents.*"))
+
+
+def _span(path: Path) -> tuple[float, float]:
+    """First and last wall time of one event file (s); ``(0, 0)`` when it holds no event."""
+    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader  # heavy; only here
+
+    times = [event.wall_time for event in EventFileLoader(str(path)).Load()]
+    return (min(times), max(times)) if times else (0.0, 0.0)
+
+
 def sittings_seconds(run_dir: str | Path) -> float:
     """Training time already spent in ``run_dir``: the sum over its TensorBoard event files (one per sitting) of the
     span from the first to the last event. An interrupted job's ``train_seconds`` adds this to the time of the
     sitting that finishes it (the earlier sittings' start-up before their first event is not counted: seconds)."""
-    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader  # heavy; only here
-
-    total = 0.0
-    for path in sorted(Path(run_dir).glob("events.out.tfevents.*")):
-        times = [event.wall_time for event in EventFileLoader(str(path)).Load()]
-        total += max(times) - min(times) if times else 0.0
-    return total
+    return sum(last - first for first, last in map(_span, _event_files(run_dir)))
 
 
 def read_curves(run_dir: str | Path, per_iteration: int) -> dict[str, dict[str, list[float]]]:
     """Training curves of one run from its TensorBoard events: for each :data:`CURVES` name, ``env_steps``,
-    ``wall_seconds`` (from the first event) and ``value``, one entry per iteration that logged it. A resumed run's
-    events are read together; a step logged twice (the iterations redone after a resume) keeps its last value."""
+    ``wall_seconds`` (training time: from the first event, the idle time between the sittings of a resumed run left
+    out, as in :func:`sittings_seconds`) and ``value``, one entry per iteration that logged it. A step logged twice
+    (the iterations redone after a resume) keeps its last value."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # heavy; only here
 
-    acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
-    acc.Reload()
-    tags = set(acc.Tags().get("scalars", []))
-    out: dict[str, dict[str, list[float]]] = {}
-    for name, tag in CURVES.items():
-        if tag not in tags:
-            continue
-        events = {e.step: e for e in acc.Scalars(tag)}  # last write of each step wins
-        steps = sorted(events)
-        out[name] = {"env_steps": [float((s + 1) * per_iteration) for s in steps],
-                     "wall_seconds": [float(events[s].wall_time - acc.FirstEventTimestamp()) for s in steps],
-                     "value": [float(events[s].value) for s in steps]}
-    return out
+    points: dict[str, dict[int, tuple[float, float]]] = {name: {} for name in CURVES}
+    earlier = 0.0  # training seconds of the sittings before this file's
+    for path in _event_files(run_dir):
+        first, last = _span(path)
+        acc = EventAccumulator(str(path), size_guidance={"scalars": 0})
+        acc.Reload()
+        tags = set(acc.Tags().get("scalars", []))
+        for name, tag in CURVES.items():
+            for e in acc.Scalars(tag) if tag in tags else ():
+                points[name][e.step] = (earlier + e.wall_time - first, e.value)  # the last write of a step wins
+        earlier += last - first
+    return {name: {"env_steps": [float((s + 1) * per_iteration) for s in sorted(p)],
+                   "wall_seconds": [float(p[s][0]) for s in sorted(p)],
+                   "value": [float(p[s][1]) for s in sorted(p)]}
+            for name, p in points.items() if p}
 
 
 def refresh_curves(job: Job) -> dict | None:
