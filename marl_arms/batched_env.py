@@ -31,7 +31,7 @@ import torch
 
 from marl_arms.collision import AXIS_CONTACT, SELF_PAIRS, CoalCollisionChecker, capsule_poses
 from marl_arms.config import STATIC_TASKS, EnvConfig
-from marl_arms.costs import near_collision
+from marl_arms.costs import safety_cost
 from marl_arms.kinematics import (
     DH_A,
     DH_ALPHA,
@@ -713,8 +713,8 @@ class BatchedDualArmEnv:
          hand_rot, orient) = self._transition_fn(actions)
         truncated = self.t >= self.max_steps
         info = {"pos_error": pos_error, "clearance": self.clearance,
-                "cost": near_collision(self.clearance, self._self_d.T, self.config.collision_threshold,
-                                       self.config.cost_margin),
+                "cost": safety_cost(self.config.cost_shape, self.clearance, self._self_d.T,
+                                    self.config.collision_threshold, self.config.cost_margin),
                 "collision": self.clearance < self.config.collision_threshold, "self_distance": self._self_d.T,
                 "joints_clipped": clipped.T, "reward_terms": dict(zip(self.rewards.names, terms))}
         if self._pose:

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from marl_arms.costs import COST_SHAPES
 from marl_arms.layout import torso_base_poses
 from marl_arms.rewards import validate_reward_terms
 
@@ -94,7 +95,10 @@ class EnvConfig:
     track_speed_fraction: float = 0.5
     """Peak joint speed of a trajectory as a share of ``max_joint_speed``."""
     cost_margin: float = 0.01
-    """Safety cost (:mod:`marl_arms.costs`): a step costs 1 when a distance is below D + this margin (m)."""
+    """Safety cost (:mod:`marl_arms.costs`): a step costs when a distance is below D + this margin (m)."""
+    cost_shape: str = "indicator"
+    """Safety cost: ``indicator`` (1 below D + ``cost_margin``) or ``hinge`` (rising linearly from 0 at D +
+    ``cost_margin`` to 1 at D; needs ``cost_margin`` > 0), see :mod:`marl_arms.costs`."""
     cross_margin: float = 0.1
     """Task ``cross``: how far past the shoulders' mid-plane each target lies, and each start on the own side (m)."""
     max_sampling_tries: int = 1000
@@ -143,6 +147,9 @@ class EnvConfig:
         _number("shoulder_height", self.shoulder_height)
         _number("cross_margin", self.cross_margin, low=0.0)
         _number("cost_margin", self.cost_margin, low=0.0)
+        _choice("cost_shape", self.cost_shape, COST_SHAPES)
+        if self.cost_shape == "hinge" and self.cost_margin <= 0:
+            raise ValueError(f"cost_shape 'hinge' needs cost_margin > 0, got {self.cost_margin!r}")
         _number("track_max_amplitude", self.track_max_amplitude, low=0.0, strict=True)
         if self.track_max_amplitude > 1.0:
             raise ValueError(f"track_max_amplitude must be in (0, 1], got {self.track_max_amplitude!r}")

@@ -96,8 +96,8 @@ motion from start to target collides in 46.8 % of 1,000 such episodes (``reach``
 **infos[agent]**: ``q`` (rad), ``ee_pos``, ``target_pos`` (world, m), ``target_euler`` (Z-Y-X, rad), ``pos_error``
 (m), ``clearance`` (m), ``collision`` (clearance < D), ``self_distance`` (m), ``self_collision``,
 ``joints_clipped``, ``success`` (pos_error < success_threshold), ``step``, ``cost`` (the shared safety cost of
-:mod:`marl_arms.costs`: 1 when a distance is below D + ``cost_margin``), and ``reward/<term>`` per reward term
-(flat: every info value is a number or an array, as TorchRL's ``PettingZooWrapper`` needs); with
+:mod:`marl_arms.costs`: by default 1 when a distance is below D + ``cost_margin``), and ``reward/<term>`` per
+reward term (flat: every info value is a number or an array, as TorchRL's ``PettingZooWrapper`` needs); with
 ``target="pose"`` also ``target_rot`` (world rotation matrix) and ``orient_error`` (geodesic angle, rad).
 
 **Arguments**: ``parallel_env(config=None, render_mode=None, **overrides)``; ``config`` is an
@@ -106,7 +106,7 @@ motion from start to target collides in 46.8 % of 1,000 such episodes (``reach``
 Version history: v0 — first release; v0.1 — task ``cross`` (``cross_margin``), ``cost_margin`` (the batched env's
 safety cost); v0.2 — flat ``reward/<term>`` infos instead of the nested ``reward_terms``, ``action_mode="task"``
 (``max_ee_speed``, ``max_ee_angular_speed``, ``task_damping``) and ``target="pose"`` (default layouts unchanged);
-v0.3 — ``observe_target_motion`` (opt-in feed-forward slots; default layouts unchanged).
+v0.3 — ``observe_target_motion`` (opt-in feed-forward slots; default layouts unchanged) and ``cost_shape``.
 """
 
 from __future__ import annotations
@@ -120,7 +120,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from marl_arms.config import EnvConfig
-from marl_arms.costs import near_collision
+from marl_arms.costs import safety_cost
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
 from marl_arms.simulator import OBS_DIM, POSE_SLOTS, STATE_DIM, DualArmSim, Episode, observation_dim, state_dim
 
@@ -286,7 +286,8 @@ class DualArmParallelEnv(ParallelEnv):
         names = sim.rewards.names
         per_agent = terms.T.tolist() if terms is not None else [[0.0] * len(names)] * 2
         success = self.config.success_threshold
-        cost = float(near_collision(np.float64(clearance), sim.self_distance, d, self.config.cost_margin))
+        cost = float(safety_cost(self.config.cost_shape, np.float64(clearance), sim.self_distance, d,
+                                 self.config.cost_margin))
         return {
             agent: {
                 "q": q[i], "ee_pos": ee[i], "target_pos": target[i], "target_euler": euler[i],

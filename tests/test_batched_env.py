@@ -62,6 +62,11 @@ def test_equal_to_parallel_env_with_target_motion(task: str, target: str, dtype:
     _check_equal(task, "delta", dtype, tol, "torch", target=target, observe_target_motion=True)
 
 
+@pytest.mark.parametrize("task", ["reach", "cross"])
+def test_equal_to_parallel_env_with_the_hinge_cost(task: str) -> None:
+    _check_equal(task, "delta", torch.float64, 1e-9, "torch", cost_shape="hinge", cost_margin=0.05)
+
+
 @pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
 @pytest.mark.parametrize("task", ["reach", "track"])
 def test_equal_to_parallel_env_with_the_joint_limit_term(task: str, dtype: torch.dtype, tol: float) -> None:

@@ -232,6 +232,8 @@ def test_bad_action_is_rejected_and_changes_nothing(actions, message):
     ({"task": "juggle"}, "task.*reach.*cross.*track.*juggle"),
     ({"cross_margin": -0.1}, "cross_margin.*>= 0.*-0.1"),
     ({"observe_target_motion": "yes"}, "observe_target_motion.*true or false.*'yes'"),
+    ({"cost_shape": "square"}, "cost_shape.*indicator.*hinge.*square"),
+    ({"cost_shape": "hinge", "cost_margin": 0.0}, "hinge.*cost_margin > 0.*0.0"),
     ({"max_steps": 0}, "max_steps.*>= 1"),
     ({"link_radii": [0.1, 0.1]}, "link_radii.*3"),
     ({"base_poses": np.eye(4).tolist()}, "base_poses.*\\(2, 4, 4\\)"),
