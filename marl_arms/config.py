@@ -134,9 +134,7 @@ class EnvConfig:
         _choice("task", self.task, TASKS)
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("target", self.target, TARGETS)
-        if not isinstance(self.observe_target_motion, (bool, np.bool_)):
-            raise ValueError(f"observe_target_motion must be true or false, got {self.observe_target_motion!r}")
-        self.observe_target_motion = bool(self.observe_target_motion)
+        self.observe_target_motion = _flag("observe_target_motion", self.observe_target_motion)
         _integer("max_steps", self.max_steps, 1)
         _integer("max_sampling_tries", self.max_sampling_tries, 1)
         for name in ("dt", "max_joint_speed", "max_ee_speed", "max_ee_angular_speed", "task_damping",
@@ -192,6 +190,12 @@ def validate_base_poses(poses: Any) -> np.ndarray:
 def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
     if value not in allowed:
         raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
+
+
+def _flag(name: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be true or false, got {value!r}")
+    return bool(value)
 
 
 def _integer(name: str, value: Any, minimum: int) -> None:
