@@ -679,15 +679,19 @@ class BatchedDualArmEnv:
         reward, terms = self.rewards(quantities)
         return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped, hand_rot, orient
 
-    def filter_actions(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def filter_actions(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The in-the-loop safety filter: actions slowed per arm where they would come closer than D + margin.
+
+        Reads the current state only (nothing is stepped), so it also answers "what would the filter do with these
+        actions" (the shield distillation targets of :meth:`marl_arms.rsl_rl_env.MultiAgentVecEnv.shield`).
 
         Args:
             actions: Validated actions. Shape: (N, 2, 7).
 
         Returns:
-            ``(actions (N, 2, 7), slowdown (N, 2))``: rows the filter left alone hold the input actions; the slowdown
-            is ``1 - α``, the share of each arm's motion it took away (above 1 where the arm backed off).
+            ``(actions (N, 2, 7), slowdown (N, 2), changed (N,))``: rows the filter left alone (``changed`` False)
+            hold the input actions; the slowdown is ``1 - α``, the share of each arm's motion it took away (above 1
+            where the arm backed off; 0 for a slide that keeps the motion's size).
         """
         q_next, _ = self.next_q(actions)
         q, step = self.q, (q_next - self._q).permute(2, 1, 0)
@@ -699,7 +703,7 @@ class BatchedDualArmEnv:
             new = (q_next - q) / self._scale
         else:
             new = (q_next - self._mid.flatten()) / self._half.flatten()
-        return torch.where(changed[:, None, None], new.clamp(-1.0, 1.0), actions), 1.0 - alpha
+        return torch.where(changed[:, None, None], new.clamp(-1.0, 1.0), actions), 1.0 - alpha, changed
 
     def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
         """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""
@@ -708,7 +712,7 @@ class BatchedDualArmEnv:
             actions = self._task_fn(self.q, actions)
         slowdown = None
         if self.safety_filter_margin is not None:
-            actions, slowdown = self.filter_actions(actions)
+            actions, slowdown, _ = self.filter_actions(actions)
         (self._q, self.t, self._ee, self.clearance, self._self_d, self._sep, pos_error, reward, terms, clipped,
          hand_rot, orient) = self._transition_fn(actions)
         truncated = self.t >= self.max_steps

@@ -18,6 +18,9 @@ safety cost (:mod:`marl_arms.costs`; both agents of an env get the same), which 
 collision rate, the mean safety cost (``Metrics/cost``), the clearance and, with the safety filter in the loop, the
 share of env-steps it changed (``Metrics/safety_filter_rate``).
 
+``shield(actions)`` asks the in-the-loop safety filter what it would make of any actions at the current state, in
+the adapter's row layout, without stepping: the targets of shield distillation (:mod:`trainers.ppo_shield`).
+
 ``OnPolicyRunner.learn(init_at_random_ep_len=True)`` assigns independent random values to ``episode_length_buf``;
 the multi-agent adapter maps that buffer onto the envs (arm 0's row of each env wins), so both agents of an env stay
 in step.
@@ -94,6 +97,41 @@ class _BatchedVecEnv(VecEnv):
     def _observe(self, obs: torch.Tensor, state: torch.Tensor) -> TensorDict:
         raise NotImplementedError
 
+    def _to_env(self, actions: torch.Tensor) -> torch.Tensor:
+        """Row actions onto envs and arms. Shape: (rows, A) -> (N, 2, 7)."""
+        raise NotImplementedError
+
+    def _from_env(self, actions: torch.Tensor, changed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-env filtered actions (N, 2, 7) and changed flags (N,) onto rows: (rows, A) and (rows,)."""
+        raise NotImplementedError
+
+    def shield(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """What the in-the-loop safety filter makes of ``actions`` at the current state; nothing is stepped.
+
+        Args:
+            actions: Actions in this adapter's row layout (any finite values; the env clips them to [-1, 1]).
+                Shape: (num_envs, num_actions).
+
+        Returns:
+            ``(safe, changed)``: the filtered actions (rows of unchanged envs hold the input) and whether the filter
+            changed the row's env. Shapes: (num_envs, num_actions), (num_envs,).
+
+        Raises:
+            ValueError: when the env has no safety filter in the loop or takes task-space actions (the filter
+                answers in joint-space actions), or for a bad shape; the env is left unchanged.
+        """
+        env = self.env
+        if env.safety_filter_margin is None:
+            raise ValueError("shield() needs the safety filter in the loop: build the env with safety_filter_margin "
+                             "(train_safety_filter: true)")
+        if env.config.action_mode == "task":
+            raise ValueError("shield() needs joint-space actions (action_mode 'delta' or 'absolute'), got 'task'")
+        if tuple(actions.shape) != (self.num_envs, self.num_actions):
+            raise ValueError(f"actions must have shape {(self.num_envs, self.num_actions)}, "
+                             f"got shape {tuple(actions.shape)}")
+        safe, _, changed = env.filter_actions(env.check_actions(self._to_env(actions)))
+        return self._from_env(safe.to(actions.dtype), changed)
+
     def _step(self, actions: torch.Tensor) -> tuple[BatchedStep, dict]:
         step = self.env.step(actions)
         self._obs = self._observe(step.observations, step.info["state"])
@@ -131,6 +169,12 @@ class MultiAgentVecEnv(_BatchedVecEnv):
         critic = policy if self.critic == "local" else torch.cat([repeat_per_agent(state), policy], 1)
         return TensorDict({"policy": policy, "critic": critic}, batch_size=[self.num_envs], device=self.device)
 
+    def _to_env(self, actions: torch.Tensor) -> torch.Tensor:
+        return agent_rows_to_env(actions)
+
+    def _from_env(self, actions: torch.Tensor, changed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return env_to_agent_rows(actions), repeat_per_agent(changed)
+
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Steps all envs with agent-row actions (shape (2N, 7)); returns 1-D rewards and dones (2N,)."""
         if tuple(actions.shape) != (self.num_envs, NUM_JOINTS):
@@ -165,6 +209,12 @@ class JointVecEnv(_BatchedVecEnv):
     def _observe(self, obs: torch.Tensor, state: torch.Tensor) -> TensorDict:
         both = obs.reshape(obs.shape[0], -1)  # arm 0's observation, then arm 1's
         return TensorDict({"policy": both, "critic": both}, batch_size=[self.num_envs], device=self.device)
+
+    def _to_env(self, actions: torch.Tensor) -> torch.Tensor:
+        return joint_to_agent_actions(actions)
+
+    def _from_env(self, actions: torch.Tensor, changed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return agent_to_joint_actions(actions), changed
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Steps all envs with joint actions (shape (N, 14)); the reward is both agents' sum. Shapes (N,)."""
