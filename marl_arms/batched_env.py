@@ -679,7 +679,8 @@ class BatchedDualArmEnv:
         reward, terms = self.rewards(quantities)
         return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped, hand_rot, orient
 
-    def filter_actions(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def filter_actions(self, actions: torch.Tensor,
+                       margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The in-the-loop safety filter: actions slowed per arm where they would come closer than D + margin.
 
         Reads the current state only (nothing is stepped), so it also answers "what would the filter do with these
@@ -687,6 +688,7 @@ class BatchedDualArmEnv:
 
         Args:
             actions: Validated actions. Shape: (N, 2, 7).
+            margin: Clearance to keep above D (m); None: the env's ``safety_filter_margin``.
 
         Returns:
             ``(actions (N, 2, 7), slowdown (N, 2), changed (N,))``: rows the filter left alone (``changed`` False)
@@ -698,7 +700,7 @@ class BatchedDualArmEnv:
         box = reachable_box(q, self._lo.flatten(), self._hi.flatten(), self._joint_mode, self._scale)
         q_next, alpha, changed = safe_step(q, step, (self.clearance, self._self_d.T), lambda x: self.geometry(x)[1:],
                                            self._pairs, box, self.config.collision_threshold,
-                                           self.safety_filter_margin)
+                                           self.safety_filter_margin if margin is None else margin)
         if self._joint_mode == "delta":
             new = (q_next - q) / self._scale
         else:

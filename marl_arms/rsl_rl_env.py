@@ -34,6 +34,7 @@ from tensordict import TensorDict
 
 from marl_arms.batched_env import BatchedDualArmEnv, BatchedStep
 from marl_arms.kinematics import NUM_JOINTS
+from marl_arms.safe_motion import check_safety_filter
 
 NUM_AGENTS = 2
 CRITIC_MODES = ("global", "local")
@@ -105,12 +106,13 @@ class _BatchedVecEnv(VecEnv):
         """Per-env filtered actions (N, 2, 7) and changed flags (N,) onto rows: (rows, A) and (rows,)."""
         raise NotImplementedError
 
-    def shield(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def shield(self, actions: torch.Tensor, margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """What the in-the-loop safety filter makes of ``actions`` at the current state; nothing is stepped.
 
         Args:
             actions: Actions in this adapter's row layout (any finite values; the env clips them to [-1, 1]).
                 Shape: (num_envs, num_actions).
+            margin: Clearance to keep above D (m); None: the in-the-loop filter's.
 
         Returns:
             ``(safe, changed)``: the filtered actions (rows of unchanged envs hold the input) and whether the filter
@@ -129,7 +131,9 @@ class _BatchedVecEnv(VecEnv):
         if tuple(actions.shape) != (self.num_envs, self.num_actions):
             raise ValueError(f"actions must have shape {(self.num_envs, self.num_actions)}, "
                              f"got shape {tuple(actions.shape)}")
-        safe, _, changed = env.filter_actions(env.check_actions(self._to_env(actions)))
+        if margin is not None:
+            check_safety_filter(margin)
+        safe, _, changed = env.filter_actions(env.check_actions(self._to_env(actions)), margin)
         return self._from_env(safe.to(actions.dtype), changed)
 
     def _step(self, actions: torch.Tensor) -> tuple[BatchedStep, dict]:

@@ -130,3 +130,40 @@ def test_on_policy_runner_trains(make, tmp_path) -> None:
         vec.step(torch.zeros(vec.num_envs, vec.num_actions))
     assert any(p.name.startswith("events") for p in tmp_path.iterdir())  # the logger wrote the extras
     assert torch.isfinite(next(runner.alg.actor.parameters())).all()
+
+
+def _shielded_env(num_envs: int = 64) -> BatchedDualArmEnv:
+    return BatchedDualArmEnv(EnvConfig(max_steps=MAX_STEPS), num_envs, seed=3, close_start_share=1.0,
+                             close_start_clearance=0.03, safety_filter_margin=0.003)
+
+
+@pytest.mark.parametrize("make, width", [(MultiAgentVecEnv, 7), (JointVecEnv, 14)], ids=["agent_rows", "joint"])
+def test_shield_answers_what_the_step_then_applies_and_steps_nothing(make, width) -> None:
+    """``shield`` is the in-the-loop filter's answer at the current state: stepping the same actions moves the joints
+    by the shielded actions, and asking changes neither the state nor the step counter."""
+    vec = make(_shielded_env())
+    actions = torch.rand(vec.num_envs, width, generator=torch.Generator().manual_seed(0)) * 2.0 - 1.0
+    q, t = vec.env.q.clone(), vec.env.t.clone()
+    safe, changed = vec.shield(actions)
+    assert safe.shape == actions.shape and changed.shape == (vec.num_envs,) and changed.dtype == torch.bool
+    torch.testing.assert_close(vec.env.q, q)
+    torch.testing.assert_close(vec.env.t, t)
+    assert 0 < int(changed.sum()) < vec.num_envs  # close starts: some rows need the filter, others not
+    torch.testing.assert_close(safe[~changed], actions[~changed])
+    assert not torch.allclose(safe[changed], actions[changed])
+    vec.step(actions)
+    moved = (vec.env.q - q) / vec.env.config.max_joint_speed / vec.env.config.dt  # delta actions, in [-1, 1]
+    rows = vec._from_env(moved, torch.zeros(vec.env.num_envs, dtype=torch.bool))[0]
+    torch.testing.assert_close(rows[changed], safe[changed], atol=1e-5, rtol=0)
+
+
+def test_shield_needs_the_filter_in_the_loop_and_a_row_shaped_action() -> None:
+    with pytest.raises(ValueError, match="safety_filter_margin"):
+        MultiAgentVecEnv(_env()).shield(torch.zeros(2 * NUM_ENVS, 7))
+    vec = MultiAgentVecEnv(_shielded_env(8))
+    with pytest.raises(ValueError, match=r"shape \(16, 7\)"):
+        vec.shield(torch.zeros(8, 14))
+    task = BatchedDualArmEnv(EnvConfig(max_steps=MAX_STEPS, action_mode="task"), 4, seed=0,
+                             safety_filter_margin=0.003)
+    with pytest.raises(ValueError, match="joint-space"):
+        MultiAgentVecEnv(task).shield(torch.zeros(8, 7))

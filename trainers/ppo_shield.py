@@ -27,17 +27,24 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from marl_arms.safe_motion import check_safety_filter
 from trainers.ppo import PPO, IndexSelectRolloutStorage, gather_rows
 
-Shield = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
-"""``actions (R, A) -> (filtered actions (R, A), changed (R,))`` at the env's current state."""
+Shield = Callable[[torch.Tensor, float | None], tuple[torch.Tensor, torch.Tensor]]
+"""``(actions (R, A), margin) -> (filtered actions (R, A), changed (R,))`` at the env's current state."""
 
 
-def check_distillation(distill_epochs: int) -> None:
-    """Raises ``ValueError`` naming a bad ``distill_epochs`` (an integer >= 0)."""
+def check_distillation(distill_epochs: int, shield_margin: float | None = None) -> None:
+    """Raises ``ValueError`` naming a bad ``distill_epochs`` (an integer >= 0) or ``shield_margin`` (None or a
+    number in [0, 0.1] m)."""
     if isinstance(distill_epochs, bool) or not isinstance(distill_epochs, int) or distill_epochs < 0:
         raise ValueError(f"runner.algorithm.distill_epochs must be an integer >= 0 (0: no distillation), "
                          f"got {distill_epochs!r}")
+    if shield_margin is not None:
+        try:
+            check_safety_filter(shield_margin)
+        except ValueError as exc:
+            raise ValueError(f"runner.algorithm.shield_margin: {exc} (or null: the filter's own)") from None
 
 
 class ShieldRolloutStorage(IndexSelectRolloutStorage):
@@ -70,23 +77,26 @@ class PPOShieldDistillation(PPO):
         actor, critic, storage: As rsl-rl's ``PPO``.
         distill_epochs: Gradient steps per iteration on the rows the filter changed (0: plain PPO, the targets are
             still recorded and counted).
+        shield_margin: Clearance above D the targets keep (m); None: the in-the-loop filter's margin. A larger one
+            teaches the policy a buffer that its own imitation error cannot use up.
         **kwargs: rsl-rl ``PPO`` arguments.
     """
 
     storage_class = ShieldRolloutStorage
 
-    def __init__(self, actor, critic, storage, distill_epochs: int = 5, **kwargs) -> None:
-        check_distillation(distill_epochs)
+    def __init__(self, actor, critic, storage, distill_epochs: int = 5, shield_margin: float | None = None,
+                 **kwargs) -> None:
+        check_distillation(distill_epochs, shield_margin)
         super().__init__(actor, critic, storage, **kwargs)
-        self.distill_epochs = distill_epochs
+        self.distill_epochs, self.shield_margin = distill_epochs, shield_margin
         self.distill_optimizer = torch.optim.Adam(self._raw_actor.parameters(), lr=self.learning_rate)
         self.shield: Shield | None = None
         """Set by :meth:`construct_algorithm` to the env's ``shield``."""
 
     @staticmethod
     def check_config(spec: dict) -> None:
-        """Checks ``distill_epochs`` of an ``algorithm`` config dict (called when a train config is validated)."""
-        check_distillation(spec.get("distill_epochs", 5))
+        """Checks the distillation settings of an ``algorithm`` config dict (when a train config is validated)."""
+        check_distillation(spec.get("distill_epochs", 5), spec.get("shield_margin"))
 
     @staticmethod
     def construct_algorithm(obs: TensorDict, env: VecEnv, cfg: dict, device: str) -> PPOShieldDistillation:
@@ -106,7 +116,7 @@ class PPOShieldDistillation(PPO):
         """rsl-rl's sampled action; beside it, the filter's answer to the actor's mean action."""
         actions = super().act(obs)
         with torch.no_grad():
-            targets, changed = self.shield(self.actor.output_mean.detach())
+            targets, changed = self.shield(self.actor.output_mean.detach(), self.shield_margin)
         self.transition.shield_targets, self.transition.shielded = targets.to(actions), changed.to(self.device)
         return actions
 
