@@ -47,32 +47,47 @@ def test_targets_are_the_filters_answer_to_the_mean_action():
     assert changed.any()  # close starts: the filter changes some rows
 
 
-def test_distillation_pulls_the_mean_towards_the_targets():
-    runner = tiny_runner("runner.algorithm.distill_epochs=20")
+def test_distillation_term_is_the_mean_over_all_rows():
+    runner = tiny_runner()
     alg = runner.alg
     rollout(runner)
     obs, targets = alg.storage.shielded_rows()
-    assert len(targets) > 0
-    with torch.no_grad():
-        before = (alg._raw_actor(obs) - targets).pow(2).mean()
-    loss = alg._distill()
-    with torch.no_grad():
-        after = (alg._raw_actor(obs) - targets).pow(2).mean()
-    assert loss == pytest.approx(float(before), rel=1e-4)
-    assert after < 0.5 * before
-    alg.distill_epochs = 0
-    assert alg._distill() == 0.0
+    assert 0 < len(targets) < alg.storage.shielded.numel()
+    all_obs = alg.storage.observations.flatten(0, 1)
+    per_row = torch.where(alg.storage.shielded.flatten()[:, None],
+                          (alg._raw_actor(all_obs) - alg.storage.shield_targets.flatten(0, 1)).pow(2), 0.0)
+    torch.testing.assert_close(alg.distillation_loss(obs, targets), per_row.mean(-1).mean())
+
+
+def test_the_term_pulls_the_mean_towards_the_targets_where_ppo_alone_does_not():
+    """The same rollout, its targets moved 0.5 away from the mean, and one update (at a fixed learning rate of 0.01)
+    with ``distill_coef`` 0 and 1000."""
+    gaps = []
+    for coef in (0.0, 1000.0):
+        runner = tiny_runner(f"runner.algorithm.distill_coef={coef}", "runner.algorithm.learning_rate=0.01",
+                             "runner.algorithm.schedule=fixed")
+        rollout(runner)
+        st = runner.alg.storage
+        with torch.no_grad():
+            st.shield_targets.copy_(runner.alg._raw_actor(st.observations.flatten(0, 1)).view_as(st.shield_targets)
+                                    + 0.5)
+        obs, targets = st.shielded_rows()
+        runner.alg.update()
+        with torch.no_grad():
+            gaps.append(float((runner.alg._raw_actor(obs) - targets).pow(2).mean()))
+    assert gaps[0] > 0.2  # PPO alone stays about 0.5 away
+    assert gaps[1] < 0.5 * gaps[0]
 
 
 def test_update_reports_the_distillation_and_the_shielded_share():
     runner = tiny_runner()
     rollout(runner)
     losses = runner.alg.update()
-    assert losses["distill"] > 0.0
+    assert losses["distill"] > 0.0  # the mean of the term over PPO's steps
     assert 0.0 < losses["shielded_share"] < 1.0
 
 
-@pytest.mark.parametrize("key, value", [("distill_epochs", -1), ("distill_epochs", 1.5), ("distill_epochs", True),
+@pytest.mark.parametrize("key, value", [("distill_coef", -1.0), ("distill_coef", float("inf")), ("distill_coef", True),
                                         ("shield_margin", -0.01), ("shield_margin", 0.5)])
 def test_bad_distillation_settings_are_clear_errors(key, value):
     values = apply_overrides(default_config("mappo"), [*TINY])

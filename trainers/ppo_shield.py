@@ -9,11 +9,17 @@ signal (``class_name: trainers.ppo_shield:PPOShieldDistillation``), in the spiri
   deterministic policy that is deployed) at the current state (:meth:`marl_arms.rsl_rl_env.MultiAgentVecEnv.shield`,
   nothing is stepped; the env then steps the sampled action through the same filter as before). Where it changes the
   mean, the filtered action is stored as the row's target;
-* **distillation**: after rsl-rl's PPO update, ``distill_epochs`` full-batch gradient steps on those rows only,
-  minimising the mean squared distance between the actor's mean and its target, with an Adam of its own over the
-  actor's parameters at PPO's current (adaptive) learning rate. A separate optimiser, because PPO's Adam covers the
-  critic too and the distillation loss must not feed its moment estimates. The states are those the shielded policy
-  visits, i.e. the deployed policy's own states once it has learnt the targets (DAgger's point).
+* **distillation**: rsl-rl's PPO loss plus ``distill_coef`` times the mean, over all rows of the rollout, of the
+  squared distance between the actor's mean and the target (zero on the rows the filter leaves alone). rsl-rl's
+  ``PPO.update`` has no hook for an extra loss term, so the term's gradient is added just before each of its
+  optimiser steps (a ``torch.optim`` step pre-hook), on all shielded rows of the rollout at once (they are few: the
+  expectation of the mini-batch's share), and the actor's combined gradient is clipped again to ``max_grad_norm``.
+  Thus PPO's own Adam takes one step on the sum. A separate optimiser for the term is what *not* to do: Adam's steps
+  have the learning rate's size whatever the gradient's, so a few steps per iteration on a few hundred rows jerk the
+  whole policy (tried, 5 steps per iteration, seed 0: 50.8 mm mean final error alone, 77 % within 10 mm, though
+  only 0.1 % of the episodes touched the other arm).
+  The states are those the shielded policy visits, i.e. the deployed policy's own states once it has learnt the
+  targets (DAgger's point).
 
 Rows the filter leaves alone get no distillation loss: there the policy is PPO's alone. The clipped surrogate, GAE,
 mini-batching and the runner stay rsl-rl's.
@@ -21,6 +27,7 @@ mini-batching and the runner stay rsl-rl's.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import torch
@@ -34,12 +41,13 @@ Shield = Callable[[torch.Tensor, float | None], tuple[torch.Tensor, torch.Tensor
 """``(actions (R, A), margin) -> (filtered actions (R, A), changed (R,))`` at the env's current state."""
 
 
-def check_distillation(distill_epochs: int, shield_margin: float | None = None) -> None:
-    """Raises ``ValueError`` naming a bad ``distill_epochs`` (an integer >= 0) or ``shield_margin`` (None or a
+def check_distillation(distill_coef: float, shield_margin: float | None = None) -> None:
+    """Raises ``ValueError`` naming a bad ``distill_coef`` (a finite number >= 0) or ``shield_margin`` (None or a
     number in [0, 0.1] m)."""
-    if isinstance(distill_epochs, bool) or not isinstance(distill_epochs, int) or distill_epochs < 0:
-        raise ValueError(f"runner.algorithm.distill_epochs must be an integer >= 0 (0: no distillation), "
-                         f"got {distill_epochs!r}")
+    if isinstance(distill_coef, bool) or not isinstance(distill_coef, (int, float)) or not math.isfinite(
+            distill_coef) or distill_coef < 0:
+        raise ValueError(f"runner.algorithm.distill_coef must be a finite number >= 0 (0: no distillation), "
+                         f"got {distill_coef!r}")
     if shield_margin is not None:
         try:
             check_safety_filter(shield_margin)
@@ -75,8 +83,8 @@ class PPOShieldDistillation(PPO):
 
     Args:
         actor, critic, storage: As rsl-rl's ``PPO``.
-        distill_epochs: Gradient steps per iteration on the rows the filter changed (0: plain PPO, the targets are
-            still recorded and counted).
+        distill_coef: Weight of the distillation term in the PPO loss (0: plain PPO; the targets are still recorded
+            and the term reported).
         shield_margin: Clearance above D the targets keep (m); None: the in-the-loop filter's margin. A larger one
             teaches the policy a buffer that its own imitation error cannot use up.
         **kwargs: rsl-rl ``PPO`` arguments.
@@ -84,19 +92,21 @@ class PPOShieldDistillation(PPO):
 
     storage_class = ShieldRolloutStorage
 
-    def __init__(self, actor, critic, storage, distill_epochs: int = 5, shield_margin: float | None = None,
+    def __init__(self, actor, critic, storage, distill_coef: float = 100.0, shield_margin: float | None = None,
                  **kwargs) -> None:
-        check_distillation(distill_epochs, shield_margin)
+        check_distillation(distill_coef, shield_margin)
         super().__init__(actor, critic, storage, **kwargs)
-        self.distill_epochs, self.shield_margin = distill_epochs, shield_margin
-        self.distill_optimizer = torch.optim.Adam(self._raw_actor.parameters(), lr=self.learning_rate)
+        self.distill_coef, self.shield_margin = distill_coef, shield_margin
         self.shield: Shield | None = None
         """Set by :meth:`construct_algorithm` to the env's ``shield``."""
+        self._rows: tuple[TensorDict, torch.Tensor] | None = None  # the shielded rows, during an update only
+        self._distill_losses: list[float] = []
+        self.optimizer.register_step_pre_hook(lambda *_: self._add_distillation_gradient())
 
     @staticmethod
     def check_config(spec: dict) -> None:
         """Checks the distillation settings of an ``algorithm`` config dict (when a train config is validated)."""
-        check_distillation(spec.get("distill_epochs", 5), spec.get("shield_margin"))
+        check_distillation(spec.get("distill_coef", 100.0), spec.get("shield_margin"))
 
     @staticmethod
     def construct_algorithm(obs: TensorDict, env: VecEnv, cfg: dict, device: str) -> PPOShieldDistillation:
@@ -120,37 +130,31 @@ class PPOShieldDistillation(PPO):
         self.transition.shield_targets, self.transition.shielded = targets.to(actions), changed.to(self.device)
         return actions
 
+    def distillation_loss(self, obs: TensorDict, targets: torch.Tensor) -> torch.Tensor:
+        """The term: the shielded rows' squared distance to their targets (mean over joints), summed and divided by
+        the rollout's row count, i.e. the mean over all rows with zeros where the filter did nothing. Scalar."""
+        rows = self.storage.num_envs * self.storage.num_transitions_per_env
+        return (self._raw_actor(obs) - targets).pow(2).mean(-1).sum() / rows
+
+    def _add_distillation_gradient(self) -> None:
+        """Before each of PPO's optimiser steps in an update: the term's gradient added to the actor's, clipped."""
+        if self._rows is None or self.distill_coef == 0.0:
+            return
+        with torch.enable_grad():
+            loss = self.distillation_loss(*self._rows)
+            (self.distill_coef * loss).backward()
+        torch.nn.utils.clip_grad_norm_(self._raw_actor.parameters(), self.max_grad_norm)
+        self._distill_losses.append(loss.item())
+
     def update(self) -> dict[str, float]:
-        """rsl-rl's PPO update, then the distillation steps; adds ``distill`` (loss) and ``shielded_share``."""
-        losses = super().update()
-        losses["shielded_share"] = float(self.storage.shielded.float().mean())
-        losses["distill"] = self._distill()
-        return losses
-
-    def _distill(self) -> float:
-        """``distill_epochs`` Adam steps on the shielded rows; returns the first step's loss (0 when none)."""
+        """rsl-rl's PPO update with the distillation term; adds ``distill`` (its mean) and ``shielded_share``."""
         obs, targets = self.storage.shielded_rows()
-        if len(targets) == 0 or self.distill_epochs == 0:
-            return 0.0
-        for group in self.distill_optimizer.param_groups:
-            group["lr"] = self.learning_rate
-        first = None
-        for _ in range(self.distill_epochs):
-            loss = (self._raw_actor(obs) - targets).pow(2).mean()  # uncompiled: R changes every iteration
-            self.distill_optimizer.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(self._raw_actor.parameters(), self.max_grad_norm)
-            self.distill_optimizer.step()
-            first = loss.item() if first is None else first
-        return first
-
-    def save(self) -> dict:
-        saved = super().save()
-        saved["distill_optimizer_state_dict"] = self.distill_optimizer.state_dict()
-        return saved
-
-    def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
-        resumed = super().load(loaded_dict, load_cfg, strict)
-        if "distill_optimizer_state_dict" in loaded_dict:
-            self.distill_optimizer.load_state_dict(loaded_dict["distill_optimizer_state_dict"])
-        return resumed
+        self._rows = (obs, targets) if len(targets) else None
+        self._distill_losses.clear()
+        try:
+            losses = super().update()
+        finally:
+            self._rows = None
+        losses["shielded_share"] = float(self.storage.shielded.float().mean())
+        losses["distill"] = sum(self._distill_losses) / len(self._distill_losses) if self._distill_losses else 0.0
+        return losses
