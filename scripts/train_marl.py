@@ -3,7 +3,7 @@
 With no arguments: MAPPO on ``reach`` with the embedded default config (``trainers/defaults.py``, the same values as
 ``configs/mappo.yaml``) on CPU, then a 1,000-episode evaluation on the coal ParallelEnv.
 
-    python scripts/train_marl.py [--trainer mappo|ippo|joint|mappo_lagrangian|ippo_lagrangian]
+    python scripts/train_marl.py [--trainer mappo|ippo|joint|mappo_lagrangian|ippo_lagrangian|mappo_shield]
         [--task reach|cross|track] [--config FILE]
         [--seed S] [--device cpu|cuda] [--num-envs N] [--iterations I] [--run-dir DIR] [--resume RUN_DIR]
         [--set key.sub=value ...]
@@ -28,7 +28,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", help="YAML train config (default: the embedded config of --trainer)")
     p.add_argument("--trainer", choices=TRAINERS,
-                   help="mappo (default), ippo, joint, mappo_lagrangian, ippo_lagrangian")
+                   help="mappo (default), ippo, joint, mappo_lagrangian, ippo_lagrangian, mappo_shield")
     p.add_argument("--task", choices=TASKS, help="reach (default), cross or track")
     p.add_argument("--seed", type=int)
     p.add_argument("--device", help="cpu (default) or cuda[:k]")

@@ -13,11 +13,11 @@ from trainers.train import build_runner, seed_everything
 TINY = ["num_envs=16", "runner.num_steps_per_env=8", "runner.actor.hidden_dims=[32, 32]",
         "runner.critic.hidden_dims=[32, 32]", "env.max_steps=8", "eval_episodes=4", "time_limit_minutes=0",
         "runner.torch_compile_mode=null", "compile_env=false", "close_start_share=1.0",
-        "close_start_clearance=0.03", "runner.algorithm.class_name=trainers.ppo_shield:PPOShieldDistillation"]
+        "close_start_clearance=0.03"]
 
 
 def tiny_runner(*overrides: str):
-    config = TrainConfig.from_dict(apply_overrides(default_config("mappo"), [*TINY, *overrides]))
+    config = TrainConfig.from_dict(apply_overrides(default_config("mappo_shield"), [*TINY, *overrides]))
     seed_everything(0)
     return build_runner(config, None, "cpu", 0)
 
@@ -90,7 +90,7 @@ def test_update_reports_the_distillation_and_the_shielded_share():
 @pytest.mark.parametrize("key, value", [("distill_coef", -1.0), ("distill_coef", float("inf")), ("distill_coef", True),
                                         ("shield_margin", -0.01), ("shield_margin", 0.5)])
 def test_bad_distillation_settings_are_clear_errors(key, value):
-    values = apply_overrides(default_config("mappo"), [*TINY])
+    values = apply_overrides(default_config("mappo_shield"), [*TINY])
     values["runner"]["algorithm"][key] = value
     with pytest.raises(ValueError, match=key):
         TrainConfig.from_dict(values)
@@ -103,6 +103,14 @@ def test_a_wider_shield_margin_changes_more_rows():
     assert (narrow & ~wide).sum() == 0 and wide.sum() > narrow.sum()
 
 
-def test_needs_the_filter_in_the_training_loop():
-    with pytest.raises(ValueError, match="safety filter in the training loop"):
+def test_needs_the_filter_in_the_training_loop_and_joint_space_actions():
+    with pytest.raises(ValueError, match="train_safety_filter: true"):
         tiny_runner("train_safety_filter=false", "safety_filter_weight=0.0")
+    with pytest.raises(ValueError, match="joint-space actions"):
+        tiny_runner("env.action_mode=task")
+
+
+def test_the_mappo_shield_trainer_distils_on_every_task():
+    for task in ("reach", "cross", "track"):
+        config = TrainConfig.from_dict(default_config("mappo_shield", task))
+        assert config.train_safety_filter and config.runner["algorithm"]["class_name"].endswith("PPOShieldDistillation")

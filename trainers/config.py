@@ -21,7 +21,7 @@ from marl_arms.batched_env import check_close_starts, check_cross_share, check_t
 from marl_arms.config import EnvConfig
 from marl_arms.safe_motion import check_safety_filter
 
-TRAINERS = ("mappo", "ippo", "joint", "mappo_lagrangian", "ippo_lagrangian")
+TRAINERS = ("mappo", "ippo", "joint", "mappo_lagrangian", "ippo_lagrangian", "mappo_shield")
 RUNNER_KEYS = {"num_steps_per_env", "save_interval", "obs_groups", "logger", "check_for_nan", "algorithm", "actor",
                "critic", "run_name", "torch_compile_mode"}
 RUNNER_INTERNAL = {"algorithm": {"actor", "critic", "storage", "device", "multi_gpu_cfg", "self"},
@@ -34,7 +34,8 @@ class TrainConfig:
 
     trainer: str = "mappo"
     """``mappo`` (centralised critic), ``ippo`` (local critic), ``joint`` (one policy for all 14 joints) or
-    ``mappo_lagrangian`` / ``ippo_lagrangian`` (MAPPO / IPPO with a shared safety cost, a cost critic, a learned λ)."""
+    ``mappo_lagrangian`` / ``ippo_lagrangian`` (MAPPO / IPPO with a shared safety cost, a cost critic, a learned λ)
+    or ``mappo_shield`` (MAPPO with the safety filter in the loop and shield distillation, :mod:`trainers.ppo_shield`)."""
     seed: int = 0
     """Seed of the env, the networks and PPO's sampling (rank r of a multi-GPU run uses seed + r)."""
     device: str = "cpu"
@@ -128,6 +129,19 @@ class TrainConfig:
         check_training_filter(self.safety_filter_margin if self.train_safety_filter else None,
                               self.safety_filter_weight)
         validate_runner(self.runner)
+        self._check_shield_distillation()
+
+    def _check_shield_distillation(self) -> None:
+        """An algorithm that learns from the in-the-loop filter (``needs_training_filter``) needs it, in joint space."""
+        name = self.runner["algorithm"]["class_name"]
+        if not getattr(resolve_callable(name), "needs_training_filter", False):
+            return
+        if not self.train_safety_filter:
+            raise ValueError(f"runner.algorithm.class_name {name} needs the safety filter in the training loop: set "
+                             f"train_safety_filter: true (got false)")
+        if self.env_config().action_mode == "task":
+            raise ValueError(f"runner.algorithm.class_name {name} needs joint-space actions (env.action_mode 'delta' "
+                             f"or 'absolute'), got 'task'")
 
 
 def _check_type(key: str, value: Any, default: Any) -> None:

@@ -21,6 +21,7 @@ OBS_GROUPS = {
     "joint": {"actor": ["policy"], "critic": ["critic"]},
     "mappo_lagrangian": {"actor": ["policy"], "critic": ["critic"]},
     "ippo_lagrangian": {"actor": ["policy"], "critic": ["policy"]},
+    "mappo_shield": {"actor": ["policy"], "critic": ["critic"]},
 }
 
 CONSTRAINED = ("mappo_lagrangian", "ippo_lagrangian")
@@ -31,6 +32,14 @@ LAGRANGIAN = {"class_name": "trainers.ppo_lagrangian:PPOLagrangian", "cost_limit
 """``mappo_lagrangian``'s algorithm settings beside PPO's: at most 0.05 near-contact steps per episode on average
 (at 0.5 the stochastic policy met the limit within 20 iterations of a cross run and λ decayed to 0, leaving MAPPO with
 an unused cost critic; 0.05 keeps λ active on reach and cross, README "Constrained MAPPO")."""
+
+DISTILLED = ("mappo_shield",)
+"""The trainers with shield distillation (:mod:`trainers.ppo_shield`): the safety filter in the loop on every task."""
+
+SHIELD_DISTILLATION = {"class_name": "trainers.ppo_shield:PPOShieldDistillation", "distill_coef": 1000.0,
+                       "shield_margin": None}
+"""``mappo_shield``'s algorithm settings beside PPO's. At 1000 the term's gradient is of the order of PPO's clipped
+one while the filter changes ~0.1 % of the mean actions (README "Shield distillation")."""
 
 TASK_BUDGETS = {"reach": {"iterations": 1500, "max_steps": 100}, "cross": {"iterations": 1500, "max_steps": 100},
                 "track": {"iterations": 1500, "max_steps": 100}}
@@ -92,7 +101,16 @@ def default_runner(trainer: str) -> dict[str, Any]:
     }
     if trainer in CONSTRAINED:
         runner["algorithm"].update(LAGRANGIAN)
+    if trainer in DISTILLED:
+        runner["algorithm"].update(SHIELD_DISTILLATION)
     return runner
+
+
+def filter_training(trainer: str, task: str) -> dict[str, Any]:
+    """Whether ``trainer`` trains with the safety filter in the loop on ``task``, and its penalty weight."""
+    if trainer in CONSTRAINED:
+        return dict(NO_FILTER)
+    return dict(SAFETY_FILTER_TRAINING["reach"] if trainer in DISTILLED else SAFETY_FILTER_TRAINING[task])
 
 
 def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any]:
@@ -113,7 +131,7 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "cross_share": 0.0,
         "eval_episodes": 1000,
         "eval_seed": 10_000,
-        **(NO_FILTER if trainer in CONSTRAINED else SAFETY_FILTER_TRAINING[task]),
+        **filter_training(trainer, task),
         "safety_filter_margin": 0.003,
         "eval_safety_filter": True,
         "env": env,

@@ -43,7 +43,7 @@ def critic_inputs(config: EnvConfig) -> dict[str, int]:
     actor)."""
     obs, state = observation_dim(config), state_dim(config)
     return {"mappo": state + obs + 2, "ippo": obs + 2, "joint": 2 * obs, "mappo_lagrangian": state + obs + 2,
-            "ippo_lagrangian": obs + 2}
+            "ippo_lagrangian": obs + 2, "mappo_shield": state + obs + 2}
 
 
 def check_trainer(checkpoint: Path, data: dict, trainer: str, config: EnvConfig) -> None:

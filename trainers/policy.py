@@ -17,7 +17,8 @@ from marl_arms.simulator import observation_dim, state_dim
 from trainers.config import TrainConfig
 from trainers.runner import latest_checkpoint, safe_load_checkpoint
 
-ACTION_DIMS = {"mappo": 7, "ippo": 7, "joint": 14, "mappo_lagrangian": 7, "ippo_lagrangian": 7}
+ACTION_DIMS = {"mappo": 7, "ippo": 7, "joint": 14, "mappo_lagrangian": 7, "ippo_lagrangian": 7,
+               "mappo_shield": 7}
 
 
 def trainer_module(name: str) -> ModuleType:

@@ -91,8 +91,10 @@ class PPOShieldDistillation(PPO):
     """
 
     storage_class = ShieldRolloutStorage
+    needs_training_filter = True
+    """Tells :class:`trainers.config.TrainConfig` to refuse a config without the safety filter in the loop."""
 
-    def __init__(self, actor, critic, storage, distill_coef: float = 100.0, shield_margin: float | None = None,
+    def __init__(self, actor, critic, storage, distill_coef: float = 1000.0, shield_margin: float | None = None,
                  **kwargs) -> None:
         check_distillation(distill_coef, shield_margin)
         super().__init__(actor, critic, storage, **kwargs)
@@ -106,7 +108,7 @@ class PPOShieldDistillation(PPO):
     @staticmethod
     def check_config(spec: dict) -> None:
         """Checks the distillation settings of an ``algorithm`` config dict (when a train config is validated)."""
-        check_distillation(spec.get("distill_coef", 100.0), spec.get("shield_margin"))
+        check_distillation(spec.get("distill_coef", 1000.0), spec.get("shield_margin"))
 
     @staticmethod
     def construct_algorithm(obs: TensorDict, env: VecEnv, cfg: dict, device: str) -> PPOShieldDistillation:
