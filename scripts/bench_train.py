@@ -1,7 +1,8 @@
-"""Throughput of the whole learning loop (rollout + PPO update) for the main job's config, lever by lever.
+"""Throughput of the whole learning loop (rollout + PPO update) for MAPPO's config, lever by lever.
 
-Each variant is the embedded default config (``trainers/defaults.py``, what ``python scripts/train_marl.py`` trains)
-with some ``--set``-style overrides. For each variant and thread count it builds the runner ``--repeats`` times
+Each variant is MAPPO's embedded default config (``trainers/defaults.py``, ``--trainer mappo``: the main job's before
+shield distillation, which adds one safety-filter call per env-step to the rollout) with some ``--set``-style
+overrides. For each variant and thread count it builds the runner ``--repeats`` times
 (seeds 0, 1, ...), runs ``--warmup`` iterations (``torch.compile`` happens there), then times ``--iterations``
 iterations and reports the median over the repeats:
 

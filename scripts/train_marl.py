@@ -1,7 +1,8 @@
-"""The main job: train MAPPO (or another trainer) on the dual-arm task, then evaluate it with coal.
+"""The main job: train MAPPO with shield distillation (or another trainer) on the dual-arm task, then evaluate it.
 
-With no arguments: MAPPO on ``reach`` with the embedded default config (``trainers/defaults.py``, the same values as
-``configs/mappo.yaml``) on CPU, then a 1,000-episode evaluation on the coal ParallelEnv.
+With no arguments: ``mappo_shield`` (MAPPO with the safety filter in the loop and shield distillation) on ``reach``
+with the embedded default config (``trainers/defaults.py``, the same values as ``configs/mappo_shield.yaml``) on
+CPU, then a 1,000-episode evaluation on the coal ParallelEnv, the policy alone and behind the filter.
 
     python scripts/train_marl.py [--trainer mappo|ippo|joint|mappo_lagrangian|ippo_lagrangian|mappo_shield]
         [--task reach|cross|track] [--config FILE]
@@ -20,7 +21,7 @@ from pathlib import Path
 
 from marl_arms.config import TASKS
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
-from trainers.defaults import default_config
+from trainers.defaults import MAIN_JOB, default_config
 from trainers.train import train
 
 
@@ -28,7 +29,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", help="YAML train config (default: the embedded config of --trainer)")
     p.add_argument("--trainer", choices=TRAINERS,
-                   help="mappo (default), ippo, joint, mappo_lagrangian, ippo_lagrangian, mappo_shield")
+                   help="mappo_shield (default), mappo, ippo, joint, mappo_lagrangian, ippo_lagrangian")
     p.add_argument("--task", choices=TASKS, help="reach (default), cross or track")
     p.add_argument("--seed", type=int)
     p.add_argument("--device", help="cpu (default) or cuda[:k]")
@@ -51,7 +52,7 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
         if args.trainer and args.trainer != values["trainer"]:
             raise ValueError(f"--trainer {args.trainer} conflicts with trainer {values['trainer']!r} in {args.config}")
     else:
-        values = default_config(args.trainer or "mappo", args.task or "reach")
+        values = default_config(args.trainer or MAIN_JOB, args.task or "reach")
     if args.task:
         values["env"]["task"] = args.task
         if args.task != "reach":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import signal
@@ -30,7 +31,7 @@ def run_script(*args: str, env: dict | None = None, timeout: float = 300) -> sub
                           text=True, env=environ, timeout=timeout, cwd=ROOT)
 
 
-@pytest.mark.parametrize("trainer", ["mappo", "ippo", "joint"])
+@pytest.mark.parametrize("trainer", ["mappo", "ippo", "joint", "mappo_shield"])
 def test_trainer_smoke_run(trainer, tmp_path):
     result = run_script("--trainer", trainer, "--iterations", "2", "--run-dir", str(tmp_path), *TINY)
     assert result.returncode == 0, result.stderr[-3000:]
@@ -41,6 +42,15 @@ def test_trainer_smoke_run(trainer, tmp_path):
     filtered = metrics["with_safety_filter"]
     assert filtered["episodes"] == 4 and "safety_filter_interventions" in filtered
     assert list(tmp_path.glob("events.out.tfevents*")), "TensorBoard logs missing"
+
+
+def test_the_main_job_is_mappo_with_shield_distillation():
+    spec = importlib.util.spec_from_file_location("train_marl", ROOT / "scripts" / "train_marl.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    config = script.resolve_config(script.parse_args([]))
+    assert config.trainer == "mappo_shield" and config.train_safety_filter
+    assert config.runner["algorithm"]["class_name"] == "trainers.ppo_shield:PPOShieldDistillation"
 
 
 def test_track_task_trains(tmp_path):

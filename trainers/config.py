@@ -35,7 +35,8 @@ class TrainConfig:
     trainer: str = "mappo"
     """``mappo`` (centralised critic), ``ippo`` (local critic), ``joint`` (one policy for all 14 joints) or
     ``mappo_lagrangian`` / ``ippo_lagrangian`` (MAPPO / IPPO with a shared safety cost, a cost critic, a learned λ)
-    or ``mappo_shield`` (MAPPO with the safety filter in the loop and shield distillation, :mod:`trainers.ppo_shield`)."""
+    or ``mappo_shield`` (MAPPO with the safety filter in the loop and shield distillation,
+    :mod:`trainers.ppo_shield`; the main job's)."""
     seed: int = 0
     """Seed of the env, the networks and PPO's sampling (rank r of a multi-GPU run uses seed + r)."""
     device: str = "cpu"

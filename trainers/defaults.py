@@ -33,6 +33,11 @@ LAGRANGIAN = {"class_name": "trainers.ppo_lagrangian:PPOLagrangian", "cost_limit
 (at 0.5 the stochastic policy met the limit within 20 iterations of a cross run and λ decayed to 0, leaving MAPPO with
 an unused cost critic; 0.05 keeps λ active on reach and cross, README "Constrained MAPPO")."""
 
+MAIN_JOB = "mappo_shield"
+"""The trainer of the main job (``python scripts/train_marl.py`` with no ``--trainer``): MAPPO with shield
+distillation, whose policy alone touches the other arm in 0.1 % of the reach episodes at both seeds run, against
+2.5-3.5 % for MAPPO with the filter in the loop alone (README "Shield distillation")."""
+
 DISTILLED = ("mappo_shield",)
 """The trainers with shield distillation (:mod:`trainers.ppo_shield`): the safety filter in the loop on every task."""
 
