@@ -163,6 +163,10 @@ def test_shield_needs_the_filter_in_the_loop_and_a_row_shaped_action() -> None:
     vec = MultiAgentVecEnv(_shielded_env(8))
     with pytest.raises(ValueError, match=r"shape \(16, 7\)"):
         vec.shield(torch.zeros(8, 14))
+    q = vec.env.q.clone()
+    with pytest.raises(ValueError, match="margin must be a number in"):
+        vec.shield(torch.zeros(16, 7), margin=-0.01)
+    torch.testing.assert_close(vec.env.q, q)
     task = BatchedDualArmEnv(EnvConfig(max_steps=MAX_STEPS, action_mode="task"), 4, seed=0,
                              safety_filter_margin=0.003)
     with pytest.raises(ValueError, match="joint-space"):
