@@ -42,6 +42,7 @@ env:
   track_speed_fraction: 0.5
   cost_margin: 0.01
   cost_shape: indicator
+  local_ratio: 1.0
   cross_margin: 0.1
   max_sampling_tries: 1000
   rewards:

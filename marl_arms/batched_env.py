@@ -43,7 +43,7 @@ from marl_arms.kinematics import (
     forward_kinematics,
 )
 from marl_arms.orientation import rotation_error
-from marl_arms.rewards import RewardTerms, StepQuantities
+from marl_arms.rewards import RewardTerms, StepQuantities, share_rewards
 from marl_arms.safe_motion import DEFAULT_LEVELS, check_safety_filter, reachable_box, safe_step, speed_pairs
 from marl_arms.segment_distance import segment_distance_xyz_first, segment_gap_xyz_first
 from marl_arms.simulator import (
@@ -677,6 +677,7 @@ class BatchedDualArmEnv:
             orient = (error * error).sum(-1).sqrt()  # (N, 2)
             quantities.orient_error = orient
         reward, terms = self.rewards(quantities)
+        reward = share_rewards(reward, self.config.local_ratio)
         return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped, hand_rot, orient
 
     def filter_actions(self, actions: torch.Tensor,

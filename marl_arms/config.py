@@ -99,6 +99,10 @@ class EnvConfig:
     cost_shape: str = "indicator"
     """Safety cost: ``indicator`` (1 below D + ``cost_margin``) or ``hinge`` (rising linearly from 0 at D +
     ``cost_margin`` to 1 at D; needs ``cost_margin`` > 0), see :mod:`marl_arms.costs`."""
+    local_ratio: float = 1.0
+    """Reward sharing (PettingZoo MPE's ``local_ratio``): each agent's reward is ``local_ratio * r_i + (1 -
+    local_ratio) * (r_0 + r_1) / 2``. 1 (default): its own terms plus the shared collision terms; 0: both agents get
+    the team's mean reward, so an arm that has reached gains from making way for the other."""
     cross_margin: float = 0.1
     """Task ``cross``: how far past the shoulders' mid-plane each target lies, and each start on the own side (m)."""
     max_sampling_tries: int = 1000
@@ -144,6 +148,9 @@ class EnvConfig:
         _number("shoulder_yaw_deg", self.shoulder_yaw_deg)
         _number("shoulder_height", self.shoulder_height)
         _number("cross_margin", self.cross_margin, low=0.0)
+        _number("local_ratio", self.local_ratio, low=0.0)
+        if self.local_ratio > 1.0:
+            raise ValueError(f"local_ratio must be in [0, 1], got {self.local_ratio!r}")
         _number("cost_margin", self.cost_margin, low=0.0)
         _choice("cost_shape", self.cost_shape, COST_SHAPES)
         if self.cost_shape == "hinge" and self.cost_margin <= 0:

@@ -82,7 +82,9 @@ separation direction from arm 0 to arm 1 (34-36; the axis of the closest capsule
 collision penalty (``collision``, ``clearance_hinge`` near D, ``clearance_barrier`` for closing in on the other arm
 fast: both agents get the same value) and its own self-collision. Not in the defaults: ``joint_pos_limits`` (rad
 inside ``margin`` of the joint limits, Isaac Lab's term of that name).
-``infos[agent]["reward/<term>"]`` holds each weighted term (:func:`reward_terms` collects them).
+With ``local_ratio < 1`` (PettingZoo MPE's reward sharing) the agent's reward is ``local_ratio · r_i +
+(1 − local_ratio) · (r_0 + r_1) / 2``; at 0 both arms get the team's mean. ``infos[agent]["reward/<term>"]`` holds
+each weighted term of the agent's own, before the sharing (:func:`reward_terms` collects them).
 
 **Episode.** Targets and starts are collision-free (inter-arm and self), drawn as in the paper's step 2
 (:mod:`marl_arms.tasks`). No termination; truncation after ``max_steps``.

@@ -124,6 +124,23 @@ TERMS: dict[str, Callable[..., Array]] = {
 """Every reward function by name."""
 
 
+def share_rewards(reward: Array, local_ratio: float) -> Array:
+    """Mixes each agent's reward with the team's mean (PettingZoo MPE's ``local_ratio``).
+
+    Args:
+        reward: Per-agent rewards. Shape: (..., 2).
+        local_ratio: Weight of the own reward in [0, 1]; the team's mean gets ``1 - local_ratio``.
+
+    Returns:
+        ``local_ratio * r_i + (1 - local_ratio) * (r_0 + r_1) / 2``. Shape: (..., 2). Terms both agents share
+        (the collision penalty) are unchanged by it.
+    """
+    if local_ratio == 1.0:
+        return reward
+    team = (reward[..., 0:1] + reward[..., 1:2]) * 0.5
+    return local_ratio * reward + (1.0 - local_ratio) * team
+
+
 def validate_reward_terms(terms: Any) -> None:
     """Raises ``ValueError`` naming the bad term, key or value."""
     if not isinstance(terms, dict):

@@ -21,7 +21,7 @@ from marl_arms.fast_fk import DualArmFK
 from marl_arms.fast_rewards import CompiledRewardTerms
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
 from marl_arms.orientation import rotation_error
-from marl_arms.rewards import RewardTerms, StepQuantities
+from marl_arms.rewards import RewardTerms, StepQuantities, share_rewards
 from marl_arms.task_space import TaskSpaceMap
 from marl_arms.tasks import mid_plane, on_side, past_mid_plane, trajectory_from_uniform, trajectory_q, uniform_configs
 
@@ -384,6 +384,7 @@ class DualArmSim:
         self._measure(q)
         pos_error = self._refresh()
         reward, terms = self._rewards(pos_error, dq, prev_clearance, self.orient_error)
+        reward = share_rewards(reward, self.config.local_ratio)
         return StepResult(reward, terms, pos_error, self.clearance, self.self_distance, clipped)
 
     def _rewards(self, pos_error: np.ndarray, dq: np.ndarray, prev_clearance: float, orient_error: np.ndarray

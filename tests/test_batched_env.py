@@ -67,6 +67,11 @@ def test_equal_to_parallel_env_with_the_hinge_cost(task: str) -> None:
     _check_equal(task, "delta", torch.float64, 1e-9, "torch", cost_shape="hinge", cost_margin=0.05)
 
 
+@pytest.mark.parametrize("task", ["reach", "cross"])
+def test_equal_to_parallel_env_with_shared_rewards(task: str) -> None:
+    _check_equal(task, "delta", torch.float64, 1e-9, "torch", local_ratio=0.25)
+
+
 @pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
 @pytest.mark.parametrize("task", ["reach", "track"])
 def test_equal_to_parallel_env_with_the_joint_limit_term(task: str, dtype: torch.dtype, tol: float) -> None:

@@ -49,6 +49,7 @@ def test_env_yaml_equals_env_defaults():
     ("compile_env=maybe", "compile_env must be of type bool"),
     ("env.cost_margin=-0.01", "cost_margin.*>= 0.*-0.01"),
     ("env.cross_margin=-0.1", "cross_margin.*>= 0.*-0.1"),
+    ("env.local_ratio=2", r"local_ratio must be in \[0, 1\], got 2"),
     ("env.task=cross", "close_start_share applies to the reach task only"),
 ])
 def test_bad_values_name_the_key(override, message):

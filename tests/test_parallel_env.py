@@ -96,10 +96,23 @@ def test_observation_is_in_own_base_frame(small_env):
 
 
 def test_reward_is_sum_of_reported_terms(small_env):
+    """With the default ``local_ratio`` of 1: each agent's own terms, the shared collision terms included."""
     small_env.reset(seed=1)
     _, rewards, _, _, infos = small_env.step({a: np.ones(7, np.float32) for a in small_env.agents})
     for agent in small_env.possible_agents:
         assert np.isclose(rewards[agent], sum(reward_terms(infos[agent]).values()))
+
+
+@pytest.mark.parametrize("local_ratio", [0.0, 0.3])
+def test_shared_reward_mixes_the_own_terms_with_the_team_mean(local_ratio):
+    """The terms in the infos stay the agent's own; the reward mixes their sums with the team's mean."""
+    e = parallel_env(max_steps=5, local_ratio=local_ratio)
+    e.reset(seed=3)
+    _, rewards, _, _, infos = e.step({a: np.linspace(-1, 1, 7) * (1 if a == "arm_0" else -0.5) for a in e.agents})
+    own = np.array([sum(reward_terms(infos[a]).values()) for a in e.possible_agents])
+    assert abs(own[0] - own[1]) > 1e-3  # the arms' own rewards differ, so the mixing shows
+    expected = local_ratio * own + (1 - local_ratio) * own.mean()
+    np.testing.assert_allclose([rewards[a] for a in e.possible_agents], expected)
 
 
 def test_start_and_targets_are_collision_free():
@@ -231,6 +244,8 @@ def test_bad_action_is_rejected_and_changes_nothing(actions, message):
     ({"collision_threshold": -0.1}, "collision_threshold.*>= 0.*-0.1"),
     ({"task": "juggle"}, "task.*reach.*cross.*track.*juggle"),
     ({"cross_margin": -0.1}, "cross_margin.*>= 0.*-0.1"),
+    ({"local_ratio": 1.5}, "local_ratio.*\\[0, 1\\].*1.5"),
+    ({"local_ratio": -0.5}, "local_ratio.*>= 0.*-0.5"),
     ({"observe_target_motion": "yes"}, "observe_target_motion.*true or false.*'yes'"),
     ({"cost_shape": "square"}, "cost_shape.*indicator.*hinge.*square"),
     ({"cost_shape": "hinge", "cost_margin": 0.0}, "hinge.*cost_margin > 0.*0.0"),

@@ -85,3 +85,14 @@ def test_weighted_sum_and_names():
 def test_empty_terms_give_zero_reward():
     total, values = R.RewardTerms({})(hand_built())
     assert total.tolist() == [0.0, 0.0] and values == []
+
+
+@pytest.mark.parametrize("to_torch", [False, True])
+def test_share_rewards_mixes_in_the_team_mean(to_torch):
+    reward = np.array([[-1.0, 0.0], [2.0, 4.0]])
+    if to_torch:
+        reward = torch.tensor(reward)
+    np.testing.assert_allclose(np.asarray(R.share_rewards(reward, 0.0)), [[-0.5, -0.5], [3.0, 3.0]])
+    np.testing.assert_allclose(np.asarray(R.share_rewards(reward, 0.5)), [[-0.75, -0.25], [2.5, 3.5]])
+    assert R.share_rewards(reward, 1.0) is reward
+    np.testing.assert_allclose(np.asarray(R.share_rewards(np.array([1.0, 3.0]), 0.0)), [2.0, 2.0])  # one env
