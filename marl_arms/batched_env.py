@@ -59,7 +59,7 @@ from marl_arms.simulator import (
     near_contact,
     observation_map,
 )
-from marl_arms.task_space import jacobian_map, joint_step_of
+from marl_arms.task_space import jacobian_map, joint_step_of, task_actions
 from marl_arms.tasks import (
     TrajectoryParams,
     is_collision_free,
@@ -707,6 +707,31 @@ class BatchedDualArmEnv:
         else:
             new = (q_next - self._mid.flatten()) / self._half.flatten()
         return torch.where(changed[:, None, None], new.clamp(-1.0, 1.0), actions), 1.0 - alpha, changed
+
+    def shield_actions(self, actions: torch.Tensor,
+                       margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`filter_actions` in the env's own action space; nothing is stepped.
+
+        Joint-space actions go to the filter as they are. Task-space actions are mapped to the joint steps they ask
+        for (as :meth:`step` does), filtered, and the filter's joint steps mapped back to the task-space actions that
+        ask for them (:func:`marl_arms.task_space.task_actions`), each arm's scaled down, direction kept, where that
+        leaves [-1, 1].
+
+        Args:
+            actions: Validated actions. Shape: (N, 2, 7).
+            margin: Clearance to keep above D (m); None: the env's ``safety_filter_margin``.
+
+        Returns:
+            ``(actions (N, 2, 7), changed (N,))``: rows the filter left alone hold the input actions.
+        """
+        if not self._task_mode:
+            safe, _, changed = self.filter_actions(actions, margin)
+            return safe, changed
+        safe, _, changed = self.filter_actions(self._task_fn(self.q, actions), margin)
+        matrix = jacobian_map(self.fk.jacobian(self.q), self._base_rot, self.config)
+        back = task_actions(matrix, safe, self._scale)
+        back = back / back.abs().amax(-1, keepdim=True).clamp_min(1.0)
+        return torch.where(changed[:, None, None], back, actions), changed
 
     def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
         """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""

@@ -119,21 +119,20 @@ class _BatchedVecEnv(VecEnv):
             changed the row's env. Shapes: (num_envs, num_actions), (num_envs,).
 
         Raises:
-            ValueError: when the env has no safety filter in the loop or takes task-space actions (the filter
-                answers in joint-space actions), or for a bad shape; the env is left unchanged.
+            ValueError: when the env has no safety filter in the loop, or for a bad shape; the env is left
+                unchanged. With task-space actions the answer is in task-space actions too
+                (:meth:`marl_arms.batched_env.BatchedDualArmEnv.shield_actions`).
         """
         env = self.env
         if env.safety_filter_margin is None:
             raise ValueError("shield() needs the safety filter in the loop: build the env with safety_filter_margin "
                              "(train_safety_filter: true)")
-        if env.config.action_mode == "task":
-            raise ValueError("shield() needs joint-space actions (action_mode 'delta' or 'absolute'), got 'task'")
         if tuple(actions.shape) != (self.num_envs, self.num_actions):
             raise ValueError(f"actions must have shape {(self.num_envs, self.num_actions)}, "
                              f"got shape {tuple(actions.shape)}")
         if margin is not None:
             check_safety_filter(margin)
-        safe, _, changed = env.filter_actions(env.check_actions(self._to_env(actions)), margin)
+        safe, changed = env.shield_actions(env.check_actions(self._to_env(actions)), margin)
         return self._from_env(safe.to(actions.dtype), changed)
 
     def _step(self, actions: torch.Tensor) -> tuple[BatchedStep, dict]:

@@ -103,11 +103,24 @@ def test_a_wider_shield_margin_changes_more_rows():
     assert (narrow & ~wide).sum() == 0 and wide.sum() > narrow.sum()
 
 
-def test_needs_the_filter_in_the_training_loop_and_joint_space_actions():
+def test_needs_the_filter_in_the_training_loop():
     with pytest.raises(ValueError, match="train_safety_filter: true"):
         tiny_runner("train_safety_filter=false", "safety_filter_weight=0.0")
-    with pytest.raises(ValueError, match="joint-space actions"):
-        tiny_runner("env.action_mode=task")
+
+
+def test_distils_task_space_actions_in_task_space():
+    """With ``action_mode: task`` the targets are task-space actions (the filter's joint steps mapped back)."""
+    runner = tiny_runner("env.action_mode=task")
+    alg, vec = runner.alg, runner.env
+    rollout(runner)
+    assert alg.storage.shielded.any()
+    targets = alg.storage.shield_targets[alg.storage.shielded]
+    assert targets.abs().max() <= 1.0 + 1e-6
+    assert vec.env.config.action_mode == "task"
+    before = [p.clone() for p in alg.actor.parameters()]
+    losses = alg.update()
+    assert losses["distill"] > 0.0
+    assert any(not torch.equal(a, b) for a, b in zip(before, alg.actor.parameters()))
 
 
 def test_the_mappo_shield_trainer_distils_on_every_task():

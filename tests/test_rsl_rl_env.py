@@ -20,6 +20,7 @@ from marl_arms.rsl_rl_env import (
     repeat_per_agent,
 )
 from marl_arms.simulator import OBS_DIM, STATE_DIM
+from marl_arms.task_space import jacobian_map, task_actions
 
 NUM_ENVS, MAX_STEPS = 8, 6
 
@@ -167,7 +168,22 @@ def test_shield_needs_the_filter_in_the_loop_and_a_row_shaped_action() -> None:
     with pytest.raises(ValueError, match="margin must be a number in"):
         vec.shield(torch.zeros(16, 7), margin=-0.01)
     torch.testing.assert_close(vec.env.q, q)
-    task = BatchedDualArmEnv(EnvConfig(max_steps=MAX_STEPS, action_mode="task"), 4, seed=0,
-                             safety_filter_margin=0.003)
-    with pytest.raises(ValueError, match="joint-space"):
-        MultiAgentVecEnv(task).shield(torch.zeros(8, 7))
+
+
+def test_shield_answers_in_task_space_with_task_space_actions() -> None:
+    """Task-space actions: the shielded actions ask for the joint steps the filter makes of the asked ones."""
+    env = BatchedDualArmEnv(EnvConfig(max_steps=MAX_STEPS, action_mode="task"), 64, seed=3, close_start_share=1.0,
+                            close_start_clearance=0.03, safety_filter_margin=0.003)
+    vec = MultiAgentVecEnv(env)
+    actions = torch.rand(vec.num_envs, 7, generator=torch.Generator().manual_seed(1)) * 2.0 - 1.0
+    safe, changed = vec.shield(actions)
+    assert 0 < int(changed.sum()) < vec.num_envs
+    torch.testing.assert_close(safe[~changed], actions[~changed])
+    asked = env._task_actions(env.q, vec._to_env(actions))
+    filtered, _, env_changed = env.filter_actions(asked)
+    got = env._task_actions(env.q, vec._to_env(safe))
+    back = task_actions(jacobian_map(env.fk.jacobian(env.q), env._base_rot, env.config), filtered, env._scale)
+    inside = env_changed & (back.abs().amax((-2, -1)) <= 1.0)  # where the mapped-back action needed no rescaling
+    assert inside.any()
+    torch.testing.assert_close(got[inside], filtered[inside], atol=1e-6, rtol=0)
+    assert safe.abs().max() <= 1.0 + 1e-9

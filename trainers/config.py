@@ -133,16 +133,13 @@ class TrainConfig:
         self._check_shield_distillation()
 
     def _check_shield_distillation(self) -> None:
-        """An algorithm that learns from the in-the-loop filter (``needs_training_filter``) needs it, in joint space."""
+        """An algorithm that learns from the in-the-loop filter (``needs_training_filter``) needs it in the loop."""
         name = self.runner["algorithm"]["class_name"]
         if not getattr(resolve_callable(name), "needs_training_filter", False):
             return
         if not self.train_safety_filter:
             raise ValueError(f"runner.algorithm.class_name {name} needs the safety filter in the training loop: set "
                              f"train_safety_filter: true (got false)")
-        if self.env_config().action_mode == "task":
-            raise ValueError(f"runner.algorithm.class_name {name} needs joint-space actions (env.action_mode 'delta' "
-                             f"or 'absolute'), got 'task'")
 
 
 def _check_type(key: str, value: Any, default: Any) -> None:

@@ -8,7 +8,8 @@ signal (``class_name: trainers.ppo_shield:PPOShieldDistillation``), in the spiri
 * **targets**: at every rollout step, the filter is asked what it would make of the actor's *mean* action (the
   deterministic policy that is deployed) at the current state (:meth:`marl_arms.rsl_rl_env.MultiAgentVecEnv.shield`,
   nothing is stepped; the env then steps the sampled action through the same filter as before). Where it changes the
-  mean, the filtered action is stored as the row's target;
+  mean, the filtered action is stored as the row's target (with task-space actions, the task-space action that asks
+  for the filter's joint step);
 * **distillation**: rsl-rl's PPO loss plus ``distill_coef`` times the mean, over all rows of the rollout, of the
   squared distance between the actor's mean and the target (zero on the rows the filter leaves alone). rsl-rl's
   ``PPO.update`` has no hook for an extra loss term, so the term's gradient is added just before each of its
@@ -119,7 +120,7 @@ class PPOShieldDistillation(PPO):
         """
         if not hasattr(env, "shield") or getattr(getattr(env, "env", None), "safety_filter_margin", None) is None:
             raise ValueError("trainers.ppo_shield:PPOShieldDistillation needs the safety filter in the training loop "
-                             "(train_safety_filter: true, joint-space actions)")
+                             "(train_safety_filter: true)")
         alg = PPO.construct_algorithm(obs, env, cfg, device)
         alg.shield = env.shield
         return alg
