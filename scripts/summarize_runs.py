@@ -3,12 +3,14 @@
     python scripts/summarize_runs.py results/run_records/*        # every committed run
     python scripts/summarize_runs.py runs/a runs/b --names "today" "new"
     python scripts/summarize_runs.py --track results/run_records/mappo_track_seed0   # tracking columns
+    python scripts/summarize_runs.py --cross results/run_records/shield_cross_seed0  # with episode success
 
 Columns: iterations and env-steps; the policy alone (mean error of both arms and per arm, share within 10 mm, the
 share of episodes with an inter-arm collision and with a self-collision); the same behind the safety filter, and the
 share of steps the filter changed. A run folder without ``with_safety_filter`` gets empty filter columns. With
 ``--track``: tracking RMS per arm, the largest error of any step, the orientation RMS (pose targets), collisions,
-and the same behind the filter.
+and the same behind the filter. With ``--cross``: the reach columns plus the episode success (both arms within 10 mm
+and no collision in the episode, the crossing task's target figure), alone and behind the filter.
 """
 
 from __future__ import annotations
@@ -51,6 +53,25 @@ def track_row(name: str, metrics: dict) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+CROSS_HEADER = ("| run | iterations | env-steps | alone: mean (arm_0 / arm_1) mm | ≤ 10 mm | collisions | "
+                "self-collisions | episode success | filter: mean (arm_0 / arm_1) mm | ≤ 10 mm | collisions | "
+                "episode success | steps changed |")
+
+
+def cross_row(name: str, metrics: dict) -> str:
+    """The markdown row of one run's ``eval.json`` with the episode success (both arms ≤ 10 mm, no collision)."""
+    def success(m: dict) -> str:  # empty for evaluations older than the figure
+        rate = m.get("success_10mm_no_collision_rate")
+        return "" if rate is None else f"{100 * rate:.1f} %"
+
+    cells = [name, str(metrics.get("iterations", "")), f"{metrics.get('env_steps', 0):,}", *_block(metrics),
+             f"{100 * metrics['self_collision_rate']:.1f} %", success(metrics)]
+    filtered = metrics.get("with_safety_filter")
+    cells += ([*_block(filtered), success(filtered), f"{100 * filtered['safety_filter_interventions']:.2f} %"]
+              if filtered else [""] * 5)
+    return "| " + " | ".join(cells) + " |"
+
+
 def row(name: str, metrics: dict) -> str:
     """The markdown row of one run's ``eval.json``."""
     cells = [name, str(metrics.get("iterations", "")), f"{metrics.get('env_steps', 0):,}", *_block(metrics),
@@ -64,12 +85,15 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("runs", nargs="+", type=Path, help="run folders holding eval.json")
     p.add_argument("--names", nargs="+", help="row names (default: the folder names)")
-    p.add_argument("--track", action="store_true", help="tracking columns (task track)")
+    kind = p.add_mutually_exclusive_group()
+    kind.add_argument("--track", action="store_true", help="tracking columns (task track)")
+    kind.add_argument("--cross", action="store_true", help="with the episode success (task cross)")
     args = p.parse_args(argv)
     names = args.names or [r.name for r in args.runs]
     if len(names) != len(args.runs):
         p.error(f"--names needs one name per run: {len(names)} names for {len(args.runs)} runs")
-    header, make_row = (TRACK_HEADER, track_row) if args.track else (HEADER, row)
+    header, make_row = ((TRACK_HEADER, track_row) if args.track else (CROSS_HEADER, cross_row) if args.cross
+                        else (HEADER, row))
     print(header)
     print("|" + "---|" * header.count(" | ") + "---|")
     for name, run in zip(names, args.runs):

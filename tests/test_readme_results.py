@@ -18,7 +18,8 @@ import summarize_runs  # noqa: E402
 
 def test_readme_run_tables_match_results():
     readme = (ROOT / "README.md").read_text()
-    commands = re.findall(r"`python scripts/summarize_runs.py ((?:--track )?(?:results/run_records/\S+\s*)+)`", readme)
+    commands = re.findall(r"`python scripts/summarize_runs.py ((?:--track |--cross )?(?:results/run_records/\S+\s*)+)`",
+                          readme)
     assert commands, "the README quotes no summarize_runs command"
     for command in commands:
         out = io.StringIO()
@@ -48,3 +49,13 @@ def test_readme_comparison_tables_match_results():
         for line in table.read_text().splitlines():
             if line.startswith("|") or line.startswith("Significant"):
                 assert line in readme, f"README differs from {table.relative_to(ROOT)}: missing {line!r}"
+
+
+def test_cross_rows_add_the_episode_success_and_leave_it_empty_where_unmeasured():
+    block = {"pos_error_mm_mean": 2.0, "success_rate_10mm": 0.9, "collision_rate": 0.01,
+             "per_arm": {"arm_0": {"pos_error_mm_mean": 1.0}, "arm_1": {"pos_error_mm_mean": 3.0}}}
+    metrics = {**block, "self_collision_rate": 0.0, "success_10mm_no_collision_rate": 0.875, "iterations": 5,
+               "env_steps": 1000, "with_safety_filter": {**block, "safety_filter_interventions": 0.001}}
+    cells = summarize_runs.cross_row("r", metrics).split(" | ")
+    assert len(cells) == summarize_runs.CROSS_HEADER.count(" | ") + 1
+    assert cells[7] == "87.5 %" and cells[11] == "" and cells[12] == "0.10 % |"
