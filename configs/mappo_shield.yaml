@@ -93,7 +93,7 @@ runner:
     desired_kl: 0.01
     use_mixed_precision: true
     distill_coef: 1000.0
-    shield_margin: null
+    shield_margin: 0.01
   actor:
     class_name: MLPModel
     hidden_dims:
