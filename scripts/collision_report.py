@@ -1,11 +1,17 @@
-"""Where a controller touches the other arm: one line per colliding evaluation episode.
+"""Where a controller touches the other arm, or fails an episode: one line per such evaluation episode.
 
-    python scripts/collision_report.py RUN_DIR [--episodes 1000] [--seed 10000] [--safety-filter]
+    python scripts/collision_report.py RUN_DIR [--episodes 1000] [--seed 10000] [--safety-filter] [--failures]
 
 Runs the same seeded coal ParallelEnv episodes as ``marl-arms eval`` and prints, for each episode with a step below
 D: the first and last such step, how many steps, the clearance at the start, its minimum and at the end, and both
 arms' final errors; then a summary (collisions in the first 5 steps, median start clearance of colliding episodes
 against all).
+
+With ``--failures``, every *failed* episode instead (an arm ends more than ``success_threshold``, 10 mm, off, or a
+step is below D: the crossing task's episode success, negated): the lagging arm (the one farther off at the end), its
+error at 50, 70, 85 and 100 % of the episode, the other arm's final error and whether the arms collided; then how
+many failed episodes end with the other arm at its target, and how many lagging arms *stalled* (their error shrank by
+less than ``STALL_SHARE`` over the last 30 % of the episode: stuck, not slow) rather than still closing in.
 """
 
 from __future__ import annotations
@@ -18,21 +24,27 @@ from marl_arms.parallel_env import AGENTS, DualArmParallelEnv
 from marl_arms.safety import FilteredController
 from trainers.loading import load_controller
 
+CHECKPOINTS = (0.5, 0.7, 0.85, 1.0)
+"""Shares of the episode at which ``--failures`` prints the lagging arm's error."""
+STALL_SHARE = 0.1
+"""A lagging arm whose error shrank by less than this share over the last 30 % of the episode stalled."""
+
 
 def clearance_traces(controller, config, episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Clearance of every step (m; (E, T + 1), step 0 = the start) and final errors (m; (E, 2))."""
+    """Clearance (m; (E, T + 1), step 0 = the start) and both arms' errors (m; (E, T + 1, 2)) of every step."""
     envs = [DualArmParallelEnv(config) for _ in range(episodes)]
     for k, env in enumerate(envs):
         env.reset(seed=seed + k)
     clearance = np.zeros((episodes, config.max_steps + 1))
-    clearance[:, 0] = [e.sim.clearance for e in envs]
+    errors = np.zeros((episodes, config.max_steps + 1, 2))
+    clearance[:, 0], errors[:, 0] = [e.sim.clearance for e in envs], [e.sim.pos_error for e in envs]
     for t in range(config.max_steps):
         obs = np.stack([e.sim.observations() for e in envs])
         actions = np.asarray(controller(obs, np.stack([e.state() for e in envs])), dtype=np.float64)
         for k, env in enumerate(envs):
             env.step({a: actions[k, i] for i, a in enumerate(AGENTS)})
-        clearance[:, t + 1] = [e.sim.clearance for e in envs]
-    return clearance, np.stack([e.sim.pos_error for e in envs])
+        clearance[:, t + 1], errors[:, t + 1] = [e.sim.clearance for e in envs], [e.sim.pos_error for e in envs]
+    return clearance, errors
 
 
 def report(clearance: np.ndarray, errors: np.ndarray, threshold: float, seed: int) -> str:
@@ -54,12 +66,37 @@ def report(clearance: np.ndarray, errors: np.ndarray, threshold: float, seed: in
     return "\n".join(lines)
 
 
+def failure_report(errors: np.ndarray, collided: np.ndarray, success_threshold: float, seed: int) -> str:
+    """``--failures``: the failed episodes' lines and the summary as text (errors (E, T + 1, 2) m, collided (E,))."""
+    steps = errors.shape[1] - 1
+    final = errors[:, -1]
+    failed = np.flatnonzero((final > success_threshold).any(1) | collided)
+    at = [round(share * steps) for share in CHECKPOINTS]
+    late = round(0.7 * steps)
+    lines = [f"{'seed':>6} {'arm':>4} " + " ".join(f"{f'@{round(100 * c)}%':>8}" for c in CHECKPOINTS)
+             + f" {'other':>7} {'collided':>8}  (errors in mm)"]
+    stalled = other_there = 0
+    for k in failed:
+        arm = int(final[k].argmax())
+        trace = errors[k, :, arm] * 1000
+        stall = trace[-1] > (1.0 - STALL_SHARE) * trace[late] and final[k, arm] > success_threshold
+        stalled += int(stall)
+        other_there += int(final[k, 1 - arm] <= success_threshold)
+        lines.append(f"{seed + k:>6} {arm:>4} " + " ".join(f"{trace[t]:>8.1f}" for t in at)
+                     + f" {final[k, 1 - arm] * 1000:>7.1f} {'yes' if collided[k] else 'no':>8}"
+                     + ("  stalled" if stall else ""))
+    lines.append(f"{len(failed)} of {len(errors)} episodes failed; in {other_there} of them the other arm ended within "
+                 f"{success_threshold * 1000:g} mm; {stalled} lagging arms stalled over the last 30 % of the episode")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("run", help="run folder, checkpoint, ONNX file or fk_supervised model")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--seed", type=int, default=10_000)
     p.add_argument("--safety-filter", action="store_true", help="behind the safety filter (marl_arms.safety)")
+    p.add_argument("--failures", action="store_true", help="every failed episode (an arm > 10 mm off or a collision)")
     args = p.parse_args(argv)
     if args.episodes < 1:
         p.error(f"--episodes must be >= 1, got {args.episodes}")
@@ -67,8 +104,13 @@ def main(argv: list[str] | None = None) -> int:
     controller = loaded.controller
     if args.safety_filter:
         controller = FilteredController(controller, loaded.env_config)
-    clearance, errors = clearance_traces(controller, loaded.env_config, args.episodes, args.seed)
-    print(report(clearance, errors, loaded.env_config.collision_threshold, args.seed))
+    config = loaded.env_config
+    clearance, errors = clearance_traces(controller, config, args.episodes, args.seed)
+    if args.failures:
+        collided = (clearance < config.collision_threshold).any(1)
+        print(failure_report(errors, collided, config.success_threshold, args.seed))
+    else:
+        print(report(clearance, errors[:, -1], config.collision_threshold, args.seed))
     return 0
 
 
