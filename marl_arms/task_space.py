@@ -94,9 +94,16 @@ def task_actions(matrix: torch.Tensor, joint_actions: torch.Tensor, joint_step: 
         joint_step: ``max_joint_speed · dt`` (rad).
 
     Returns:
-        Task-space actions. Shape: (..., 7).
+        Task-space actions. Shape: (..., 7). Where ``matrix`` is singular (the elbow's null-space direction vanishes
+        at some arm postures) no action asks for exactly that step: there the least-squares one (pseudo-inverse).
     """
-    return torch.linalg.solve(matrix, joint_actions[..., None] * joint_step)[..., 0]
+    rhs = joint_actions[..., None] * joint_step
+    solution, info = torch.linalg.solve_ex(matrix, rhs)
+    singular = info != 0
+    if singular.any():
+        solution = solution.clone()
+        solution[singular] = torch.linalg.pinv(matrix[singular]) @ rhs[singular]
+    return solution[..., 0]
 
 
 class TaskSpaceMap:

@@ -91,6 +91,20 @@ def test_task_actions_invert_the_map() -> None:
     torch.testing.assert_close(task_actions(space.matrix(q), joint, space.joint_step), action, atol=1e-9, rtol=0)
 
 
+def test_task_actions_of_a_singular_map_are_the_least_squares_ones() -> None:
+    """A singular map (as at postures where the elbow's null-space direction vanishes) gets the pseudo-inverse's
+    answer instead of an error; the invertible rows of the same batch keep the exact inverse."""
+    rng = np.random.default_rng(0)
+    good = torch.as_tensor(rng.normal(size=(7, 7)))
+    singular = good.clone()
+    singular[:, 6] = 0.0  # the elbow column vanishes
+    joint = torch.as_tensor(rng.uniform(-1, 1, size=(2, 7)))
+    task = task_actions(torch.stack([good, singular]), joint, 0.05)
+    assert torch.isfinite(task).all()
+    torch.testing.assert_close(good @ task[0], joint[0] * 0.05)
+    torch.testing.assert_close(task[1], torch.linalg.pinv(singular) @ (joint[1] * 0.05))
+
+
 def test_task_env_reaches_a_target_with_a_proportional_twist() -> None:
     """The ParallelEnv under task-space actions: a twist proportional to the observed error (base frame) brings
     each hand within 1 mm of its target; the same controller in delta mode does not (the test has teeth)."""

@@ -41,6 +41,7 @@ env:
   track_speed_fraction: 0.5
   cost_margin: 0.01
   cost_shape: indicator
+  local_ratio: 1.0
   cross_margin: 0.1
   max_sampling_tries: 1000
   rewards:
@@ -91,7 +92,7 @@ runner:
     desired_kl: 0.01
     use_mixed_precision: true
     distill_coef: 1000.0
-    shield_margin: null
+    shield_margin: 0.01
   actor:
     class_name: MLPModel
     hidden_dims:
