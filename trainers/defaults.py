@@ -35,8 +35,8 @@ an unused cost critic; 0.05 keeps λ active on reach and cross, README "Constrai
 
 MAIN_JOB = "mappo_shield"
 """The trainer of the main job (``python scripts/train_marl.py`` with no ``--trainer``): MAPPO with shield
-distillation, whose policy alone touches the other arm in 0.1 % of the reach episodes at both seeds run, against
-2.5-3.5 % for MAPPO with the filter in the loop alone (README "Shield distillation")."""
+distillation, whose policy alone touches the other arm in 0.01-0.05 % of 10,000 reach episodes at the three runs of
+its default config, against 2.5-3.5 % of 1,000 for MAPPO with the filter in the loop alone (README "The main job")."""
 
 DISTILLED = ("mappo_shield",)
 """The trainers with shield distillation (:mod:`trainers.ppo_shield`): the safety filter in the loop on every task."""
