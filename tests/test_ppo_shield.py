@@ -41,7 +41,8 @@ def test_targets_are_the_filters_answer_to_the_mean_action():
     with torch.inference_mode():
         alg.act(obs)
         mean = alg.actor(obs)  # the deterministic output: the distribution's mean
-        expected, changed = vec.shield(mean)
+        expected, changed = vec.shield(mean, 0.01)  # the default targets keep 10 mm above D
+    assert alg.shield_margin == 0.01
     torch.testing.assert_close(alg.transition.shield_targets, expected)
     torch.testing.assert_close(alg.transition.shielded, changed)
     assert changed.any()  # close starts: the filter changes some rows
