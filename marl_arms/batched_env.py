@@ -727,8 +727,8 @@ class BatchedDualArmEnv:
         if not self._task_mode:
             safe, _, changed = self.filter_actions(actions, margin)
             return safe, changed
-        safe, _, changed = self.filter_actions(self._task_fn(self.q, actions), margin)
         matrix = jacobian_map(self.fk.jacobian(self.q), self._base_rot, self.config)
+        safe, _, changed = self.filter_actions(joint_step_of(matrix, actions, self._scale), margin)
         back = task_actions(matrix, safe, self._scale)
         back = back / back.abs().amax(-1, keepdim=True).clamp_min(1.0)
         return torch.where(changed[:, None, None], back, actions), changed
