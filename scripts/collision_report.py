@@ -11,7 +11,10 @@ With ``--failures``, every *failed* episode instead (an arm ends more than ``suc
 step is below D: the crossing task's episode success, negated): the lagging arm (the one farther off at the end), its
 error at 50, 70, 85 and 100 % of the episode, the other arm's final error and whether the arms collided; then how
 many failed episodes end with the other arm at its target, and how many lagging arms *stalled* (their error shrank by
-less than ``STALL_SHARE`` over the last 30 % of the episode: stuck, not slow) rather than still closing in.
+less than ``STALL_SHARE`` over the last 30 % of the episode: stuck, not slow) rather than still closing in. Each
+failed episode also gets its likely cause: ``blocked`` where the median inter-arm clearance over the last 30 % of the
+episode is within ``BLOCKED_MARGIN`` of D (the arms pressed together: a deadlock), ``limit`` where the lagging arm
+ends with a joint within ``LIMIT_MARGIN`` of its range (greedy motion into a joint limit, the other arm far away).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import argparse
 
 import numpy as np
 
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
 from marl_arms.parallel_env import AGENTS, DualArmParallelEnv
 from marl_arms.safety import FilteredController
 from trainers.loading import load_controller
@@ -28,10 +32,15 @@ CHECKPOINTS = (0.5, 0.7, 0.85, 1.0)
 """Shares of the episode at which ``--failures`` prints the lagging arm's error."""
 STALL_SHARE = 0.1
 """A lagging arm whose error shrank by less than this share over the last 30 % of the episode stalled."""
+BLOCKED_MARGIN = 0.03
+"""A failed episode whose median clearance over its last 30 % is below D plus this (m) is ``blocked``."""
+LIMIT_MARGIN = 0.02
+"""A lagging arm that ends with a joint this close (rad) to a limit of Table 1 is at a ``limit``."""
 
 
-def clearance_traces(controller, config, episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Clearance (m; (E, T + 1), step 0 = the start) and both arms' errors (m; (E, T + 1, 2)) of every step."""
+def clearance_traces(controller, config, episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Clearance (m; (E, T + 1), step 0 = the start) and both arms' errors (m; (E, T + 1, 2)) of every step, and the
+    joint angles at the end (rad; (E, 2, 7))."""
     envs = [DualArmParallelEnv(config) for _ in range(episodes)]
     for k, env in enumerate(envs):
         env.reset(seed=seed + k)
@@ -44,7 +53,7 @@ def clearance_traces(controller, config, episodes: int, seed: int) -> tuple[np.n
         for k, env in enumerate(envs):
             env.step({a: actions[k, i] for i, a in enumerate(AGENTS)})
         clearance[:, t + 1], errors[:, t + 1] = [e.sim.clearance for e in envs], [e.sim.pos_error for e in envs]
-    return clearance, errors
+    return clearance, errors, np.stack([e.sim.q for e in envs])
 
 
 def report(clearance: np.ndarray, errors: np.ndarray, threshold: float, seed: int) -> str:
@@ -66,15 +75,27 @@ def report(clearance: np.ndarray, errors: np.ndarray, threshold: float, seed: in
     return "\n".join(lines)
 
 
-def failure_report(errors: np.ndarray, collided: np.ndarray, success_threshold: float, seed: int) -> str:
-    """``--failures``: the failed episodes' lines and the summary as text (errors (E, T + 1, 2) m, collided (E,))."""
+def causes(clearance: np.ndarray, final_q: np.ndarray, lagging: np.ndarray, threshold: float) -> list[str]:
+    """Each episode's likely failure cause: ``blocked``, ``limit`` or ``""`` (module docstring). Shapes: clearance
+    (E, T + 1) m, final_q (E, 2, 7) rad, lagging (E,) the lagging arm's index."""
+    late = clearance[:, round(0.7 * (clearance.shape[1] - 1)):]
+    blocked = np.median(late, axis=1) < threshold + BLOCKED_MARGIN
+    q = final_q[np.arange(len(final_q)), lagging]
+    at_limit = ((q - JOINT_LOWER < LIMIT_MARGIN) | (JOINT_UPPER - q < LIMIT_MARGIN)).any(-1)
+    return ["blocked" if b else "limit" if lim else "" for b, lim in zip(blocked, at_limit)]
+
+
+def failure_report(errors: np.ndarray, collided: np.ndarray, success_threshold: float, seed: int,
+                   cause: list[str] | None = None) -> str:
+    """``--failures``: the failed episodes' lines and the summary as text (errors (E, T + 1, 2) m, collided (E,),
+    ``cause`` per episode from :func:`causes`, or none)."""
     steps = errors.shape[1] - 1
     final = errors[:, -1]
     failed = np.flatnonzero((final > success_threshold).any(1) | collided)
     at = [round(share * steps) for share in CHECKPOINTS]
     late = round(0.7 * steps)
     lines = [f"{'seed':>6} {'arm':>4} " + " ".join(f"{f'@{round(100 * c)}%':>8}" for c in CHECKPOINTS)
-             + f" {'other':>7} {'collided':>8}  (errors in mm)"]
+             + f" {'other':>7} {'collided':>8} {'cause':>7}  (errors in mm)"]
     stalled = other_there = 0
     for k in failed:
         arm = int(final[k].argmax())
@@ -84,9 +105,13 @@ def failure_report(errors: np.ndarray, collided: np.ndarray, success_threshold: 
         other_there += int(final[k, 1 - arm] <= success_threshold)
         lines.append(f"{seed + k:>6} {arm:>4} " + " ".join(f"{trace[t]:>8.1f}" for t in at)
                      + f" {final[k, 1 - arm] * 1000:>7.1f} {'yes' if collided[k] else 'no':>8}"
-                     + ("  stalled" if stall else ""))
+                     + f" {cause[k] if cause else '':>7}" + ("  stalled" if stall else ""))
     lines.append(f"{len(failed)} of {len(errors)} episodes failed; in {other_there} of them the other arm ended within "
                  f"{success_threshold * 1000:g} mm; {stalled} lagging arms stalled over the last 30 % of the episode")
+    if cause:
+        named = [cause[k] for k in failed]
+        lines.append(f"causes: {named.count('blocked')} blocked by the other arm, {named.count('limit')} at a joint "
+                     f"limit, {named.count('')} neither")
     return "\n".join(lines)
 
 
@@ -105,10 +130,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.safety_filter:
         controller = FilteredController(controller, loaded.env_config)
     config = loaded.env_config
-    clearance, errors = clearance_traces(controller, config, args.episodes, args.seed)
+    clearance, errors, final_q = clearance_traces(controller, config, args.episodes, args.seed)
     if args.failures:
         collided = (clearance < config.collision_threshold).any(1)
-        print(failure_report(errors, collided, config.success_threshold, args.seed))
+        cause = causes(clearance, final_q, errors[:, -1].argmax(1), config.collision_threshold)
+        print(failure_report(errors, collided, config.success_threshold, args.seed, cause))
     else:
         print(report(clearance, errors[:, -1], config.collision_threshold, args.seed))
     return 0

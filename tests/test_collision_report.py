@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from marl_arms.config import EnvConfig
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
 
 SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "collision_report.py"
 spec = importlib.util.spec_from_file_location("collision_report", SCRIPT)
@@ -30,11 +31,12 @@ def test_report_lists_colliding_episodes_with_their_steps() -> None:
 def test_traces_of_a_still_and_a_reckless_controller() -> None:
     config = EnvConfig(max_steps=15)
     still = lambda obs, state: np.zeros((len(obs), 2, 7))  # noqa: E731
-    clearance, _ = collision_report.clearance_traces(still, config, 10, seed=0)
+    clearance, _, final_q = collision_report.clearance_traces(still, config, 10, seed=0)
     assert clearance.shape == (10, 16) and np.allclose(clearance, clearance[:, :1])  # nothing moves
+    assert final_q.shape == (10, 2, 7)
     rng = np.random.default_rng(0)
     reckless = lambda obs, state: np.sign(rng.normal(size=(len(obs), 2, 7)))  # noqa: E731
-    clearance, errors = collision_report.clearance_traces(reckless, config, 40, seed=0)
+    clearance, errors, _ = collision_report.clearance_traces(reckless, config, 40, seed=0)
     assert (clearance < config.collision_threshold).any() and errors.shape == (40, 16, 2)
 
 
@@ -61,9 +63,25 @@ def test_report_names_the_lagging_arm_and_tells_stalled_from_closing() -> None:
 def test_a_still_controller_stalls_every_failed_episode() -> None:
     config = EnvConfig(max_steps=10)
     still = lambda obs, state: np.zeros((len(obs), 2, 7))  # noqa: E731
-    clearance, errors = collision_report.clearance_traces(still, config, 6, seed=0)
+    clearance, errors, _ = collision_report.clearance_traces(still, config, 6, seed=0)
     collided = (clearance < config.collision_threshold).any(1)
     assert errors.shape == (6, 11, 2) and not collided.any() and np.allclose(errors, errors[:, :1])
     summary = collision_report.failure_report(errors, collided, 0.01, seed=0).splitlines()[-1]
     failed = int(summary.split()[0])
     assert failed > 0 and summary.endswith(f"{failed} lagging arms stalled over the last 30 % of the episode")
+
+
+def test_causes_tell_a_deadlock_from_a_joint_limit() -> None:
+    clearance = np.full((3, 11), 0.2)
+    clearance[0, 6:] = 0.035  # pressed together at D + 15 mm over the last 30 %: blocked
+    clearance[1, 8:] = 0.035  # only the last 3 of 4 late steps close: still blocked by the median
+    final_q = np.tile(0.5 * (JOINT_LOWER + JOINT_UPPER), (3, 2, 1))
+    final_q[2, 1, 3] = JOINT_UPPER[3] - 0.005  # the lagging arm 1 ends at a limit
+    final_q[1, 0, 0] = JOINT_LOWER[0]  # a limit of the arm that is not lagging does not count
+    lagging = np.array([0, 1, 1])
+    assert collision_report.causes(clearance, final_q, lagging, threshold=0.02) == ["blocked", "blocked", "limit"]
+    clearance[1, 8:] = 0.06
+    assert collision_report.causes(clearance, final_q, lagging, threshold=0.02)[1] == ""
+    errors = np.full((3, 11, 2), 0.05)
+    summary = collision_report.failure_report(errors, np.zeros(3, bool), 0.01, 0, ["blocked", "", "limit"])
+    assert summary.splitlines()[-1] == "causes: 1 blocked by the other arm, 1 at a joint limit, 1 neither"
