@@ -5,8 +5,11 @@ adapter                rows         action      ``policy`` group                
 =====================  ===========  ==========  ===========================================  =======================
 ``MultiAgentVecEnv``   2 N agents   (2N, 7)     local observation (38) + agent one-hot (2)   global state (37) + policy
 ``  critic="local"``   2 N agents   (2N, 7)     local observation + one-hot                  the same as ``policy``
+``ResidualVecEnv``     2 N agents   (2N, 7)     as ``MultiAgentVecEnv``                      as ``MultiAgentVecEnv``
 ``JointVecEnv``        N envs       (N, 14)     both observations (2 · 38)                   the same as ``policy``
 =====================  ===========  ==========  ===========================================  =======================
+
+``ResidualVecEnv``'s actions are residuals on a classical controller (:mod:`marl_arms.residual`).
 
 Multi-agent rows are env-major (``[e0/arm_0, e0/arm_1, e1/arm_0, ...]``): each agent-row gets its own reward (the
 shared collision penalty included in both), and the env's done and time-out flags repeated per agent. The joint
@@ -33,7 +36,9 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from marl_arms.batched_env import BatchedDualArmEnv, BatchedStep
+from marl_arms.evaluation import Controller
 from marl_arms.kinematics import NUM_JOINTS
+from marl_arms.residual import check_residual
 from marl_arms.safe_motion import check_safety_filter
 
 NUM_AGENTS = 2
@@ -183,11 +188,44 @@ class MultiAgentVecEnv(_BatchedVecEnv):
         if tuple(actions.shape) != (self.num_envs, NUM_JOINTS):
             raise ValueError(f"actions must have shape {(self.num_envs, NUM_JOINTS)} (agent-rows, joints), "
                              f"got shape {tuple(actions.shape)}")
-        step, extras = self._step(agent_rows_to_env(actions))
+        step, extras = self._step(self._to_env(actions))
         dones = repeat_per_agent(step.truncated | step.terminated)
         extras["time_outs"] = repeat_per_agent(step.truncated)
         extras["costs"] = repeat_per_agent(step.info["cost"])
         return self._obs, env_to_agent_rows(step.reward), dones, extras
+
+
+class ResidualVecEnv(MultiAgentVecEnv):
+    """:class:`MultiAgentVecEnv` whose agents learn a residual on a classical controller (:mod:`marl_arms.residual`).
+
+    Each step the env gets ``clip(base(obs, state) + scale · a, -1, 1)``, ``base`` evaluated on every env's current
+    observation and state (once per step, as in the evaluation's :func:`marl_arms.residual.residual_controller`);
+    :meth:`shield` answers in residual actions, ``(filtered - base) / scale``, so shield distillation teaches the
+    residual what the filter does to the sum.
+
+    Args:
+        env: The batched env (N envs -> 2N rows).
+        base: The classical controller, ``base(obs (N, 2, O), state (N, S)) -> (N, 2, 7)`` (numpy, float64).
+        scale: Weight of the residual action (> 0).
+        critic: As :class:`MultiAgentVecEnv`.
+    """
+
+    def __init__(self, env: BatchedDualArmEnv, base: Controller, scale: float, critic: str = "global") -> None:
+        check_residual(None, scale)
+        self._base_controller, self.scale = base, float(scale)
+        self._base = torch.zeros(env.num_envs, NUM_AGENTS, NUM_JOINTS, dtype=env.dtype, device=env.device)
+        super().__init__(env, critic)
+
+    def _observe(self, obs: torch.Tensor, state: torch.Tensor) -> TensorDict:
+        base = self._base_controller(obs.detach().cpu().double().numpy(), state.detach().cpu().double().numpy())
+        self._base = torch.as_tensor(base, dtype=self.env.dtype, device=self.device)
+        return super()._observe(obs, state)
+
+    def _to_env(self, actions: torch.Tensor) -> torch.Tensor:
+        return (self._base + self.scale * agent_rows_to_env(actions)).clamp(-1.0, 1.0)
+
+    def _from_env(self, actions: torch.Tensor, changed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return super()._from_env((actions - self._base.to(actions)) / self.scale, changed)
 
 
 class JointVecEnv(_BatchedVecEnv):

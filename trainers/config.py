@@ -19,6 +19,7 @@ from rsl_rl.utils import resolve_callable
 
 from marl_arms.batched_env import check_close_starts, check_cross_share, check_training_filter
 from marl_arms.config import EnvConfig
+from marl_arms.residual import check_residual
 from marl_arms.safe_motion import check_safety_filter
 
 TRAINERS = ("mappo", "ippo", "joint", "mappo_lagrangian", "ippo_lagrangian", "mappo_shield")
@@ -66,6 +67,11 @@ class TrainConfig:
     """Clearance the safety filter keeps above D (m), in training and in the filtered evaluation."""
     safety_filter_weight: float = 0.0
     """Reward weight of the share of motion the in-the-loop filter took away (shared by both agents; e.g. -2)."""
+    residual_base: str | None = None
+    """Residual policy learning (:mod:`marl_arms.residual`): the classical controller the agents' actions are added
+    to (``tracker``: :mod:`marl_arms.tracker`), or null (the actions are the env's own). Multi-agent trainers only."""
+    residual_scale: float = 0.5
+    """Weight of the residual action: the env gets ``clip(base + residual_scale · a, -1, 1)``."""
     eval_episodes: int = 1000
     """Episodes of the final evaluation on the coal ParallelEnv (0 skips it)."""
     eval_seed: int = 10_000
@@ -126,6 +132,10 @@ class TrainConfig:
             raise ValueError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
         check_close_starts(self.env_config(), self.close_start_share, self.close_start_clearance)
         check_cross_share(self.env_config(), self.cross_share)
+        check_residual(self.residual_base, self.residual_scale)
+        if self.residual_base is not None and self.trainer == "joint":
+            raise ValueError(f"residual_base={self.residual_base!r} needs a multi-agent trainer (one agent per arm), "
+                             f"got trainer='joint'; set residual_base: null")
         check_safety_filter(self.safety_filter_margin)
         check_training_filter(self.safety_filter_margin if self.train_safety_filter else None,
                               self.safety_filter_weight)

@@ -136,6 +136,8 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "close_start_share": CLOSE_START_SHARE[task],
         "close_start_clearance": 0.1,
         "cross_share": 0.0,
+        "residual_base": None,
+        "residual_scale": 0.5,
         "eval_episodes": 1000,
         "eval_seed": 10_000,
         **filter_training(trainer, task),

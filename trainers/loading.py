@@ -19,7 +19,7 @@ from marl_arms.controllers import LoadedController, one_shot_controller, with_ta
 from marl_arms.simulator import observation_dim, state_dim
 from trainers.export import onnx_controller, read_metadata
 from trainers.fk_supervised import MODEL_FORMAT, load_fk_policy
-from trainers.policy import load_run, make_controller
+from trainers.policy import deployed, load_run, make_controller
 from trainers.runner import safe_load_checkpoint
 
 
@@ -64,14 +64,15 @@ def from_run(path: str | Path, task: str | None = None, device: str = "cpu") -> 
     config, actor, checkpoint = load_run(path, device=device)
     check_trainer(checkpoint, safe_load_checkpoint(checkpoint), config.trainer, config.env_config())
     env_config = with_task(config.env_config(), task)
-    return LoadedController(config.trainer, make_controller(actor, config.trainer, device), env_config,
-                            str(checkpoint))
+    controller = deployed(make_controller(actor, config.trainer, device), config)
+    return LoadedController(config.trainer, controller, env_config, str(checkpoint))
 
 
 def from_onnx(path: str | Path, task: str | None = None, device: str = "cpu") -> LoadedController:
     """An exported actor (``marl-arms export``) run with onnxruntime; trainer and env come from its metadata."""
     trainer, config = read_metadata(path)
-    return LoadedController(trainer, onnx_controller(path, trainer), with_task(config.env_config(), task), str(path))
+    controller = deployed(onnx_controller(path, trainer), config)
+    return LoadedController(trainer, controller, with_task(config.env_config(), task), str(path))
 
 
 FACTORIES: dict[str, Callable[..., LoadedController]] = {

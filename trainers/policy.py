@@ -13,6 +13,7 @@ from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
 from marl_arms.evaluation import Controller
+from marl_arms.residual import base_controller, residual_controller
 from marl_arms.simulator import observation_dim, state_dim
 from trainers.config import TrainConfig
 from trainers.runner import latest_checkpoint, safe_load_checkpoint
@@ -50,6 +51,15 @@ def make_controller(actor: MLPModel, trainer: str, device: str = "cpu") -> Contr
         return module.env_actions(out, obs.shape[0]).cpu().double().numpy()
 
     return controller
+
+
+def deployed(controller: Controller, config: TrainConfig) -> Controller:
+    """The controller a run deploys: the actor's, or with ``residual_base`` the classical controller plus the actor's
+    residual (:func:`marl_arms.residual.residual_controller`, a fresh base per call: one stream of episodes each)."""
+    if config.residual_base is None:
+        return controller
+    return residual_controller(base_controller(config.residual_base, config.env_config()), controller,
+                               config.residual_scale)
 
 
 def resolve_checkpoint(path: str | Path) -> tuple[Path, Path]:

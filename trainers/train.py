@@ -19,9 +19,11 @@ import yaml
 from marl_arms.batched_env import BatchedDualArmEnv, reuse_freed_memory
 from marl_arms.evaluation import evaluate, format_table
 from marl_arms.metrics import jsonable
+from marl_arms.residual import base_controller
+from marl_arms.rsl_rl_env import ResidualVecEnv
 from marl_arms.safety import evaluate_with_filter
 from trainers.config import TrainConfig
-from trainers.policy import make_controller, trainer_module
+from trainers.policy import deployed, make_controller, trainer_module
 from trainers.runner import SafeOnPolicyRunner, atomic_write_text, latest_checkpoint, safe_load_checkpoint
 
 
@@ -116,6 +118,9 @@ def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: i
                             safety_filter_margin=config.safety_filter_margin if config.train_safety_filter else None,
                             safety_filter_weight=config.safety_filter_weight)
     vec_env = trainer_module(config.trainer).make_vec_env(env)
+    if config.residual_base is not None:  # the same adapter, its actions residuals on the classical controller
+        vec_env = ResidualVecEnv(env, base_controller(config.residual_base, config.env_config()),
+                                 config.residual_scale, critic=vec_env.critic)
     runner_cfg = json.loads(json.dumps(config.runner))  # rsl-rl mutates its config: hand it a deep copy
     runner_cfg.setdefault("run_name", run_dir.name if run_dir else None)
     return SafeOnPolicyRunner(vec_env, runner_cfg, log_dir=str(run_dir) if run_dir else None, device=device)
@@ -175,9 +180,9 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evalua
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # the evaluation's batches are small: one thread is ~3x faster than fighting over two
     try:
-        metrics = evaluate(controller, config.env_config(), config.eval_episodes, config.eval_seed)
-        filtered = (evaluate_with_filter(controller, config.env_config(), config.eval_episodes, config.eval_seed,
-                                         config.safety_filter_margin)
+        metrics = evaluate(deployed(controller, config), config.env_config(), config.eval_episodes, config.eval_seed)
+        filtered = (evaluate_with_filter(deployed(controller, config), config.env_config(), config.eval_episodes,
+                                         config.eval_seed, config.safety_filter_margin)
                     if config.eval_safety_filter or config.train_safety_filter else None)
     finally:
         torch.set_num_threads(threads)
