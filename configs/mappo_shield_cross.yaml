@@ -95,7 +95,7 @@ runner:
     desired_kl: 0.01
     use_mixed_precision: true
     distill_coef: 1000.0
-    shield_margin: 0.01
+    shield_margin: null
   actor:
     class_name: MLPModel
     hidden_dims:

@@ -128,3 +128,5 @@ def test_the_mappo_shield_trainer_distils_on_every_task():
     for task in ("reach", "cross", "track"):
         config = TrainConfig.from_dict(default_config("mappo_shield", task))
         assert config.train_safety_filter and config.runner["algorithm"]["class_name"].endswith("PPOShieldDistillation")
+        # 10 mm targets on reach and track; the filter's own 3 mm on cross, where passing needs the closeness
+        assert config.runner["algorithm"]["shield_margin"] == (None if task == "cross" else 0.01)

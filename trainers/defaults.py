@@ -48,6 +48,11 @@ one while the filter changes ~0.1 % of the mean actions; the targets keep 10 mm 
 so that the policy's imitation error does not use up the clearance: 4-9x fewer collisions of the policy alone on
 10,000 reach episodes than with the filter's own 3 mm (README "Shield distillation")."""
 
+SHIELD_MARGIN = {"reach": 0.01, "cross": None, "track": 0.01}
+"""``shield_margin`` of shield distillation per task: 10 mm on reach and track; on cross the filter's own 3 mm (null),
+where passing the other arm needs the closeness: with 10 mm the cross runs lost 2-4 points of episode success at
+both seeds (85.1 / 87.2 % against 89.6 / 89.3 %, README "A wider margin for the targets")."""
+
 TASK_BUDGETS = {"reach": {"iterations": 1500, "max_steps": 100}, "cross": {"iterations": 1500, "max_steps": 100},
                 "track": {"iterations": 1500, "max_steps": 100}}
 """Per-task default budgets; on a 2-core CPU the 13-minute time limit binds first."""
@@ -79,8 +84,8 @@ def _model(stochastic: bool) -> dict[str, Any]:
     return model
 
 
-def default_runner(trainer: str) -> dict[str, Any]:
-    """rsl-rl-lib's train config for ``trainer``."""
+def default_runner(trainer: str, task: str = "reach") -> dict[str, Any]:
+    """rsl-rl-lib's train config for ``trainer`` on ``task``."""
     runner = {
         "num_steps_per_env": 24,
         "save_interval": 25,
@@ -109,7 +114,7 @@ def default_runner(trainer: str) -> dict[str, Any]:
     if trainer in CONSTRAINED:
         runner["algorithm"].update(LAGRANGIAN)
     if trainer in DISTILLED:
-        runner["algorithm"].update(SHIELD_DISTILLATION)
+        runner["algorithm"].update(SHIELD_DISTILLATION, shield_margin=SHIELD_MARGIN[task])
     return runner
 
 
@@ -144,5 +149,5 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "safety_filter_margin": 0.003,
         "eval_safety_filter": True,
         "env": env,
-        "runner": default_runner(trainer),
+        "runner": default_runner(trainer, task),
     }
