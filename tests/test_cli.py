@@ -180,3 +180,13 @@ def test_python_dash_m_entry_point(tmp_path: Path) -> None:
                             cwd=ROOT, capture_output=True, text=True, timeout=120,
                             env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
     assert result.returncode == 2 and "missing.pt" in result.stderr
+
+
+def test_max_steps_sets_the_evaluation_horizon(tmp_path: Path) -> None:
+    short, full = tmp_path / "short.json", tmp_path / "full.json"
+    assert run_cli("eval", "--kind", "ik", "--episodes", "3", "--max-steps", "3", "--json", str(short))[0] == 0
+    assert run_cli("eval", "--kind", "ik", "--episodes", "3", "--json", str(full))[0] == 0
+    # 3 steps of at most 0.05 rad per joint do not get there; the env's own 100 do
+    assert json.loads(short.read_text())["pos_error_mm_mean"] > 10 * json.loads(full.read_text())["pos_error_mm_mean"]
+    status, _, err = run_cli("eval", "--kind", "ik", "--episodes", "1", "--max-steps", "0")
+    assert status == 2 and "max_steps" in err and "0" in err

@@ -2,7 +2,7 @@
 
     marl-arms eval RUN_DIR_OR_CHECKPOINT [--episodes 1000] [--task reach|track] [--seed S] [--json out.json]
         [--render out.gif --render-episodes 3] [--device cpu] [--onnx policy.onnx] [--kind ...]
-        [--safety-filter [--safety-margin 0.003]]
+        [--safety-filter [--safety-margin 0.003]] [--max-steps N]
     marl-arms eval --kind ik [--task ...]          # the IK reference (ik_plain: without the clearance repair)
     marl-arms eval --kind tracker --task track [--action-mode task]   # the classical tracker
     marl-arms eval model.pt                        # an fk_supervised model file is detected by its format tag
@@ -16,13 +16,14 @@ Bad inputs (a missing path, a file holding pickled code, a truncated file, a che
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
 
 import torch
 
-from marl_arms.config import ACTION_MODES, TARGETS, TASKS
+from marl_arms.config import ACTION_MODES, TARGETS, TASKS, EnvConfig
 from marl_arms.controllers import REFERENCES, LoadedController, reference_controller
 from marl_arms.evaluation import format_table
 from marl_arms.gif import render_gif
@@ -59,6 +60,9 @@ def _eval_parser(sub: argparse._SubParsersAction) -> None:
                    help="action mode of a classical reference's env (default delta); a trained run keeps its own")
     p.add_argument("--target", choices=TARGETS,
                    help="target of a classical reference's env (default position); a trained run keeps its own")
+    p.add_argument("--max-steps", type=int,
+                   help="episode horizon of the evaluation (default: the env's own); a policy that observes its time "
+                        "left sees it over this horizon")
 
 
 def _export_parser(sub: argparse._SubParsersAction) -> None:
@@ -110,10 +114,22 @@ def _check_onnx_matches_run(path: str | None, loaded: LoadedController) -> None:
         raise ValueError(f"--onnx {loaded.source} holds a {loaded.name!r} policy but {config_path} is {trainer!r}")
 
 
+def with_horizon(loaded: LoadedController, max_steps: int | None) -> LoadedController:
+    """``loaded`` evaluated over ``max_steps`` steps per episode (None: its env's own horizon).
+
+    Raises:
+        ValueError: for a horizon the env does not allow (it names the value).
+    """
+    if max_steps is None:
+        return loaded
+    config = EnvConfig.from_dict({**loaded.env_config.to_dict(), "max_steps": max_steps})
+    return dataclasses.replace(loaded, env_config=config)
+
+
 def run_eval(args: argparse.Namespace) -> int:
     """``marl-arms eval``."""
     torch.set_num_threads(max(1, args.threads))
-    loaded = resolve_controller(args)
+    loaded = with_horizon(resolve_controller(args), args.max_steps)
     metrics = evaluate_loaded(loaded, args.episodes, args.seed, args.safety_margin if args.safety_filter else None)
     behind = " behind the safety filter" if args.safety_filter else ""
     print(f"{loaded.name} ({loaded.source or 'reference'}){behind} on {metrics['task']}, seeds {args.seed}.."
