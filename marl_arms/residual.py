@@ -17,6 +17,7 @@ actor), so the policy is deployed exactly as it was trained. The base controller
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -24,9 +25,10 @@ from marl_arms.config import EnvConfig
 from marl_arms.evaluation import Controller
 from marl_arms.tracker import resolved_rate_tracker
 
-RESIDUAL_BASES = ("tracker",)
-"""Classical controllers a residual policy can sit on: ``tracker`` (:func:`marl_arms.tracker.resolved_rate_tracker`,
-resolved-rate control with feed-forward; on a static target, proportional control towards it)."""
+RESIDUAL_BASES: dict[str, Callable[[EnvConfig], Controller]] = {"tracker": resolved_rate_tracker}
+"""Classical controllers a residual policy can sit on, by name: ``tracker``
+(:func:`marl_arms.tracker.resolved_rate_tracker`, resolved-rate control with feed-forward; on a static target,
+proportional control towards it)."""
 
 
 def check_residual(base: str | None, scale: float) -> None:
@@ -40,8 +42,9 @@ def check_residual(base: str | None, scale: float) -> None:
 
 def base_controller(base: str, config: EnvConfig) -> Controller:
     """A fresh base controller ``base`` for ``config``'s env (its own memory: one per stream of episodes)."""
-    check_residual(base, 1.0)
-    return resolved_rate_tracker(config)
+    if base not in RESIDUAL_BASES:
+        raise ValueError(f"residual_base must be one of {list(RESIDUAL_BASES)}, got {base!r}")
+    return RESIDUAL_BASES[base](config)
 
 
 def combine(base_actions: np.ndarray, residual: np.ndarray, scale: float) -> np.ndarray:

@@ -213,8 +213,7 @@ class ResidualVecEnv(MultiAgentVecEnv):
     def __init__(self, env: BatchedDualArmEnv, base: Controller, scale: float, critic: str = "global") -> None:
         check_residual(None, scale)
         self._base_controller, self.scale = base, float(scale)
-        self._base = torch.zeros(env.num_envs, NUM_AGENTS, NUM_JOINTS, dtype=env.dtype, device=env.device)
-        super().__init__(env, critic)
+        super().__init__(env, critic)  # its first observation sets ``self._base``
 
     def _observe(self, obs: torch.Tensor, state: torch.Tensor) -> TensorDict:
         base = self._base_controller(obs.detach().cpu().double().numpy(), state.detach().cpu().double().numpy())
@@ -226,6 +225,14 @@ class ResidualVecEnv(MultiAgentVecEnv):
 
     def _from_env(self, actions: torch.Tensor, changed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return super()._from_env((actions - self._base.to(actions)) / self.scale, changed)
+
+
+def multi_agent_vec_env(env: BatchedDualArmEnv, critic: str,
+                        residual: tuple[Controller, float] | None = None) -> MultiAgentVecEnv:
+    """:class:`MultiAgentVecEnv`, or with ``residual = (base, scale)`` its :class:`ResidualVecEnv`."""
+    if residual is None:
+        return MultiAgentVecEnv(env, critic)
+    return ResidualVecEnv(env, *residual, critic=critic)
 
 
 class JointVecEnv(_BatchedVecEnv):

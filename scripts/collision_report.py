@@ -32,6 +32,8 @@ CHECKPOINTS = (0.5, 0.7, 0.85, 1.0)
 """Shares of the episode at which ``--failures`` prints the lagging arm's error."""
 STALL_SHARE = 0.1
 """A lagging arm whose error shrank by less than this share over the last 30 % of the episode stalled."""
+LATE_SHARE = 0.7
+"""The late part of an episode, where stalls and blocks are judged: from this share of its steps on (the last 30 %)."""
 BLOCKED_MARGIN = 0.03
 """A failed episode whose median clearance over its last 30 % is below D plus this (m) is ``blocked``."""
 LIMIT_MARGIN = 0.02
@@ -78,7 +80,7 @@ def report(clearance: np.ndarray, errors: np.ndarray, threshold: float, seed: in
 def causes(clearance: np.ndarray, final_q: np.ndarray, lagging: np.ndarray, threshold: float) -> list[str]:
     """Each episode's likely failure cause: ``blocked``, ``limit`` or ``""`` (module docstring). Shapes: clearance
     (E, T + 1) m, final_q (E, 2, 7) rad, lagging (E,) the lagging arm's index."""
-    late = clearance[:, round(0.7 * (clearance.shape[1] - 1)):]
+    late = clearance[:, round(LATE_SHARE * (clearance.shape[1] - 1)):]
     blocked = np.median(late, axis=1) < threshold + BLOCKED_MARGIN
     q = final_q[np.arange(len(final_q)), lagging]
     at_limit = ((q - JOINT_LOWER < LIMIT_MARGIN) | (JOINT_UPPER - q < LIMIT_MARGIN)).any(-1)
@@ -93,7 +95,7 @@ def failure_report(errors: np.ndarray, collided: np.ndarray, success_threshold: 
     final = errors[:, -1]
     failed = np.flatnonzero((final > success_threshold).any(1) | collided)
     at = [round(share * steps) for share in CHECKPOINTS]
-    late = round(0.7 * steps)
+    late = round(LATE_SHARE * steps)
     lines = [f"{'seed':>6} {'arm':>4} " + " ".join(f"{f'@{round(100 * c)}%':>8}" for c in CHECKPOINTS)
              + f" {'other':>7} {'collided':>8} {'cause':>7}  (errors in mm)"]
     stalled = other_there = 0

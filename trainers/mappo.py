@@ -14,14 +14,16 @@ import torch
 from tensordict import TensorDict
 
 from marl_arms.batched_env import BatchedDualArmEnv
-from marl_arms.rsl_rl_env import MultiAgentVecEnv
+from marl_arms.evaluation import Controller
+from marl_arms.rsl_rl_env import MultiAgentVecEnv, multi_agent_vec_env
 
 CRITIC = "global"
 
 
-def make_vec_env(env: BatchedDualArmEnv) -> MultiAgentVecEnv:
-    """The rsl-rl view of ``env`` for this trainer."""
-    return MultiAgentVecEnv(env, critic=CRITIC)
+def make_vec_env(env: BatchedDualArmEnv, residual: tuple[Controller, float] | None = None) -> MultiAgentVecEnv:
+    """The rsl-rl view of ``env`` for this trainer. ``residual = (base, scale)``: actions
+    are residuals on ``base`` (:class:`marl_arms.rsl_rl_env.ResidualVecEnv`)."""
+    return multi_agent_vec_env(env, CRITIC, residual)
 
 
 def policy_observations(obs: np.ndarray | torch.Tensor, state: np.ndarray | torch.Tensor) -> TensorDict:

@@ -20,7 +20,6 @@ from marl_arms.batched_env import BatchedDualArmEnv, reuse_freed_memory
 from marl_arms.evaluation import evaluate, format_table
 from marl_arms.metrics import jsonable
 from marl_arms.residual import base_controller
-from marl_arms.rsl_rl_env import ResidualVecEnv
 from marl_arms.safety import evaluate_with_filter
 from trainers.config import TrainConfig
 from trainers.policy import deployed, make_controller, trainer_module
@@ -117,10 +116,11 @@ def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: i
                             close_start_clearance=config.close_start_clearance, cross_share=config.cross_share,
                             safety_filter_margin=config.safety_filter_margin if config.train_safety_filter else None,
                             safety_filter_weight=config.safety_filter_weight)
-    vec_env = trainer_module(config.trainer).make_vec_env(env)
-    if config.residual_base is not None:  # the same adapter, its actions residuals on the classical controller
-        vec_env = ResidualVecEnv(env, base_controller(config.residual_base, config.env_config()),
-                                 config.residual_scale, critic=vec_env.critic)
+    make_vec_env = trainer_module(config.trainer).make_vec_env
+    if config.residual_base is None:
+        vec_env = make_vec_env(env)
+    else:  # the trainer's adapter, its actions residuals on the classical controller (multi-agent trainers only)
+        vec_env = make_vec_env(env, (base_controller(config.residual_base, config.env_config()), config.residual_scale))
     runner_cfg = json.loads(json.dumps(config.runner))  # rsl-rl mutates its config: hand it a deep copy
     runner_cfg.setdefault("run_name", run_dir.name if run_dir else None)
     return SafeOnPolicyRunner(vec_env, runner_cfg, log_dir=str(run_dir) if run_dir else None, device=device)
