@@ -13,6 +13,7 @@ close_start_clearance: 0.1
 cross_share: 0.0
 residual_base: null
 residual_scale: 0.5
+residual_zero_init: false
 eval_episodes: 1000
 eval_seed: 10000
 train_safety_filter: false

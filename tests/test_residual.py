@@ -17,7 +17,7 @@ from trainers.config import TrainConfig
 from trainers.defaults import default_config
 from trainers.loading import load_controller
 from trainers.policy import load_run, make_controller
-from trainers.train import train
+from trainers.train import build_runner, train
 
 TRACK = EnvConfig(task="track", max_steps=20)
 
@@ -111,3 +111,15 @@ def test_a_residual_run_trains_and_deploys_base_plus_residual(tmp_path) -> None:
     deployed = loaded.controller(obs, state)
     np.testing.assert_allclose(deployed, combine(base, raw, 0.5), atol=1e-6)
     assert not np.allclose(deployed, base)  # an untrained actor's mean is not zero: the residual is there
+
+
+@pytest.mark.parametrize("trainer", ["mappo_shield", "ippo"])
+def test_a_zero_initialised_residual_starts_as_the_base_controller(trainer) -> None:
+    values = default_config(trainer, "track")
+    values.update(num_envs=4, compile_env=False, residual_base="tracker", residual_zero_init=True)
+    values["runner"]["torch_compile_mode"] = None
+    runner = build_runner(TrainConfig.from_dict(values), None, "cpu", seed=0)
+    obs = runner.env.get_observations()
+    assert torch.count_nonzero(runner.alg.actor(obs)) == 0
+    values["residual_zero_init"] = False
+    assert torch.count_nonzero(build_runner(TrainConfig.from_dict(values), None, "cpu", seed=0).alg.actor(obs)) > 0

@@ -72,6 +72,9 @@ class TrainConfig:
     to (``tracker``: :mod:`marl_arms.tracker`), or null (the actions are the env's own). Multi-agent trainers only."""
     residual_scale: float = 0.5
     """Weight of the residual action: the env gets ``clip(base + residual_scale · a, -1, 1)``."""
+    residual_zero_init: bool = False
+    """With ``residual_base``: start the actor's mean output layer at zero, so the first policy is the classical
+    controller itself (plus exploration noise), as in residual policy learning (Silver et al. 2018)."""
     eval_episodes: int = 1000
     """Episodes of the final evaluation on the coal ParallelEnv (0 skips it)."""
     eval_seed: int = 10_000

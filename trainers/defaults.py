@@ -143,6 +143,7 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "cross_share": 0.0,
         "residual_base": None,
         "residual_scale": 0.5,
+        "residual_zero_init": False,
         "eval_episodes": 1000,
         "eval_seed": 10_000,
         **filter_training(trainer, task),

@@ -48,3 +48,14 @@ class PerAgentMLPModel(MLPModel):
         if self.distribution is not None:
             self.distribution.init_mlp_weights(second)
         self.mlp = AgentRoutedMLP([self.mlp, second])
+
+
+def zero_action_head(actor: MLPModel) -> None:
+    """Sets the last linear layer of each of ``actor``'s MLPs (one, or one per agent) to zero: a zero mean action.
+
+    rsl-rl's ``GaussianDistribution`` keeps its std as a separate parameter, so exploration is unchanged."""
+    mlps = actor.mlp.mlps if isinstance(actor.mlp, AgentRoutedMLP) else [actor.mlp]
+    for mlp in mlps:
+        last = [m for m in mlp.modules() if isinstance(m, nn.Linear)][-1]
+        nn.init.zeros_(last.weight)
+        nn.init.zeros_(last.bias)

@@ -22,6 +22,7 @@ from marl_arms.metrics import jsonable
 from marl_arms.residual import base_controller
 from marl_arms.safety import evaluate_with_filter
 from trainers.config import TrainConfig
+from trainers.models import zero_action_head
 from trainers.policy import deployed, make_controller, trainer_module
 from trainers.runner import SafeOnPolicyRunner, atomic_write_text, latest_checkpoint, safe_load_checkpoint
 
@@ -123,7 +124,10 @@ def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: i
         vec_env = make_vec_env(env, (base_controller(config.residual_base, config.env_config()), config.residual_scale))
     runner_cfg = json.loads(json.dumps(config.runner))  # rsl-rl mutates its config: hand it a deep copy
     runner_cfg.setdefault("run_name", run_dir.name if run_dir else None)
-    return SafeOnPolicyRunner(vec_env, runner_cfg, log_dir=str(run_dir) if run_dir else None, device=device)
+    runner = SafeOnPolicyRunner(vec_env, runner_cfg, log_dir=str(run_dir) if run_dir else None, device=device)
+    if config.residual_base is not None and config.residual_zero_init:
+        zero_action_head(runner.alg.actor)  # the first policy is the base controller itself
+    return runner
 
 
 def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evaluate_after: bool = True) -> dict:
