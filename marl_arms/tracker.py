@@ -8,8 +8,11 @@ target of the previous step (remembered; at an episode's first step, the hand's 
 ``feedforward=False`` drops the first term (the textbook ``q̇ = J⁺ K (p_d - p)``, which lags a moving target by
 ``(1 - k) / k`` steps of its motion). The hand motion ``Δp`` becomes a damped-least-squares joint step
 ``Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ Δp`` on the analytic position Jacobian of :mod:`marl_arms.ik`. Under the joint modes that
-step is the action, solved a second time without the joints that the first solution pushes past a limit (they stop
-there, the others make up the rest: 2.47 → 1.98 mm RMS on 200 track episodes). Under ``action_mode="task"`` the
+step is the action, a weighted least-norm step (Chan & Dubey, IEEE Trans. Robot. Autom. 1995): a joint that the
+plain step moves towards its nearer limit weighs ``1 + limit_gain · |∂H/∂q_i|``, with ``H`` the joint-limit
+performance criterion of :func:`limit_weights`, so that the redundant joints take over before it gets there; solved a
+second time without the joints that the first solution pushes past a limit (they stop there, the others make up the
+rest: 2.47 → 1.98 mm RMS on 200 track episodes). Under ``action_mode="task"`` the
 tracker sends the twist of the plain step, in the arm's base frame: ``Δp`` and the turn ``J_ω Δq`` it brings
 (holding the hand's orientation instead drives the joints into their limits over a trajectory, since position
 targets leave the orientation free), with no elbow term (sending the step's null-space part as one made it worse:
@@ -45,12 +48,14 @@ ROTATION_LEVER = 0.1
 MID, HALF_RANGE = 0.5 * (JOINT_UPPER + JOINT_LOWER), 0.5 * (JOINT_UPPER - JOINT_LOWER)
 
 
-def check_tracker(gain: float, damping: float) -> None:
-    """Raises ``ValueError`` naming a bad value: ``gain`` in (0, 1], ``damping`` > 0."""
+def check_tracker(gain: float, damping: float, limit_gain: float = 0.0) -> None:
+    """Raises ``ValueError`` naming a bad value: ``gain`` in (0, 1], ``damping`` > 0, ``limit_gain`` >= 0."""
     if not 0.0 < gain <= 1.0:
         raise ValueError(f"tracker gain must be in (0, 1], got {gain!r}")
     if not damping > 0.0:
         raise ValueError(f"tracker damping must be > 0 (m), got {damping!r}")
+    if not limit_gain >= 0.0:
+        raise ValueError(f"tracker limit_gain must be >= 0 (0: no joint-limit weighting), got {limit_gain!r}")
 
 
 def _scaled(actions: np.ndarray) -> np.ndarray:
@@ -75,21 +80,41 @@ def _step(memory: dict, key: str, target: np.ndarray, hand: np.ndarray, starting
     return (minus(target, previous) if feedforward else 0.0) + gain * minus(previous, hand)
 
 
-def _limit_aware_step(jac: torch.Tensor, step: torch.Tensor, q: torch.Tensor, damping: float) -> torch.Tensor:
-    """The DLS joint step for ``step`` (task space), re-solved once without the joints it would push past their
-    limits: those stop at the limit and the others make up the rest of the task step. Shapes: jac (E, 2, K, 7),
-    step (E, 2, K), q (E, 2, 7) -> (E, 2, 7)."""
+def limit_weights(q: torch.Tensor, dq: torch.Tensor, gain: float) -> torch.Tensor:
+    """Chan & Dubey's joint-limit weights ``w_i = 1 + gain · |∂H/∂q_i|`` for the joints that ``dq`` moves towards
+    their nearer limit (1 for the others), with ``H(q) = Σ_i r_i² / (4 (u_i - q_i)(q_i - l_i))`` (r = u - l: 1 at
+    mid-range, infinite at a limit). Shapes: q, dq (..., 7) -> (..., 7)."""
+    lo, hi = torch.as_tensor(JOINT_LOWER, dtype=q.dtype), torch.as_tensor(JOINT_UPPER, dtype=q.dtype)
+    grad = (hi - lo) ** 2 * (2 * q - hi - lo) / (4 * ((hi - q) * (q - lo)).clamp_min(1e-8) ** 2)
+    return torch.where(dq * grad > 0, 1.0 + gain * grad.abs(), torch.ones_like(q))
+
+
+def weighted_dls_step(jac: torch.Tensor, step: torch.Tensor, damping: float, weights: torch.Tensor) -> torch.Tensor:
+    """The weighted least-norm DLS step ``W⁻¹ Jᵀ (J W⁻¹ Jᵀ + λ² I)⁻¹ e`` (``W = diag(weights)``: a heavy joint moves
+    less and the redundant ones make up for it). Shapes: jac (..., K, 7), step (..., K), weights (..., 7) ->
+    (..., 7)."""
+    scale = weights.rsqrt()
+    return dls_step(jac * scale[..., None, :], step, damping) * scale
+
+
+def _limit_aware_step(jac: torch.Tensor, step: torch.Tensor, q: torch.Tensor, damping: float,
+                      limit_gain: float) -> torch.Tensor:
+    """The weighted DLS joint step for ``step`` (task space; joints heading for a limit weighted by
+    :func:`limit_weights`), re-solved once without the joints it would push past their limits: those stop at the
+    limit and the others make up the rest of the task step. Shapes: jac (E, 2, K, 7), step (E, 2, K), q (E, 2, 7) ->
+    (E, 2, 7)."""
     lo, hi = torch.as_tensor(JOINT_LOWER), torch.as_tensor(JOINT_UPPER)
-    dq = dls_step(jac, step, damping)
+    weights = limit_weights(q, dls_step(jac, step, damping), limit_gain)
+    dq = weighted_dls_step(jac, step, damping, weights)
     clipped = (q + dq).clamp(lo, hi) - q
     saturated = (clipped != dq)[..., None, :]
     rest = step - (jac @ clipped[..., None])[..., 0]
-    extra = dls_step(torch.where(saturated, 0.0, jac), rest, damping)
+    extra = weighted_dls_step(torch.where(saturated, 0.0, jac), rest, damping, weights)
     return clipped + torch.where(saturated[..., 0, :], 0.0, extra)
 
 
 def resolved_rate_tracker(config: EnvConfig, gain: float = 0.5, feedforward: bool = True,
-                          damping: float = 0.01) -> Controller:
+                          damping: float = 0.01, limit_gain: float = 1.0) -> Controller:
     """The tracker of the module docstring as a step controller.
 
     Args:
@@ -97,11 +122,12 @@ def resolved_rate_tracker(config: EnvConfig, gain: float = 0.5, feedforward: boo
         gain: Proportional gain k per step.
         feedforward: Add the target's motion of the step (``l_{t+1} - l_t``).
         damping: λ of the joint-space DLS step (m).
+        limit_gain: Gain of the joint-limit weights of the joint step (:func:`limit_weights`; 0: plain DLS).
 
     Returns:
         ``controller(obs (E, 2, 38), state (E, 37)) -> actions (E, 2, 7)``.
     """
-    check_tracker(gain, damping)
+    check_tracker(gain, damping, limit_gain)
     bases, pose = config.resolved_base_poses(), config.target == "pose"
     joint_step = config.max_joint_speed * config.dt
     memory: dict[str, np.ndarray] = {}
@@ -123,7 +149,8 @@ def resolved_rate_tracker(config: EnvConfig, gain: float = 0.5, feedforward: boo
         else:
             task_jac, task_step = jac[..., :3, :], torch.as_tensor(motion)
         task_mode = config.action_mode == "task"  # the env's own DLS maps the twist: no limit-aware re-solve
-        dq = dls_step(task_jac, task_step, damping) if task_mode else _limit_aware_step(task_jac, task_step, q, damping)
+        dq = (dls_step(task_jac, task_step, damping) if task_mode
+              else _limit_aware_step(task_jac, task_step, q, damping, limit_gain))
         if not pose:
             turn = (jac[..., 3:, :] @ dq[..., None])[..., 0].numpy()  # the turn that joint step brings
         if task_mode:  # the twist of that joint step (no elbow term)
