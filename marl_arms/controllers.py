@@ -122,26 +122,31 @@ def ik_reference(config: EnvConfig | None = None, task: str | None = None, colli
     return LoadedController(name, one_shot_controller(ik_solver(config, collision_aware), config), config)
 
 
-def tracker_reference(config: EnvConfig | None = None, task: str | None = None, feedforward: bool = True
+TRACKERS = {"tracker": {}, "tracker_no_feedforward": {"feedforward": False}, "tracker_plain": {"limit_gain": 0.0}}
+"""The classical tracker's reference variants by name: the default, without feed-forward, and without the joint-limit
+weights (the plain DLS step of the tracker before 2026-12-17)."""
+
+
+def tracker_reference(config: EnvConfig | None = None, task: str | None = None, kind: str = "tracker"
                       ) -> LoadedController:
-    """The classical tracker (:mod:`marl_arms.tracker`): resolved-rate control with velocity feed-forward."""
+    """The classical tracker (:mod:`marl_arms.tracker`): resolved-rate control with velocity feed-forward and
+    joint-limit weights, or the variant ``kind`` of :data:`TRACKERS`."""
     config = with_task(config or EnvConfig(), task)
-    name = "tracker" if feedforward else "tracker_no_feedforward"
-    return LoadedController(name, resolved_rate_tracker(config, feedforward=feedforward), config)
+    return LoadedController(kind, resolved_rate_tracker(config, **TRACKERS[kind]), config)
 
 
 def reference_controller(kind: str, task: str | None = None, action_mode: str | None = None,
                          target: str | None = None) -> LoadedController:
-    """A classical reference by name: ``ik``, ``ik_plain``, ``tracker`` or ``tracker_no_feedforward``, on the
+    """A classical reference by name (:data:`REFERENCES`: ``ik``, ``ik_plain`` or one of :data:`TRACKERS`), on the
     default env with ``task``, ``action_mode`` and ``target`` (None: the defaults)."""
     given = {"action_mode": action_mode, "target": target}
     config = EnvConfig.from_dict({k: v for k, v in given.items() if v is not None})
     if kind in ("ik", "ik_plain"):
         return ik_reference(config, task, collision_aware=kind == "ik")
-    if kind in ("tracker", "tracker_no_feedforward"):
-        return tracker_reference(config, task, feedforward=kind == "tracker")
+    if kind in TRACKERS:
+        return tracker_reference(config, task, kind)
     raise ValueError(f"unknown reference controller {kind!r}; known: {list(REFERENCES)}")
 
 
-REFERENCES = ("ik", "ik_plain", "tracker", "tracker_no_feedforward")
+REFERENCES = ("ik", "ik_plain", *TRACKERS)
 """The classical controllers that need no file (``marl-arms eval --kind ...``)."""

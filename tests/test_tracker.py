@@ -22,7 +22,7 @@ def test_feedforward_is_what_makes_it_track(action_mode: str) -> None:
     """On the same trajectories the tracker stays within 2 mm RMS; without feed-forward it lags by over 5 mm."""
     config = EnvConfig(task="track", action_mode=action_mode, max_steps=60)
     tracking = evaluate(tracker_reference(config).controller, config, 4, seed=10_000)
-    lagging = evaluate(tracker_reference(config, feedforward=False).controller, config, 4, seed=10_000)
+    lagging = evaluate(tracker_reference(config, kind="tracker_no_feedforward").controller, config, 4, seed=10_000)
     assert tracking["tracking_rms_mm"] < 2.0
     assert lagging["tracking_rms_mm"] > 5.0
 
@@ -90,7 +90,7 @@ def test_weighted_step_moves_a_heavy_joint_less_and_still_makes_the_step() -> No
 def test_limit_weighting_keeps_the_tracker_out_of_a_joint_limit() -> None:
     """Episode 10,567: without the weights arm_1 runs into a joint limit and falls ~27 mm RMS behind."""
     config = EnvConfig(task="track")
-    plain = evaluate(resolved_rate_tracker(config, limit_gain=0.0), config, 1, seed=10_567)
-    weighted = evaluate(resolved_rate_tracker(config), config, 1, seed=10_567)
+    plain = evaluate(tracker_reference(config, kind="tracker_plain").controller, config, 1, seed=10_567)
+    weighted = evaluate(tracker_reference(config).controller, config, 1, seed=10_567)
     assert plain["tracking_rms_mm"] > 10.0
     assert weighted["tracking_rms_mm"] < 1.0

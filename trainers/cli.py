@@ -54,8 +54,9 @@ def _eval_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--safety-margin", type=float, default=0.003,
                    help="clearance the safety filter keeps above D, m (default 0.003)")
     p.add_argument("--kind", choices=sorted([*FACTORIES, *REFERENCES]),
-                   help="controller kind (default: detected from the path); ik, ik_plain, tracker and "
-                        "tracker_no_feedforward are classical references that need no path")
+                   help="controller kind (default: detected from the path); ik, ik_plain, tracker, "
+                        "tracker_no_feedforward and tracker_plain (no joint-limit weights) are classical references "
+                        "that need no path")
     p.add_argument("--action-mode", choices=ACTION_MODES,
                    help="action mode of a classical reference's env (default delta); a trained run keeps its own")
     p.add_argument("--target", choices=TARGETS,
