@@ -27,8 +27,8 @@ from marl_arms.tracker import resolved_rate_tracker
 
 RESIDUAL_BASES: dict[str, Callable[[EnvConfig], Controller]] = {"tracker": resolved_rate_tracker}
 """Classical controllers a residual policy can sit on, by name: ``tracker``
-(:func:`marl_arms.tracker.resolved_rate_tracker`, resolved-rate control with feed-forward; on a static target,
-proportional control towards it)."""
+(:func:`marl_arms.tracker.resolved_rate_tracker`, resolved-rate control with feed-forward and joint-limit weights; on
+a static target, proportional control towards it)."""
 
 
 def check_residual(base: str | None, scale: float) -> None:
