@@ -48,7 +48,7 @@ ROTATION_LEVER = 0.1
 MID, HALF_RANGE = 0.5 * (JOINT_UPPER + JOINT_LOWER), 0.5 * (JOINT_UPPER - JOINT_LOWER)
 
 
-def check_tracker(gain: float, damping: float, limit_gain: float = 0.0) -> None:
+def check_tracker(gain: float, damping: float, limit_gain: float = 1.0) -> None:
     """Raises ``ValueError`` naming a bad value: ``gain`` in (0, 1], ``damping`` > 0, ``limit_gain`` >= 0."""
     if not 0.0 < gain <= 1.0:
         raise ValueError(f"tracker gain must be in (0, 1], got {gain!r}")
