@@ -81,7 +81,9 @@ separation direction from arm 0 to arm 1 (34-36; the axis of the closest capsule
 (``position_error_l2``, ``position_error_tanh``), its own motion cost ``sum |Δq|`` (``motion_l1``), the *shared*
 collision penalty (``collision``, ``clearance_hinge`` near D, ``clearance_barrier`` for closing in on the other arm
 fast: both agents get the same value) and its own self-collision. Not in the defaults: ``joint_pos_limits`` (rad
-inside ``margin`` of the joint limits, Isaac Lab's term of that name).
+inside ``margin`` of the joint limits, Isaac Lab's term of that name) and the team terms
+``partner_position_error_l2`` / ``partner_position_error_tanh`` (the *other* arm's position error, so that an arm at
+its target has a reason to make way; the own terms keep their weight).
 With ``local_ratio < 1`` (PettingZoo MPE's reward sharing) the agent's reward is ``local_ratio · r_i +
 (1 − local_ratio) · (r_0 + r_1) / 2``; at 0 both arms get the team's mean. ``infos[agent]["reward/<term>"]`` holds
 each weighted term of the agent's own, before the sharing (:func:`reward_terms` collects them).

@@ -58,6 +58,19 @@ def position_error_tanh(s: StepQuantities, std: float) -> Array:
     return 1.0 - namespace(s.pos_error).tanh(s.pos_error / std)
 
 
+def partner_position_error_l2(s: StepQuantities) -> Array:
+    """The *other* arm's end-effector distance to its target (m): a team term that gives an arm which has reached
+    its own target a reason to make way for the other (on ``cross``, most failures are an arm stalled behind the other
+    arm parked at its target). Unlike ``local_ratio``, it leaves the agent's own terms at full weight. Shape: (..., 2).
+    """
+    return s.pos_error[..., [1, 0]]
+
+
+def partner_position_error_tanh(s: StepQuantities, std: float) -> Array:
+    """``1 - tanh(error / std)`` of the *other* arm's error (see :func:`partner_position_error_l2`). Shape: (..., 2)."""
+    return position_error_tanh(s, std)[..., [1, 0]]
+
+
 def motion_l1(s: StepQuantities) -> Array:
     """The paper's motion cost: ``sum_i |Δq_i|`` of the own arm (rad). Shape: (..., 2)."""
     return abs(s.dq).sum(-1)
@@ -118,8 +131,9 @@ def self_collision(s: StepQuantities) -> Array:
 
 TERMS: dict[str, Callable[..., Array]] = {
     f.__name__: f
-    for f in (position_error_l2, position_error_tanh, motion_l1, collision, clearance_hinge, clearance_barrier,
-              self_collision, orientation_error, orientation_error_tanh, joint_pos_limits)
+    for f in (position_error_l2, position_error_tanh, partner_position_error_l2, partner_position_error_tanh,
+              motion_l1, collision, clearance_hinge, clearance_barrier, self_collision, orientation_error,
+              orientation_error_tanh, joint_pos_limits)
 }
 """Every reward function by name."""
 

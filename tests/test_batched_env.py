@@ -72,6 +72,13 @@ def test_equal_to_parallel_env_with_shared_rewards(task: str) -> None:
     _check_equal(task, "delta", torch.float64, 1e-9, "torch", local_ratio=0.25)
 
 
+@pytest.mark.parametrize("task", ["reach", "cross"])
+def test_equal_to_parallel_env_with_the_partner_terms(task: str) -> None:
+    rewards = {**default_rewards(), "partner_position_error_l2": {"weight": -1.0},
+               "partner_position_error_tanh": {"weight": 0.5, "std": 0.02}}
+    _check_equal(task, "delta", torch.float64, 1e-9, "torch", rewards=rewards)
+
+
 @pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
 @pytest.mark.parametrize("task", ["reach", "track"])
 def test_equal_to_parallel_env_with_the_joint_limit_term(task: str, dtype: torch.dtype, tol: float) -> None:
