@@ -9,6 +9,7 @@ max_joint_speed: 1.0
 max_ee_speed: 0.5
 max_ee_angular_speed: 2.0
 task_damping: 1.0
+task_limit_gain: 0.0
 collision_threshold: 0.02
 link_radii:
 - 0.04

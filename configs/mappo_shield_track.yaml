@@ -14,6 +14,7 @@ cross_share: 0.0
 residual_base: null
 residual_scale: 0.5
 residual_zero_init: false
+bf16_fallback: true
 eval_episodes: 1000
 eval_seed: 10000
 train_safety_filter: true
@@ -31,6 +32,7 @@ env:
   max_ee_speed: 0.5
   max_ee_angular_speed: 2.0
   task_damping: 1.0
+  task_limit_gain: 0.0
   collision_threshold: 0.02
   link_radii:
   - 0.04

@@ -634,7 +634,7 @@ class BatchedDualArmEnv:
 
     def _task_actions(self, q: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """The ``delta`` actions of task-space ``actions`` at ``q`` (compiled when asked). Shapes: (N, 2, 7)."""
-        matrix = jacobian_map(self.fk.jacobian(q), self._base_rot, self.config)
+        matrix = jacobian_map(self.fk.jacobian(q), self._base_rot, self.config, q)
         return joint_step_of(matrix, actions, self._scale)
 
     def next_q(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -727,7 +727,7 @@ class BatchedDualArmEnv:
         if not self._task_mode:
             safe, _, changed = self.filter_actions(actions, margin)
             return safe, changed
-        matrix = jacobian_map(self.fk.jacobian(self.q), self._base_rot, self.config)
+        matrix = jacobian_map(self.fk.jacobian(self.q), self._base_rot, self.config, self.q)
         safe, _, changed = self.filter_actions(joint_step_of(matrix, actions, self._scale), margin)
         back = task_actions(matrix, safe, self._scale)
         back = back / back.abs().amax(-1, keepdim=True).clamp_min(1.0)

@@ -76,6 +76,9 @@ class EnvConfig:
     """``task`` actions: end-effector angular speed at a = 1 (rad/s)."""
     task_damping: float = 1.0
     """``task`` actions: damping λ of the least-squares map, in units of the scaled twist (dimensionless)."""
+    task_limit_gain: float = 0.0
+    """``task`` actions: joint-limit weights in the least-squares map (:func:`marl_arms.task_space.limit_scale`); 0
+    (default): the plain map."""
     collision_threshold: float = 0.02
     """The paper's D: a collision is a link-surface distance below it (m)."""
     link_radii: tuple[float, float, float] = (0.04, 0.035, 0.03)
@@ -148,6 +151,7 @@ class EnvConfig:
         _number("shoulder_yaw_deg", self.shoulder_yaw_deg)
         _number("shoulder_height", self.shoulder_height)
         _number("cross_margin", self.cross_margin, low=0.0)
+        _number("task_limit_gain", self.task_limit_gain, low=0.0)
         _number("local_ratio", self.local_ratio, low=0.0)
         if self.local_ratio > 1.0:
             raise ValueError(f"local_ratio must be in [0, 1], got {self.local_ratio!r}")

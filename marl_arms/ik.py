@@ -55,6 +55,18 @@ def limits(like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return lo, torch.as_tensor(JOINT_UPPER, dtype=like.dtype, device=like.device)
 
 
+_LIMIT_LISTS = (JOINT_LOWER.tolist(), JOINT_UPPER.tolist())
+"""Table 1's limits as Python lists: ``torch.compile`` traces them as constants (a numpy array would not)."""
+
+
+def joint_limit_gradient(q: torch.Tensor) -> torch.Tensor:
+    """``∂H/∂q`` of Chan & Dubey's joint-limit measure ``H(q) = Σ_i r_i² / (4 (u_i - q_i)(q_i - l_i))`` (r = u - l;
+    Table 1's limits l, u): zero at mid-range, growing without bound towards a limit, its sign that of the nearer
+    limit. Shape: (..., 7)."""
+    lo, hi = q.new_tensor(_LIMIT_LISTS[0]), q.new_tensor(_LIMIT_LISTS[1])
+    return (hi - lo) ** 2 * (2 * q - hi - lo) / (4 * ((hi - q) * (q - lo)).clamp_min(1e-8) ** 2)
+
+
 def position_jacobian(frames: torch.Tensor) -> torch.Tensor:
     """Analytic position Jacobian of the end effector.
 

@@ -23,8 +23,9 @@ NaN/inf, a wrong shape or a non-float dtype raise ``ValueError`` and leave the e
 frame, as the end effector's linear velocity ``a[0:3] · max_ee_speed`` (0.5 m/s: 25 mm per step), its angular
 velocity ``a[3:6] · max_ee_angular_speed`` (2 rad/s) and the elbow's self-motion ``a[6]`` (joint 3's step projected
 into the Jacobian's null space, ``· max_joint_speed · dt``). Damped least squares on the analytic Jacobian
-(``task_damping``) turns it into a joint step; where a joint would exceed ``max_joint_speed`` the whole step is
-scaled down (direction kept); then the joint limits clip as in ``delta`` mode. With position targets the angular
+(``task_damping``; joint-limit weighted with ``task_limit_gain > 0``) turns it into a joint step; where a joint would
+exceed ``max_joint_speed`` the whole step is scaled down (direction kept); then the joint limits clip as in ``delta``
+mode. With position targets the angular
 part is free for the policy to use (the hand's orientation is not scored).
 
 **Targets.** ``target="position"`` (default): each arm's target is a point. ``target="pose"``: a full pose
@@ -110,7 +111,8 @@ reward term (flat: every info value is a number or an array, as TorchRL's ``Pett
 Version history: v0 — first release; v0.1 — task ``cross`` (``cross_margin``), ``cost_margin`` (the batched env's
 safety cost); v0.2 — flat ``reward/<term>`` infos instead of the nested ``reward_terms``, ``action_mode="task"``
 (``max_ee_speed``, ``max_ee_angular_speed``, ``task_damping``) and ``target="pose"`` (default layouts unchanged);
-v0.3 — ``observe_target_motion`` (opt-in feed-forward slots; default layouts unchanged) and ``cost_shape``.
+v0.3 — ``observe_target_motion`` (opt-in feed-forward slots; default layouts unchanged) and ``cost_shape``;
+v0.4 — ``task_limit_gain`` and the team reward terms ``partner_position_error_*`` (opt-in; defaults unchanged).
 """
 
 from __future__ import annotations

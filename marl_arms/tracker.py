@@ -36,7 +36,7 @@ import torch
 
 from marl_arms.config import EnvConfig
 from marl_arms.evaluation import Controller
-from marl_arms.ik import dls_step, geometric_jacobian
+from marl_arms.ik import dls_step, geometric_jacobian, joint_limit_gradient
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, forward_kinematics
 from marl_arms.orientation import rotation_error, rotation_matrix
 from marl_arms.simulator import POSE_SLOTS, STATE_DIM
@@ -84,8 +84,7 @@ def limit_weights(q: torch.Tensor, dq: torch.Tensor, gain: float) -> torch.Tenso
     """Chan & Dubey's joint-limit weights ``w_i = 1 + gain · |∂H/∂q_i|`` for the joints that ``dq`` moves towards
     their nearer limit (1 for the others), with ``H(q) = Σ_i r_i² / (4 (u_i - q_i)(q_i - l_i))`` (r = u - l: 1 at
     mid-range, infinite at a limit). Shapes: q, dq (..., 7) -> (..., 7)."""
-    lo, hi = torch.as_tensor(JOINT_LOWER, dtype=q.dtype), torch.as_tensor(JOINT_UPPER, dtype=q.dtype)
-    grad = (hi - lo) ** 2 * (2 * q - hi - lo) / (4 * ((hi - q) * (q - lo)).clamp_min(1e-8) ** 2)
+    grad = joint_limit_gradient(q)
     return torch.where(dq * grad > 0, 1.0 + gain * grad.abs(), torch.ones_like(q))
 
 

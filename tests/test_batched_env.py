@@ -72,6 +72,12 @@ def test_equal_to_parallel_env_with_shared_rewards(task: str) -> None:
     _check_equal(task, "delta", torch.float64, 1e-9, "torch", local_ratio=0.25)
 
 
+@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
+@pytest.mark.parametrize("target", ["position", "pose"])
+def test_equal_to_parallel_env_with_task_space_limit_weights(target: str, dtype: torch.dtype, tol: float) -> None:
+    _check_equal("reach", "task", dtype, tol, "torch", target=target, task_limit_gain=1.0)
+
+
 @pytest.mark.parametrize("task", ["reach", "cross"])
 def test_equal_to_parallel_env_with_the_partner_terms(task: str) -> None:
     rewards = {**default_rewards(), "partner_position_error_l2": {"weight": -1.0},

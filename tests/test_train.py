@@ -17,7 +17,7 @@ import torch
 from trainers.config import TrainConfig, apply_overrides
 from trainers.defaults import default_config
 from trainers.runner import latest_checkpoint, safe_load_checkpoint
-from trainers.train import build_runner
+from trainers.train import build_runner, native_bf16, resolve_precision
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ["--num-envs", "16", "--set", "runner.num_steps_per_env=8", "--set", "runner.actor.hidden_dims=[32, 32]",
@@ -122,3 +122,25 @@ def test_safety_filter_reaches_the_training_env():
                                                 "safety_filter_weight=-1.5"])
     env = build_runner(TrainConfig.from_dict(values), None, "cpu", 0).env.env
     assert (env.safety_filter_margin, env.safety_filter_weight) == (0.005, -1.5)
+
+
+def test_bf16_falls_back_to_fp32_only_where_the_device_lacks_native_bf16(capsys):
+    config = TrainConfig.from_dict(default_config())
+    assert config.runner["algorithm"]["use_mixed_precision"] and config.bf16_fallback
+    emulated = resolve_precision(config, "cpu", native=False)
+    assert emulated.runner["algorithm"]["use_mixed_precision"] is False
+    assert "no native bf16" in capsys.readouterr().out
+    assert config.runner["algorithm"]["use_mixed_precision"] is True  # the input is left unchanged
+    assert emulated.to_dict() == {**config.to_dict(), "runner": emulated.runner}
+    assert resolve_precision(config, "cpu", native=True) is config
+    kept = TrainConfig.from_dict(apply_overrides(default_config(), ["bf16_fallback=false"]))
+    assert resolve_precision(kept, "cpu", native=False) is kept
+    assert isinstance(native_bf16("cpu"), bool)
+
+
+def test_the_run_config_records_the_precision_that_ran(tmp_path):
+    result = run_script("--iterations", "1", "--run-dir", str(tmp_path), "--no-eval", *TINY)
+    assert result.returncode == 0, result.stderr[-3000:]
+    ran = TrainConfig.from_yaml(str(tmp_path / "config.yaml")).runner["algorithm"]["use_mixed_precision"]
+    assert ran is native_bf16("cpu")
+    assert ("no native bf16" in result.stdout) is (not ran)

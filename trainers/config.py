@@ -75,6 +75,10 @@ class TrainConfig:
     residual_zero_init: bool = False
     """With ``residual_base``: start the actor's mean output layer at zero, so the first policy is the classical
     controller itself (plus exploration noise), as in residual policy learning (Silver et al. 2018)."""
+    bf16_fallback: bool = True
+    """Where the training device has no native bf16 (a CPU without AVX-512: oneDNN emulates it, and the update gets
+    ~8× slower, ``scripts/bench_train.py``), run the update in fp32 even if ``runner.algorithm.use_mixed_precision``
+    asks for bf16; the run's ``config.yaml`` records what ran. False: always as asked."""
     eval_episodes: int = 1000
     """Episodes of the final evaluation on the coal ParallelEnv (0 skips it)."""
     eval_seed: int = 10_000

@@ -144,6 +144,7 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "residual_base": None,
         "residual_scale": 0.5,
         "residual_zero_init": False,
+        "bf16_fallback": True,
         "eval_episodes": 1000,
         "eval_seed": 10_000,
         **filter_training(trainer, task),

@@ -109,6 +109,37 @@ class ProgressPrinter:
         return f"episode cost {alg.last_episode_cost:.2f}  lambda {alg.lagrangian:.3f}  "
 
 
+def native_bf16(device: str) -> bool:
+    """Whether ``device`` runs bf16 matmuls natively: a CUDA GPU with bf16, or a CPU where oneDNN has bf16 kernels
+    (AVX-512 and up; on an AVX2 CPU it emulates them, ~8× slower than fp32 for this update)."""
+    kind = torch.device(device).type
+    if kind == "cuda":
+        return torch.cuda.is_bf16_supported()
+    return kind != "cpu" or bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+
+
+def resolve_precision(config: TrainConfig, device: str, native: bool | None = None) -> TrainConfig:
+    """``config`` with rsl-rl's ``use_mixed_precision`` turned off where :attr:`TrainConfig.bf16_fallback` applies.
+
+    Args:
+        config: The train config.
+        device: The training device.
+        native: Whether the device has native bf16; None asks :func:`native_bf16`.
+
+    Returns:
+        ``config`` itself, or a copy with ``runner.algorithm.use_mixed_precision: false`` (and a printed note).
+    """
+    if not (config.bf16_fallback and config.runner["algorithm"].get("use_mixed_precision", False)):
+        return config
+    if native if native is not None else native_bf16(device):
+        return config
+    print(f"[marl_arms] {device} has no native bf16 (oneDNN would emulate it, ~8x slower): the PPO update runs in "
+          "fp32 (runner.algorithm.use_mixed_precision: false; --set bf16_fallback=false keeps bf16)", flush=True)
+    values = config.to_dict()
+    values["runner"]["algorithm"]["use_mixed_precision"] = False
+    return TrainConfig.from_dict(values)
+
+
 def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: int) -> SafeOnPolicyRunner:
     """The batched env, its rsl-rl adapter and the runner for ``config``."""
     env = BatchedDualArmEnv(config.env_config(), config.num_envs, device=device,
@@ -148,6 +179,7 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evalua
     seed_everything(config.seed + rank)
     if config.torch_threads:
         torch.set_num_threads(config.torch_threads)
+    config = resolve_precision(config, device)
     if rank == 0:
         run_dir.mkdir(parents=True, exist_ok=True)
         atomic_write_text(yaml.safe_dump(config.to_dict(), sort_keys=False), run_dir / "config.yaml")
