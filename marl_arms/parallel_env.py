@@ -25,8 +25,7 @@ velocity ``a[3:6] · max_ee_angular_speed`` (2 rad/s) and the elbow's self-motio
 into the Jacobian's null space, ``· max_joint_speed · dt``). Damped least squares on the analytic Jacobian
 (``task_damping``; joint-limit weighted with ``task_limit_gain > 0``) turns it into a joint step; where a joint would
 exceed ``max_joint_speed`` the whole step is scaled down (direction kept); then the joint limits clip as in ``delta``
-mode. With position targets the angular
-part is free for the policy to use (the hand's orientation is not scored).
+mode. With position targets the angular part is free for the policy to use (the hand's orientation is not scored).
 
 **Targets.** ``target="position"`` (default): each arm's target is a point. ``target="pose"``: a full pose
 ⟨p, φ⟩ (FK of the same collision-free target configurations), scored by the position error and the **geodesic
