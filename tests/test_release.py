@@ -9,7 +9,7 @@ import pytest
 
 from trainers.config import TrainConfig, apply_overrides
 from trainers.defaults import default_config
-from trainers.release import DROPPED, median_row, release, smoke_metrics
+from trainers.release import DROPPED, median_row, release, smoke_file, smoke_metrics
 from trainers.runner import safe_load_checkpoint
 from trainers.train import train
 
@@ -27,6 +27,7 @@ def test_release_packs_a_run_without_optimizer_state(tmp_path: Path) -> None:
     (checkpoint,) = out.glob("model_*.pt")
     assert not set(DROPPED) & set(safe_load_checkpoint(checkpoint))
     assert json.loads((out / "smoke.json").read_text()) == smoke_metrics(out, config.eval_seed)
+    assert smoke_file(out).read_text() == (out / "smoke.json").read_text()
 
 
 def test_median_row_is_the_lower_middle_one() -> None:
@@ -43,5 +44,9 @@ def test_release_needs_an_evaluated_run(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("folder", RELEASES, ids=[p.name for p in RELEASES])
 def test_committed_release_reproduces_its_smoke_figures(folder: Path) -> None:
+    """The figures of this CPU kind (:func:`trainers.release.smoke_file`), to the last digit."""
     config = TrainConfig.from_yaml(str(folder / "config.yaml"))
-    assert smoke_metrics(folder, config.eval_seed) == json.loads((folder / "smoke.json").read_text())
+    expected = smoke_file(folder)
+    if not expected.is_file():
+        pytest.skip(f"{folder.name}: no smoke figures recorded for a {expected.stem[6:]} CPU")
+    assert smoke_metrics(folder, config.eval_seed) == json.loads(expected.read_text())

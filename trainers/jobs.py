@@ -7,9 +7,10 @@ job idempotent:
   behind the safety filter, and its training curves) and the config it came from; a copy goes to ``row_copy`` (the
   comparison keeps them under ``<out>/rows/``, which is committed, while run folders are not). A job whose row
   (either copy) matches its config is **skipped** (its row is read back);
-* a run folder with checkpoints of the same ``config.yaml`` but no row was interrupted: it is **resumed** from its
-  latest checkpoint (optimizer, normalisers and iteration restored by :func:`trainers.train.train`), and its
-  ``train_seconds`` counts the earlier sittings too (:func:`sittings_seconds`);
+* a run folder with checkpoints of the same ``config.yaml`` (or that config with the update in fp32, as
+  :func:`trainers.train.resolve_precision` runs it on a CPU without native bf16) but no row was interrupted: it is
+  **resumed** from its latest checkpoint (optimizer, normalisers and iteration restored by
+  :func:`trainers.train.train`), and its ``train_seconds`` counts the earlier sittings too (:func:`sittings_seconds`);
 * anything else starts fresh (a run folder of another config is refused rather than overwritten).
 
 Launchers run a list of jobs and return their rows in order: :class:`LocalLauncher` (``--jobs N`` local processes;
@@ -39,7 +40,7 @@ from marl_arms.safety import DEFAULT_MARGIN
 from trainers.config import TrainConfig
 from trainers.loading import load_controller
 from trainers.runner import atomic_write_text, latest_checkpoint
-from trainers.train import train
+from trainers.train import fp32_fallback, train
 
 ROW_FILE = "row.json"
 """A finished job's result in its run folder."""
@@ -102,7 +103,7 @@ def job_state(job: Job) -> str:
     if _finished_row(job) is not None:
         return "done"
     if config_path.is_file() and latest_checkpoint(run_dir) is not None:
-        if yaml.safe_load(config_path.read_text()) != job.config:
+        if yaml.safe_load(config_path.read_text()) not in (job.config, fp32_fallback(job.config)):
             raise ValueError(f"{run_dir}: holds a run of another config; use another --out or remove it")
         return "resume"
     return "new"

@@ -19,6 +19,8 @@ import json
 import shutil
 from pathlib import Path
 
+import torch
+
 from marl_arms.metrics import jsonable
 from marl_arms.referee import evaluate_loaded
 from trainers.export import export_onnx
@@ -30,6 +32,14 @@ SMOKE_EPISODES = 5
 """Evaluation episodes recorded in ``smoke.json`` (and re-run by the test)."""
 DROPPED = ("optimizer_state_dict", "cost_optimizer_state_dict")
 """Checkpoint entries a release leaves out (only training needs them)."""
+
+
+def smoke_file(folder: str | Path, capability: str | None = None) -> Path:
+    """Where a release keeps the smoke figures of one CPU kind: ``smoke_<capability>.json`` (``capability``: torch's
+    ``get_cpu_capability()``, e.g. ``AVX2``, ``AVX512``; None: this machine's). The last digits of the figures depend on
+    the CPU's float kernels (AVX2 and AVX-512 differ by ~1e-6 relative, and a closed-loop episode can amplify that),
+    so each kind has its own file; ``smoke.json`` holds the figures of the machine that made the release."""
+    return Path(folder) / f"smoke_{capability or torch.backends.cpu.get_cpu_capability()}.json"
 
 
 def smoke_metrics(path: str | Path, eval_seed: int) -> dict:
@@ -89,5 +99,6 @@ def release(run_dir: str | Path, out_dir: str | Path) -> Path:
     config, actor, _ = load_run(out_dir)
     export_onnx(actor, config, out_dir / "policy.onnx")
     smoke = smoke_metrics(out_dir, config.eval_seed)
-    atomic_write_text(json.dumps(smoke, indent=2, allow_nan=False), out_dir / "smoke.json")
+    for path in (out_dir / "smoke.json", smoke_file(out_dir)):
+        atomic_write_text(json.dumps(smoke, indent=2, allow_nan=False), path)
     return out_dir

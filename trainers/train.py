@@ -129,15 +129,23 @@ def resolve_precision(config: TrainConfig, device: str, native: bool | None = No
     Returns:
         ``config`` itself, or a copy with ``runner.algorithm.use_mixed_precision: false`` (and a printed note).
     """
-    if not (config.bf16_fallback and config.runner["algorithm"].get("use_mixed_precision", False)):
-        return config
-    if native if native is not None else native_bf16(device):
+    values = fp32_fallback(config.to_dict())
+    if values == config.to_dict() or (native if native is not None else native_bf16(device)):
         return config
     print(f"[marl_arms] {device} has no native bf16 (oneDNN would emulate it, ~8x slower): the PPO update runs in "
           "fp32 (runner.algorithm.use_mixed_precision: false; --set bf16_fallback=false keeps bf16)", flush=True)
-    values = config.to_dict()
-    values["runner"]["algorithm"]["use_mixed_precision"] = False
     return TrainConfig.from_dict(values)
+
+
+def fp32_fallback(values: dict) -> dict:
+    """A train-config dict as it runs on a device without native bf16: a copy with ``use_mixed_precision`` off where
+    ``bf16_fallback`` is on (else ``values`` unchanged)."""
+    algorithm = values.get("runner", {}).get("algorithm", {})
+    if not (values.get("bf16_fallback", True) and algorithm.get("use_mixed_precision", False)):
+        return values
+    values = json.loads(json.dumps(values))
+    values["runner"]["algorithm"]["use_mixed_precision"] = False
+    return values
 
 
 def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: int) -> SafeOnPolicyRunner:
