@@ -11,6 +11,8 @@ torch_threads: 0
 close_start_share: 0.0
 close_start_clearance: 0.1
 cross_share: 0.0
+replay_share: 0.0
+replay_capacity: 4096
 residual_base: null
 residual_scale: 0.5
 residual_zero_init: false

@@ -32,6 +32,7 @@ import torch
 from marl_arms.collision import AXIS_CONTACT, SELF_PAIRS, CoalCollisionChecker, capsule_poses
 from marl_arms.config import STATIC_TASKS, EnvConfig
 from marl_arms.costs import safety_cost
+from marl_arms.episode_replay import SUCCESS_RADIUS, FailureReplay, check_replay
 from marl_arms.kinematics import (
     DH_A,
     DH_ALPHA,
@@ -276,6 +277,10 @@ class BatchedDualArmEnv:
             the arms rarely need to pass each other, so the episodes where they must (the far-off tail of the
             final error: both arms pressed together, held apart by the filter or colliding) are rare in training
             too. 0 (default) keeps ρ0 exactly; evaluation always uses ρ0.
+        replay_share: Training curriculum (``reach``, ``cross``): failure replay (:mod:`marl_arms.episode_replay`),
+            the largest share of new episodes started again from a buffer of failed ones. 0 (default) keeps ρ0
+            exactly; evaluation always uses ρ0.
+        replay_capacity: Most failed episodes the replay buffer keeps (the oldest make way).
         safety_filter_margin: Puts the safety filter in the loop (shielded training): each step's actions pass
             :func:`marl_arms.safe_motion.safe_step` first, the same choice as :class:`marl_arms.safety.SafetyFilter`
             makes at evaluation, so no step goes below D (m kept above D; None, the default, steps the actions as
@@ -289,10 +294,12 @@ class BatchedDualArmEnv:
                  dtype: torch.dtype = torch.float32, collision_backend: str = "torch", seed: int = 0,
                  compile: bool = False, close_start_share: float = 0.0, close_start_clearance: float = 0.1,
                  safety_filter_margin: float | None = None, safety_filter_weight: float = 0.0,
-                 cross_share: float = 0.0) -> None:
+                 cross_share: float = 0.0, replay_share: float = 0.0, replay_capacity: int = 4096) -> None:
         self.config = config if isinstance(config, EnvConfig) else EnvConfig.from_dict(config)
         check_close_starts(self.config, close_start_share, close_start_clearance)
         check_cross_share(self.config, cross_share)
+        check_replay(self.config.task, replay_share, replay_capacity)
+        self.replay_share = float(replay_share)
         self.cross_share = float(cross_share)
         check_training_filter(safety_filter_margin, safety_filter_weight)
         self.safety_filter_margin = None if safety_filter_margin is None else float(safety_filter_margin)
@@ -309,6 +316,8 @@ class BatchedDualArmEnv:
         self.collision_backend = collision_backend
         self.max_steps = self.config.max_steps
         self._setup_constants()
+        self.replay = FailureReplay(replay_capacity, dtype, self.device) if self.replay_share else None
+        """The failed episodes waiting to be replayed (None without failure replay)."""
         self._generator = torch.Generator(device=self.device)
         self.reset(seed)
         use_compile = compile and collision_backend == "torch"
@@ -354,6 +363,10 @@ class BatchedDualArmEnv:
         self._target_rot = torch.zeros(self._num_targets, n, 2, 3, 3, **kw) if self._pose else None
         self._hand_rot = torch.zeros(n, 2, 3, 3, **kw) if self._pose else None
         self._base_rot = torch.as_tensor(self.base_poses[:, :3, :3], **kw)  # (2, 3, 3)
+        # failure replay: each episode's start and target joints, and whether it touched anything so far
+        self._episode_q0 = torch.zeros(n, 2, NUM_JOINTS, **kw)
+        self._episode_target_q = torch.zeros(n, 1, 2, NUM_JOINTS, **kw)
+        self._touched = torch.zeros(n, dtype=torch.bool, device=self.device)
 
     @property
     def q(self) -> torch.Tensor:
@@ -441,6 +454,7 @@ class BatchedDualArmEnv:
 
     def reset_envs(self, env_ids: torch.Tensor) -> None:
         """Samples new collision-free episodes for the envs ``env_ids`` (shape (k,), long)."""
+        env_ids = self._replay_failures(env_ids)
         if len(env_ids) == 0:
             return
         c = self.config
@@ -455,6 +469,18 @@ class BatchedDualArmEnv:
             crossing = self._rand(len(env_ids)) < self.cross_share
             self._reset_static(env_ids[~crossing], sided=False)
             self._reset_static(env_ids[crossing], sided=True)
+
+    def _replay_failures(self, env_ids: torch.Tensor) -> torch.Tensor:
+        """Starts up to ``replay_share`` of the envs ``env_ids`` from the failure buffer; returns the rest."""
+        if self.replay is None or len(env_ids) == 0 or len(self.replay) == 0:
+            return env_ids
+        chosen = self._rand(len(env_ids)) < self.replay_share
+        q0, target_q = self.replay.take(int(chosen.sum()), self._generator)
+        if len(q0) == 0:
+            return env_ids
+        replayed = env_ids[chosen][: len(q0)]
+        self._start_joints(replayed, q0, target_q)
+        return env_ids[~torch.isin(env_ids, replayed)]
 
     def _reset_static(self, env_ids: torch.Tensor, sided: bool) -> None:
         """New ``reach`` episodes (``sided``: ``cross`` episodes) for the envs ``env_ids`` (shape (k,), long)."""
@@ -581,10 +607,15 @@ class BatchedDualArmEnv:
         if tuple(q0.shape) != (k, 2, NUM_JOINTS) or tuple(target_q.shape) != (k, steps, 2, NUM_JOINTS):
             raise ValueError(f"need q0 of shape {(k, 2, NUM_JOINTS)} and target_q of shape "
                              f"{(k, steps, 2, NUM_JOINTS)}, got {tuple(q0.shape)} and {tuple(target_q.shape)}")
-        target_q = target_q.to(self.device, self.dtype)[:, : self._num_targets]
+        self._start_joints(env_ids.to(self.device), q0.to(self.device, self.dtype),
+                           target_q.to(self.device, self.dtype)[:, : self._num_targets])
+
+    def _start_joints(self, env_ids: torch.Tensor, q0: torch.Tensor, target_q: torch.Tensor) -> None:
+        """:meth:`_start` from the targets' joint angles: ``q0`` (k, 2, 7), ``target_q`` (k, S, 2, 7)."""
+        k = len(env_ids)
         ee, _, _, _ = self._geometry(target_q.reshape(-1, 2, NUM_JOINTS).permute(2, 1, 0))
         targets = ee.reshape(3, 2, k, self._num_targets).permute(0, 1, 3, 2)
-        self._start(env_ids.to(self.device), q0.to(self.device, self.dtype), targets, target_q)
+        self._start(env_ids, q0, targets, target_q)
 
     def _start(self, env_ids: torch.Tensor, q0: torch.Tensor, targets: torch.Tensor, target_q: torch.Tensor
                ) -> None:
@@ -596,6 +627,11 @@ class BatchedDualArmEnv:
             rot = self.fk.hand_rotation(target_q[:, : self._num_targets].reshape(-1, 2, NUM_JOINTS))
             self._target_rot[:, env_ids] = rot.reshape(k, steps, 2, 3, 3).transpose(0, 1)
             self._hand_rot[env_ids] = self.fk.hand_rotation(q0)
+        if self.replay is not None:
+            self._episode_q0, self._episode_target_q, self._touched = (
+                _writable(v) for v in (self._episode_q0, self._episode_target_q, self._touched))
+            self._episode_q0[env_ids], self._episode_target_q[env_ids] = q0, target_q[:, :1]
+            self._touched[env_ids] = False
         q0 = q0.permute(2, 1, 0)
         self._q, self.t, self._ee, self.clearance, self._self_d, self._sep = (
             _writable(v) for v in (self._q, self.t, self._ee, self.clearance, self._self_d, self._sep))
@@ -756,6 +792,9 @@ class BatchedDualArmEnv:
             reward = reward + penalty
             info["reward_terms"]["safety_filter"], info["safety_filter_slowdown"] = penalty, slowdown
         done_ids = torch.nonzero(truncated).flatten()
+        if self.replay is not None:
+            self._keep_failures(done_ids, pos_error, info["collision"] | (info["self_distance"] <
+                                                                          self.config.collision_threshold).any(1))
         if len(done_ids):
             info["final_observation"], info["final_state"] = self._observe_fn()
             # the reset writes rows in place: keep the step's tensors in ``info`` intact
@@ -764,8 +803,18 @@ class BatchedDualArmEnv:
             if self._pose:
                 self._hand_rot = self._hand_rot.clone()
             self.reset_envs(done_ids)
+        if self.replay is not None:
+            info["replay_buffer"] = len(self.replay)
         obs, info["state"] = self._observe_fn()
         return BatchedStep(obs, reward, torch.zeros_like(truncated), truncated, info)
+
+    def _keep_failures(self, done_ids: torch.Tensor, pos_error: torch.Tensor, touched: torch.Tensor) -> None:
+        """Failure replay: records this step's contacts (``touched``, (N,)) and stores the episodes ending now
+        (``done_ids``) that failed: an arm more than ``SUCCESS_RADIUS`` off (``pos_error``, (N, 2)) or any contact."""
+        self._touched = _writable(self._touched)
+        self._touched |= touched
+        failed = done_ids[self._touched[done_ids] | (pos_error[done_ids] > SUCCESS_RADIUS).any(1)]
+        self.replay.push(self._episode_q0[failed], self._episode_target_q[failed])
 
     # ------------------------------------------------------------------ views
     def _target(self, t: torch.Tensor) -> torch.Tensor:

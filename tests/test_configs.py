@@ -43,6 +43,8 @@ def test_env_yaml_equals_env_defaults():
     ("close_start_share=2.0", "close_start_share must be a number in"),
     ("close_start_clearance=0.0", "close_start_clearance must be a number >"),
     ("cross_share=1.5", r"cross_share must be a number in \[0, 1\], got 1.5"),
+    ("replay_share=-0.5", r"replay_share must be a number in \[0, 1\], got -0.5"),
+    ("replay_capacity=0", "replay_capacity must be an integer >= 1, got 0"),
     ("safety_filter_margin=0.2", r"safety filter margin must be a number in \[0, 0.1\] m, got 0.2"),
     ("safety_filter_weight=inf", "safety_filter_weight must be of type float"),
     ("torch_threads=-1", "torch_threads must be >= 0.*-1"),

@@ -18,6 +18,7 @@ import yaml
 from rsl_rl.utils import resolve_callable
 
 from marl_arms.batched_env import check_close_starts, check_cross_share, check_training_filter
+from marl_arms.episode_replay import check_replay
 from marl_arms.config import EnvConfig
 from marl_arms.residual import check_residual
 from marl_arms.safe_motion import check_safety_filter
@@ -60,6 +61,11 @@ class TrainConfig:
     """Largest inter-arm clearance of a close start (m)."""
     cross_share: float = 0.0
     """Training curriculum (reach): share of episodes drawn as crossing episodes (see ``BatchedDualArmEnv``)."""
+    replay_share: float = 0.0
+    """Training curriculum (reach, cross): failure replay, the largest share of new episodes started again from a
+    buffer of failed ones (:mod:`marl_arms.episode_replay`; 0: ρ0 only)."""
+    replay_capacity: int = 4096
+    """Most failed episodes the failure-replay buffer keeps."""
     train_safety_filter: bool = False
     """Shielded training: the safety filter (:mod:`marl_arms.safe_motion`) in the batched env's loop, so no training
     step goes below D and the policy learns around the filter it is deployed with."""
@@ -139,6 +145,7 @@ class TrainConfig:
             raise ValueError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
         check_close_starts(self.env_config(), self.close_start_share, self.close_start_clearance)
         check_cross_share(self.env_config(), self.cross_share)
+        check_replay(self.env_config().task, self.replay_share, self.replay_capacity)
         check_residual(self.residual_base, self.residual_scale)
         if self.residual_base is not None and self.trainer == "joint":
             raise ValueError(f"residual_base={self.residual_base!r} needs a multi-agent trainer (one agent per arm), "

@@ -141,6 +141,8 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "close_start_share": CLOSE_START_SHARE[task],
         "close_start_clearance": 0.1,
         "cross_share": 0.0,
+        "replay_share": 0.0,
+        "replay_capacity": 4096,
         "residual_base": None,
         "residual_scale": 0.5,
         "residual_zero_init": False,
