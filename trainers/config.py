@@ -18,8 +18,8 @@ import yaml
 from rsl_rl.utils import resolve_callable
 
 from marl_arms.batched_env import check_close_starts, check_cross_share, check_training_filter
-from marl_arms.episode_replay import check_replay
 from marl_arms.config import EnvConfig
+from marl_arms.episode_replay import check_replay
 from marl_arms.residual import check_residual
 from marl_arms.safe_motion import check_safety_filter
 
