@@ -14,7 +14,10 @@ many failed episodes end with the other arm at its target, and how many lagging 
 less than ``STALL_SHARE`` over the last 30 % of the episode: stuck, not slow) rather than still closing in. Each
 failed episode also gets its likely cause: ``blocked`` where the median inter-arm clearance over the last 30 % of the
 episode is within ``BLOCKED_MARGIN`` of D (the arms pressed together: a deadlock), ``limit`` where the lagging arm
-ends with a joint within ``LIMIT_MARGIN`` of its range (greedy motion into a joint limit, the other arm far away).
+ends with a joint within ``LIMIT_MARGIN`` of its range *and that limit is in the way*: the joint's component of the
+error's descent direction ``J_pᵀ e`` (e = target - hand) points past the limit, so the greedy motion towards the target
+is the one the limit stops. A joint merely resting on its limit does not count (trained policies park joints on their
+limits in most successful episodes too; the summary gives that base rate).
 """
 
 from __future__ import annotations
@@ -23,7 +26,10 @@ import argparse
 
 import numpy as np
 
-from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
+import torch
+
+from marl_arms.ik import position_jacobian
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
 from marl_arms.parallel_env import AGENTS, DualArmParallelEnv
 from marl_arms.safety import FilteredController
 from trainers.loading import load_controller
@@ -40,9 +46,10 @@ LIMIT_MARGIN = 0.02
 """A lagging arm that ends with a joint this close (rad) to a limit of Table 1 is at a ``limit``."""
 
 
-def clearance_traces(controller, config, episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Clearance (m; (E, T + 1), step 0 = the start) and both arms' errors (m; (E, T + 1, 2)) of every step, and the
-    joint angles at the end (rad; (E, 2, 7))."""
+def clearance_traces(controller, config, episodes: int, seed: int
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Clearance (m; (E, T + 1), step 0 = the start) and both arms' errors (m; (E, T + 1, 2)) of every step, the
+    joint angles at the end (rad; (E, 2, 7)) and the error vectors target - hand at the end (world, m; (E, 2, 3))."""
     envs = [DualArmParallelEnv(config) for _ in range(episodes)]
     for k, env in enumerate(envs):
         env.reset(seed=seed + k)
@@ -55,7 +62,8 @@ def clearance_traces(controller, config, episodes: int, seed: int) -> tuple[np.n
         for k, env in enumerate(envs):
             env.step({a: actions[k, i] for i, a in enumerate(AGENTS)})
         clearance[:, t + 1], errors[:, t + 1] = [e.sim.clearance for e in envs], [e.sim.pos_error for e in envs]
-    return clearance, errors, np.stack([e.sim.q for e in envs])
+    final_error = np.stack([e.sim.target_pos[e.sim.t] - e.sim.ee_pos for e in envs])
+    return clearance, errors, np.stack([e.sim.q for e in envs]), final_error
 
 
 def report(clearance: np.ndarray, errors: np.ndarray, threshold: float, seed: int) -> str:
@@ -77,14 +85,48 @@ def report(clearance: np.ndarray, errors: np.ndarray, threshold: float, seed: in
     return "\n".join(lines)
 
 
-def causes(clearance: np.ndarray, final_q: np.ndarray, lagging: np.ndarray, threshold: float) -> list[str]:
+def at_limit(q: np.ndarray) -> np.ndarray:
+    """Joints within ``LIMIT_MARGIN`` of a limit: -1 (lower), +1 (upper) or 0. Shapes: (..., 7) -> (..., 7)."""
+    return np.where(q - JOINT_LOWER < LIMIT_MARGIN, -1, np.where(JOINT_UPPER - q < LIMIT_MARGIN, 1, 0))
+
+
+def limit_in_the_way(q: np.ndarray, error: np.ndarray, base_poses: np.ndarray) -> np.ndarray:
+    """Whether an arm has a joint at a limit that the error's descent direction ``J_pᵀ e`` pushes past.
+
+    Args:
+        q: Joint angles (rad). Shape: (E, 7).
+        error: Target minus hand (world, m). Shape: (E, 3).
+        base_poses: Each arm's base pose in the world. Shape: (E, 4, 4).
+
+    Returns:
+        Shape: (E,), bool.
+    """
+    frames = forward_kinematics(torch.as_tensor(q), torch.as_tensor(base_poses))
+    descent = np.einsum("eij,ei->ej", position_jacobian(frames).numpy(), error)  # (E, 7)
+    return ((at_limit(q) * descent) > 0).any(-1)
+
+
+def causes(clearance: np.ndarray, final_q: np.ndarray, lagging: np.ndarray, threshold: float,
+           final_error: np.ndarray, base_poses: np.ndarray) -> list[str]:
     """Each episode's likely failure cause: ``blocked``, ``limit`` or ``""`` (module docstring). Shapes: clearance
-    (E, T + 1) m, final_q (E, 2, 7) rad, lagging (E,) the lagging arm's index."""
+    (E, T + 1) m, final_q (E, 2, 7) rad, lagging (E,) the lagging arm's index, final_error (E, 2, 3) m (world),
+    base_poses (2, 4, 4)."""
     late = clearance[:, round(LATE_SHARE * (clearance.shape[1] - 1)):]
     blocked = np.median(late, axis=1) < threshold + BLOCKED_MARGIN
-    q = final_q[np.arange(len(final_q)), lagging]
-    at_limit = ((q - JOINT_LOWER < LIMIT_MARGIN) | (JOINT_UPPER - q < LIMIT_MARGIN)).any(-1)
-    return ["blocked" if b else "limit" if lim else "" for b, lim in zip(blocked, at_limit)]
+    rows = np.arange(len(final_q))
+    in_the_way = limit_in_the_way(final_q[rows, lagging], final_error[rows, lagging], base_poses[lagging])
+    return ["blocked" if b else "limit" if lim else "" for b, lim in zip(blocked, in_the_way)]
+
+
+def limit_base_rate(final_q: np.ndarray, final_error: np.ndarray, base_poses: np.ndarray,
+                    success_threshold: float) -> str:
+    """How often the arms that reached their target end with a joint at a limit, and with one in the way."""
+    ok = np.linalg.norm(final_error, axis=-1) <= success_threshold  # (E, 2)
+    episode, arm = np.nonzero(ok)
+    resting = int((at_limit(final_q[episode, arm]) != 0).any(-1).sum())
+    in_the_way = int(limit_in_the_way(final_q[episode, arm], final_error[episode, arm], base_poses[arm]).sum())
+    return (f"of the {len(arm)} arms within {success_threshold * 1000:g} mm of their target at the end, {resting} end "
+            f"with a joint at a limit and {in_the_way} with a limit in the way")
 
 
 def failure_report(errors: np.ndarray, collided: np.ndarray, success_threshold: float, seed: int,
@@ -132,11 +174,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.safety_filter:
         controller = FilteredController(controller, loaded.env_config)
     config = loaded.env_config
-    clearance, errors, final_q = clearance_traces(controller, config, args.episodes, args.seed)
+    clearance, errors, final_q, final_error = clearance_traces(controller, config, args.episodes, args.seed)
     if args.failures:
         collided = (clearance < config.collision_threshold).any(1)
-        cause = causes(clearance, final_q, errors[:, -1].argmax(1), config.collision_threshold)
+        base_poses = config.resolved_base_poses()
+        cause = causes(clearance, final_q, errors[:, -1].argmax(1), config.collision_threshold, final_error,
+                       base_poses)
         print(failure_report(errors, collided, config.success_threshold, args.seed, cause))
+        print(limit_base_rate(final_q, final_error, base_poses, config.success_threshold))
     else:
         print(report(clearance, errors[:, -1], config.collision_threshold, args.seed))
     return 0

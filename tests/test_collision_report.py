@@ -8,7 +8,10 @@ from pathlib import Path
 import numpy as np
 
 from marl_arms.config import EnvConfig
-from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
+import torch
+
+from marl_arms.ik import position_jacobian
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
 
 SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "collision_report.py"
 spec = importlib.util.spec_from_file_location("collision_report", SCRIPT)
@@ -31,12 +34,13 @@ def test_report_lists_colliding_episodes_with_their_steps() -> None:
 def test_traces_of_a_still_and_a_reckless_controller() -> None:
     config = EnvConfig(max_steps=15)
     still = lambda obs, state: np.zeros((len(obs), 2, 7))  # noqa: E731
-    clearance, _, final_q = collision_report.clearance_traces(still, config, 10, seed=0)
+    clearance, errors, final_q, final_error = collision_report.clearance_traces(still, config, 10, seed=0)
     assert clearance.shape == (10, 16) and np.allclose(clearance, clearance[:, :1])  # nothing moves
-    assert final_q.shape == (10, 2, 7)
+    assert final_q.shape == (10, 2, 7) and final_error.shape == (10, 2, 3)
+    np.testing.assert_allclose(np.linalg.norm(final_error, axis=-1), errors[:, -1])
     rng = np.random.default_rng(0)
     reckless = lambda obs, state: np.sign(rng.normal(size=(len(obs), 2, 7)))  # noqa: E731
-    clearance, errors, _ = collision_report.clearance_traces(reckless, config, 40, seed=0)
+    clearance, errors, _, _ = collision_report.clearance_traces(reckless, config, 40, seed=0)
     assert (clearance < config.collision_threshold).any() and errors.shape == (40, 16, 2)
 
 
@@ -63,7 +67,7 @@ def test_report_names_the_lagging_arm_and_tells_stalled_from_closing() -> None:
 def test_a_still_controller_stalls_every_failed_episode() -> None:
     config = EnvConfig(max_steps=10)
     still = lambda obs, state: np.zeros((len(obs), 2, 7))  # noqa: E731
-    clearance, errors, _ = collision_report.clearance_traces(still, config, 6, seed=0)
+    clearance, errors, _, _ = collision_report.clearance_traces(still, config, 6, seed=0)
     collided = (clearance < config.collision_threshold).any(1)
     assert errors.shape == (6, 11, 2) and not collided.any() and np.allclose(errors, errors[:, :1])
     summary = collision_report.failure_report(errors, collided, 0.01, seed=0).splitlines()[-1]
@@ -71,17 +75,30 @@ def test_a_still_controller_stalls_every_failed_episode() -> None:
     assert failed > 0 and summary.endswith(f"{failed} lagging arms stalled over the last 30 % of the episode")
 
 
-def test_causes_tell_a_deadlock_from_a_joint_limit() -> None:
-    clearance = np.full((3, 11), 0.2)
+def test_causes_tell_a_deadlock_from_a_joint_limit_in_the_way() -> None:
+    clearance = np.full((4, 11), 0.2)
     clearance[0, 6:] = 0.035  # pressed together at D + 15 mm over the last 30 %: blocked
     clearance[1, 8:] = 0.035  # only the last 3 of 4 late steps close: still blocked by the median
-    final_q = np.tile(0.5 * (JOINT_LOWER + JOINT_UPPER), (3, 2, 1))
-    final_q[2, 1, 3] = JOINT_UPPER[3] - 0.005  # the lagging arm 1 ends at a limit
+    final_q = np.tile(0.5 * (JOINT_LOWER + JOINT_UPPER), (4, 2, 1))
+    final_q[2:, 1, 3] = JOINT_UPPER[3] - 0.005  # the lagging arm 1 ends at a limit in episodes 2 and 3
     final_q[1, 0, 0] = JOINT_LOWER[0]  # a limit of the arm that is not lagging does not count
-    lagging = np.array([0, 1, 1])
-    assert collision_report.causes(clearance, final_q, lagging, threshold=0.02) == ["blocked", "blocked", "limit"]
+    base_poses = EnvConfig().resolved_base_poses()
+    frames = forward_kinematics(torch.as_tensor(final_q[2, 1]), torch.as_tensor(base_poses[1]))
+    column = position_jacobian(frames).numpy()[:, 3]  # where joint 4 moves arm 1's hand (world)
+    final_error = np.zeros((4, 2, 3))
+    final_error[2, 1] = 0.05 * column / np.linalg.norm(column)  # the target lies past the limit: in the way
+    final_error[3, 1] = -final_error[2, 1]  # the target lies back from it: the joint only rests there
+    lagging = np.array([0, 1, 1, 1])
+    got = collision_report.causes(clearance, final_q, lagging, 0.02, final_error, base_poses)
+    assert got == ["blocked", "blocked", "limit", ""]
     clearance[1, 8:] = 0.06
-    assert collision_report.causes(clearance, final_q, lagging, threshold=0.02)[1] == ""
+    assert collision_report.causes(clearance, final_q, lagging, 0.02, final_error, base_poses)[1] == ""
+    reached_q = final_q[2:].copy()
+    reached_q[0, 0, 0] = JOINT_LOWER[0]  # one of the arms that reach its target rests on a limit
+    reached_error = final_error[2:].copy()
+    reached_error[:, 0] = 0.001  # arm 0 of both episodes is 1.7 mm off, arm 1 50 mm
+    rate = collision_report.limit_base_rate(reached_q, reached_error, base_poses, 0.01)
+    assert rate.startswith("of the 2 arms within 10 mm of their target at the end, 1 end with a joint at a limit")
     errors = np.full((3, 11, 2), 0.05)
     summary = collision_report.failure_report(errors, np.zeros(3, bool), 0.01, 0, ["blocked", "", "limit"])
     assert summary.splitlines()[-1] == "causes: 1 blocked by the other arm, 1 at a joint limit, 1 neither"
