@@ -6,10 +6,9 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
-
-from marl_arms.config import EnvConfig
 import torch
 
+from marl_arms.config import EnvConfig
 from marl_arms.ik import position_jacobian
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
 
