@@ -16,8 +16,8 @@ import torch
 
 from trainers.config import TrainConfig, apply_overrides
 from trainers.defaults import default_config
-from trainers.runner import latest_checkpoint, safe_load_checkpoint
-from trainers.train import build_runner, native_bf16, resolve_precision
+from trainers.runner import SafeOnPolicyRunner, latest_checkpoint, safe_load_checkpoint
+from trainers.train import build_runner, native_bf16, resolve_precision, train
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ["--num-envs", "16", "--set", "runner.num_steps_per_env=8", "--set", "runner.actor.hidden_dims=[32, 32]",
@@ -85,6 +85,19 @@ def test_resume_restores_iteration_optimizer_and_normaliser(tmp_path):
     key = next(k for k in before["actor_state_dict"] if "normalizer" in k and "mean" in k)
     assert not torch.equal(before["actor_state_dict"][key], after["actor_state_dict"][key])  # kept learning
     assert "iterations: 4" in (tmp_path / "config.yaml").read_text()
+
+
+def test_a_resumed_run_staggers_its_episodes(tmp_path, monkeypatch):
+    """The envs' episodes are not checkpointed, so a resumed run starts new ones: with random lengths, as a new run
+    does, not all in step (they would then all end in the same iteration)."""
+    first = run_script("--iterations", "1", "--run-dir", str(tmp_path), "--no-eval", *TINY)
+    assert first.returncode == 0, first.stderr[-3000:]
+    calls = []
+    monkeypatch.setattr(SafeOnPolicyRunner, "learn", lambda self, n, init_at_random_ep_len=False: calls.append(
+        init_at_random_ep_len))
+    config = TrainConfig.from_dict({**TrainConfig.from_yaml(str(tmp_path / "config.yaml")).to_dict(), "iterations": 3})
+    train(config, tmp_path, resume=True, evaluate_after=False)
+    assert calls == [True]
 
 
 def test_sigkill_loses_only_steps_since_last_checkpoint(tmp_path):

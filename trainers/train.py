@@ -210,7 +210,9 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evalua
     iterations_run = remaining
     if remaining:
         try:
-            runner.learn(remaining, init_at_random_ep_len=not resume)
+            # the env's episodes are not in the checkpoint: a resumed run starts fresh ones, staggered like a new run's
+            # (synchronised episodes would end all at once every max_steps / num_steps_per_env iterations)
+            runner.learn(remaining, init_at_random_ep_len=True)
         except TimeLimitReached as stop:
             iterations_run = stop.iteration + 1 - done
             runner.current_learning_iteration = stop.iteration
