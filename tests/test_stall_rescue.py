@@ -1,0 +1,39 @@
+"""``scripts/stall_rescue.py``: the trap ratio and the restarts from failed end states."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+
+from marl_arms.config import EnvConfig
+from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
+
+SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "stall_rescue.py"
+spec = importlib.util.spec_from_file_location("stall_rescue", SCRIPT)
+stall_rescue = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(stall_rescue)
+
+
+def test_trap_ratio_is_one_off_the_limits_and_drops_with_the_blocked_joints() -> None:
+    base = np.tile(EnvConfig().resolved_base_poses()[0], (2, 1, 1))
+    q = np.tile(0.5 * (JOINT_LOWER + JOINT_UPPER), (2, 1))
+    error = np.array([[0.05, 0.0, 0.0], [0.05, 0.0, 0.0]])
+    assert np.allclose(stall_rescue.trap_ratio(q[:1], error[:1], base[:1]), 1.0)  # no joint at a limit
+    q_hi, q_lo = q[0].copy(), q[0].copy()
+    q_hi[:] = JOINT_UPPER - 0.001
+    q_lo[:] = JOINT_LOWER + 0.001
+    ratios = stall_rescue.trap_ratio(np.stack([q_hi, q_lo]), error, base)
+    assert (ratios < 1.0).all()  # every joint at a limit: the components pushing past them go
+    assert min(ratios) < 0.9
+
+
+def test_a_still_policy_stays_stalled_and_the_tracker_gets_out() -> None:
+    """Standing still fails every episode; restarted, it stays where it is, while the tracker reaches most targets."""
+    config = EnvConfig(max_steps=40)
+    still = lambda obs, state: np.zeros((len(obs), 2, 7))  # noqa: E731
+    out = stall_rescue.rescue(still, config, episodes=6, seed=0, steps=40)
+    assert out["failed"] == 6
+    assert out["policy"]["reached"] == 0 and out["policy"]["worst_arm_error_mm_median"] > 10.0
+    assert out["tracker"]["reached"] >= 3 and out["trapped_share"] == 0.0
