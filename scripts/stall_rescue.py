@@ -1,6 +1,7 @@
 """Are a policy's failed episodes traps or stalls? Hand each one over from where it ended.
 
     python scripts/stall_rescue.py RUN_DIR [--episodes 1000] [--seed 10000] [--steps STEPS] [--json FILE]
+    python scripts/stall_rescue.py --markdown FILE.json [FILE.json ...]   # the README's table of such files
 
 Runs the same seeded coal ParallelEnv episodes as ``marl-arms eval``, takes every failed one (an arm ends more than
 ``success_threshold``, 10 mm, off) and measures, for its lagging arms:
@@ -110,14 +111,33 @@ def rescue(controller: Controller, config: EnvConfig, episodes: int, seed: int, 
     return out
 
 
+def markdown(paths: list[str]) -> str:
+    """One table row per ``--json`` file, named by its folder."""
+    lines = ["| run | episodes an arm ends > 10 mm off | trap ratio: p10 / median / p90 | trapped (< 0.2) | "
+             "policy restarted: reached | tracker: reached | of them without contact |", "|---|---|---|---|---|---|---|"]
+    for path in paths:
+        d = json.loads(Path(path).read_text())
+        q = d["trap_ratio_quantiles"]
+        lines.append(f"| {Path(path).parent.name} | {d['failed']} | {q['p10']:.2f} / {q['p50']:.2f} / {q['p90']:.2f} | "
+                     f"{100 * d['trapped_share']:.1f} % | {d['policy']['reached']} | {d['tracker']['reached']} | "
+                     f"{d['tracker']['reached_without_contact']} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("run", help="run folder, checkpoint or ONNX file")
+    p.add_argument("run", nargs="?", help="run folder, checkpoint or ONNX file")
+    p.add_argument("--markdown", nargs="+", metavar="FILE", help="print the table of these --json files instead")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--seed", type=int, default=10_000)
     p.add_argument("--steps", type=int, help="steps of the restart (default: the task's max_steps)")
     p.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     args = p.parse_args(argv)
+    if args.markdown:
+        print(markdown(args.markdown))
+        return 0
+    if args.run is None:
+        p.error("give a run folder (or --markdown FILE ...)")
     if args.episodes < 1:
         p.error(f"--episodes must be >= 1, got {args.episodes}")
     if args.steps is not None and args.steps < 1:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 
 import numpy as np
@@ -37,3 +38,13 @@ def test_a_still_policy_stays_stalled_and_the_tracker_gets_out() -> None:
     assert out["failed"] == 6
     assert out["policy"]["reached"] == 0 and out["policy"]["worst_arm_error_mm_median"] > 10.0
     assert out["tracker"]["reached"] >= 3 and out["trapped_share"] == 0.0
+
+
+def test_markdown_rows_come_from_the_json_files(tmp_path) -> None:
+    figures = {"episodes": 10, "failed": 4, "trap_ratio_quantiles": {"p10": 0.5, "p25": 0.6, "p50": 0.75, "p75": 0.9,
+                                                                    "p90": 1.0},
+               "trapped_share": 0.25, "policy": {"reached": 1}, "tracker": {"reached": 3, "reached_without_contact": 2}}
+    (tmp_path / "run_a").mkdir()
+    (tmp_path / "run_a" / "stall_rescue.json").write_text(json.dumps(figures))
+    rows = stall_rescue.markdown([str(tmp_path / "run_a" / "stall_rescue.json")]).splitlines()
+    assert len(rows) == 3 and rows[2] == "| run_a | 4 | 0.50 / 0.75 / 1.00 | 25.0 % | 1 | 3 | 2 |"
