@@ -114,7 +114,8 @@ def rescue(controller: Controller, config: EnvConfig, episodes: int, seed: int, 
 def markdown(paths: list[str]) -> str:
     """One table row per ``--json`` file, named by its folder."""
     lines = ["| run | episodes an arm ends > 10 mm off | trap ratio: p10 / median / p90 | trapped (< 0.2) | "
-             "policy restarted: reached | tracker: reached | of them without contact |", "|---|---|---|---|---|---|---|"]
+             "policy restarted: reached | tracker: reached | of them without contact |",
+             "|---|---|---|---|---|---|---|"]
     for path in paths:
         d = json.loads(Path(path).read_text())
         q = d["trap_ratio_quantiles"]
