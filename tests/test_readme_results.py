@@ -1,5 +1,5 @@
-"""The README's run tables are what ``scripts/summarize_runs.py`` and ``scripts/error_tails.py --markdown`` write from
-``results/``."""
+"""The README's run tables are what ``scripts/summarize_runs.py``, ``scripts/error_tails.py --markdown`` and
+``scripts/stall_rescue.py --markdown`` write from ``results/``."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 
 import error_tails  # noqa: E402
+import stall_rescue  # noqa: E402
 import summarize_runs  # noqa: E402
 
 
@@ -39,6 +40,15 @@ def test_readme_error_tail_tables_match_results():
             error_tails.main(["--markdown", str(ROOT / alone), str(ROOT / behind)])
         for line in out.getvalue().splitlines():
             assert line in readme, f"README differs from `error_tails.py --markdown {alone} {behind}`: {line!r}"
+
+
+def test_readme_stall_rescue_tables_match_results():
+    readme = (ROOT / "README.md").read_text()
+    commands = re.findall(r"`python scripts/stall_rescue.py --markdown ((?:results/\S+\s*)+)`", readme)
+    assert commands, "the README quotes no stall_rescue --markdown command"
+    for command in commands:
+        for line in stall_rescue.markdown([str(ROOT / p) for p in command.split()]).splitlines():
+            assert line in readme, f"README differs from `stall_rescue.py --markdown {command}`: missing {line!r}"
 
 
 def test_readme_comparison_tables_match_results():
