@@ -89,8 +89,8 @@ def at_limit(q: np.ndarray) -> np.ndarray:
     return np.where(q - JOINT_LOWER < LIMIT_MARGIN, -1, np.where(JOINT_UPPER - q < LIMIT_MARGIN, 1, 0))
 
 
-def limit_in_the_way(q: np.ndarray, error: np.ndarray, base_poses: np.ndarray) -> np.ndarray:
-    """Whether an arm has a joint at a limit that the error's descent direction ``J_pᵀ e`` pushes past.
+def descent(q: np.ndarray, error: np.ndarray, base_poses: np.ndarray) -> np.ndarray:
+    """The joint motion that reduces the position error fastest, ``J_pᵀ e``.
 
     Args:
         q: Joint angles (rad). Shape: (E, 7).
@@ -98,11 +98,15 @@ def limit_in_the_way(q: np.ndarray, error: np.ndarray, base_poses: np.ndarray) -
         base_poses: Each arm's base pose in the world. Shape: (E, 4, 4).
 
     Returns:
-        Shape: (E,), bool.
+        Shape: (E, 7).
     """
     frames = forward_kinematics(torch.as_tensor(q), torch.as_tensor(base_poses))
-    descent = np.einsum("eij,ei->ej", position_jacobian(frames).numpy(), error)  # (E, 7)
-    return ((at_limit(q) * descent) > 0).any(-1)
+    return np.einsum("eij,ei->ej", position_jacobian(frames).numpy(), error)
+
+
+def limit_in_the_way(q: np.ndarray, error: np.ndarray, base_poses: np.ndarray) -> np.ndarray:
+    """Whether an arm has a joint at a limit that :func:`descent` pushes past (arguments as there). Shape: (E,)."""
+    return ((at_limit(q) * descent(q, error, base_poses)) > 0).any(-1)
 
 
 def causes(clearance: np.ndarray, final_q: np.ndarray, lagging: np.ndarray, threshold: float,

@@ -30,8 +30,6 @@ import torch
 from marl_arms.config import EnvConfig
 from marl_arms.controllers import Controller, tracker_reference
 from marl_arms.evaluation import run_episodes
-from marl_arms.ik import position_jacobian
-from marl_arms.kinematics import forward_kinematics
 from marl_arms.parallel_env import AGENTS, DualArmParallelEnv
 from marl_arms.simulator import Episode
 from trainers.loading import load_controller
@@ -44,10 +42,9 @@ _spec.loader.exec_module(collision_report)
 def trap_ratio(q: np.ndarray, error: np.ndarray, base_poses: np.ndarray) -> np.ndarray:
     """``|J_freeᵀ e| / |J_pᵀ e|`` per arm (module docstring). Shapes: q (E, 7) rad, error (E, 3) m (world), base_poses
     (E, 4, 4) -> (E,)."""
-    frames = forward_kinematics(torch.as_tensor(q), torch.as_tensor(base_poses))
-    descent = np.einsum("eij,ei->ej", position_jacobian(frames).numpy(), error)
-    free = np.where(collision_report.at_limit(q) * descent > 0, 0.0, descent)
-    return np.linalg.norm(free, axis=1) / np.maximum(np.linalg.norm(descent, axis=1), 1e-12)
+    full = collision_report.descent(q, error, base_poses)
+    free = np.where(collision_report.at_limit(q) * full > 0, 0.0, full)
+    return np.linalg.norm(free, axis=1) / np.maximum(np.linalg.norm(full, axis=1), 1e-12)
 
 
 def restart(controller: Controller, config: EnvConfig, episodes: list[Episode], steps: int
