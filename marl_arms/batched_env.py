@@ -32,7 +32,7 @@ import torch
 from marl_arms.collision import AXIS_CONTACT, SELF_PAIRS, CoalCollisionChecker, capsule_poses
 from marl_arms.config import STATIC_TASKS, EnvConfig
 from marl_arms.costs import safety_cost
-from marl_arms.episode_replay import SUCCESS_RADIUS, FailureReplay, check_replay
+from marl_arms.episode_replay import FailureReplay, check_replay
 from marl_arms.kinematics import (
     DH_A,
     DH_ALPHA,
@@ -810,10 +810,10 @@ class BatchedDualArmEnv:
 
     def _keep_failures(self, done_ids: torch.Tensor, pos_error: torch.Tensor, touched: torch.Tensor) -> None:
         """Failure replay: records this step's contacts (``touched``, (N,)) and stores the episodes ending now
-        (``done_ids``) that failed: an arm more than ``SUCCESS_RADIUS`` off (``pos_error``, (N, 2)) or any contact."""
+        (``done_ids``) that failed: an arm more than ``success_threshold`` off (``pos_error``, (N, 2)) or any contact."""
         self._touched = _writable(self._touched)
         self._touched |= touched
-        failed = done_ids[self._touched[done_ids] | (pos_error[done_ids] > SUCCESS_RADIUS).any(1)]
+        failed = done_ids[self._touched[done_ids] | (pos_error[done_ids] > self.config.success_threshold).any(1)]
         self.replay.push(self._episode_q0[failed], self._episode_target_q[failed])
 
     # ------------------------------------------------------------------ views

@@ -2,7 +2,7 @@
 
 The far-off tail of the final error (the arms pressed together, a lagging arm that settles short of its target) comes
 from a few per cent of the episodes, so training sees those situations rarely. With ``replay_share > 0`` the batched env
-keeps every training episode that failed (an arm ends more than ``SUCCESS_RADIUS`` off, or the episode touched the
+keeps every training episode that failed (an arm ends more than the env's ``success_threshold`` off, or the episode touched the
 other arm or itself) in a buffer and, at a reset, starts up to that share of the new episodes from it instead of
 from ρ0: the same start and targets again. An entry is taken out of the buffer when it is replayed and goes back in
 only if it fails again, so an episode is practised until the policy solves it; when the buffer is full, the oldest
@@ -15,9 +15,6 @@ from __future__ import annotations
 import torch
 
 from marl_arms.kinematics import NUM_JOINTS
-
-SUCCESS_RADIUS = 0.01
-"""Final error (m) above which an episode counts as failed: the evaluation's ``success_10mm_no_collision_rate``."""
 
 
 def check_replay(task: str, share: float, capacity: int) -> None:
