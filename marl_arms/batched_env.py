@@ -810,7 +810,8 @@ class BatchedDualArmEnv:
 
     def _keep_failures(self, done_ids: torch.Tensor, pos_error: torch.Tensor, touched: torch.Tensor) -> None:
         """Failure replay: records this step's contacts (``touched``, (N,)) and stores the episodes ending now
-        (``done_ids``) that failed: an arm more than ``success_threshold`` off (``pos_error``, (N, 2)) or any contact."""
+        (``done_ids``) that failed: an arm more than ``success_threshold`` off (``pos_error``, (N, 2)) or any
+        contact."""
         self._touched = _writable(self._touched)
         self._touched |= touched
         failed = done_ids[self._touched[done_ids] | (pos_error[done_ids] > self.config.success_threshold).any(1)]

@@ -1,13 +1,13 @@
 """Failure replay: a training curriculum that plays failed episodes again until they succeed.
 
-The far-off tail of the final error (the arms pressed together, a lagging arm that settles short of its target) comes
-from a few per cent of the episodes, so training sees those situations rarely. With ``replay_share > 0`` the batched env
-keeps every training episode that failed (an arm ends more than the env's ``success_threshold`` off, or the episode touched the
-other arm or itself) in a buffer and, at a reset, starts up to that share of the new episodes from it instead of
-from ρ0: the same start and targets again. An entry is taken out of the buffer when it is replayed and goes back in
-only if it fails again, so an episode is practised until the policy solves it; when the buffer is full, the oldest
-entries make way. A simple form of prioritized level replay (Jiang, Grefenstette, Rocktäschel, ICML 2021) with a
-binary score. Evaluation always uses ρ0.
+The far-off tail of the final error (the arms pressed together, a lagging arm that settles short of its target)
+comes from a few per cent of the episodes, so training sees those situations rarely. With ``replay_share > 0`` the
+batched env keeps every training episode that failed (an arm ends more than the env's ``success_threshold`` off, or
+the episode touched the other arm or itself) in a buffer and, at a reset, starts up to that share of the new
+episodes from it instead of from ρ0: the same start and targets again. An entry is taken out of the buffer when it
+is replayed and goes back in only if it fails again, so an episode is practised until the policy solves it; when the
+buffer is full, the oldest entries make way. A simple form of prioritized level replay (Jiang, Grefenstette,
+Rocktäschel, ICML 2021) with a binary score. Evaluation always uses ρ0.
 """
 
 from __future__ import annotations
