@@ -61,8 +61,8 @@ def position_error_tanh(s: StepQuantities, std: float) -> Array:
 def partner_position_error_l2(s: StepQuantities) -> Array:
     """The *other* arm's end-effector distance to its target (m): a team term that gives an arm which has reached
     its own target a reason to make way for the other. Unlike ``local_ratio``, it leaves the agent's own terms at
-    full weight. (On ``cross`` it did worse than none: most failures there are joint-limit stalls, see the README.)
-    Shape: (..., 2)."""
+    full weight. (On ``cross``, weight -1, one seed: as good as none; the failures there are stalls of the policy,
+    see the README.) Shape: (..., 2)."""
     return s.pos_error[..., [1, 0]]
 
 

@@ -17,7 +17,9 @@ episode is within ``BLOCKED_MARGIN`` of D (the arms pressed together: a deadlock
 ends with a joint within ``LIMIT_MARGIN`` of its range *and that limit is in the way*: the joint's component of the
 error's descent direction ``J_pᵀ e`` (e = target - hand) points past the limit, so the greedy motion towards the target
 is the one the limit stops. A joint merely resting on its limit does not count (trained policies park joints on their
-limits in most successful episodes too; the summary gives that base rate).
+limits in most successful episodes too; the summary gives that base rate). The last line says where the failed and
+the successful episodes come to rest: their inter-arm clearance over the last 30 %, and how many rest inside the
+band where the shared ``clearance_hinge`` reward term pushes the arms apart.
 """
 
 from __future__ import annotations
@@ -132,6 +134,24 @@ def limit_base_rate(final_q: np.ndarray, final_error: np.ndarray, base_poses: np
             f"with a joint at a limit and {in_the_way} with a limit in the way")
 
 
+def late_clearance(clearance: np.ndarray, failed: np.ndarray, threshold: float, band: float | None) -> str:
+    """Where the failed and the other episodes rest: the median inter-arm clearance over their last 30 % (its
+    p10 / median / p90 over the episodes) and how many rest within ``band`` (m) above D: the clearance hinge's
+    margin, below which the shared ``clearance_hinge`` reward term pushes the arms apart (none: not in the reward).
+    Shapes: clearance (E, T + 1) m, failed (E,) bool."""
+    rest = np.median(clearance[:, round(LATE_SHARE * (clearance.shape[1] - 1)):], axis=1)
+    parts = []
+    for name, group in (("failed", rest[failed]), ("succeeded", rest[~failed])):
+        if not len(group):
+            continue
+        p10, p50, p90 = np.percentile(group, [10, 50, 90]) * 1000
+        within = "" if band is None else f", {int((group < threshold + band).sum())} within the hinge band"
+        parts.append(f"{name} {p10:.0f} / {p50:.0f} / {p90:.0f} mm ({len(group)} episodes{within})")
+    head = "clearance over the last 30 % (median per episode; p10 / median / p90): "
+    tail = "" if band is None else f"; hinge band: below D + {band * 1000:g} mm = {(threshold + band) * 1000:g} mm"
+    return head + "; ".join(parts) + tail
+
+
 def failure_report(errors: np.ndarray, collided: np.ndarray, success_threshold: float, seed: int,
                    cause: list[str] | None = None) -> str:
     """``--failures``: the failed episodes' lines and the summary as text (errors (E, T + 1, 2) m, collided (E,),
@@ -185,6 +205,10 @@ def main(argv: list[str] | None = None) -> int:
                        base_poses)
         print(failure_report(errors, collided, config.success_threshold, args.seed, cause))
         print(limit_base_rate(final_q, final_error, base_poses, config.success_threshold))
+        failed = (errors[:, -1] > config.success_threshold).any(1) | collided
+        hinge = config.rewards.get("clearance_hinge", {})
+        band = hinge.get("margin") if hinge.get("weight") else None
+        print(late_clearance(clearance, failed, config.collision_threshold, band))
     else:
         print(report(clearance, errors[:, -1], config.collision_threshold, args.seed))
     return 0

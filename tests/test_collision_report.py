@@ -101,3 +101,16 @@ def test_causes_tell_a_deadlock_from_a_joint_limit_in_the_way() -> None:
     errors = np.full((3, 11, 2), 0.05)
     summary = collision_report.failure_report(errors, np.zeros(3, bool), 0.01, 0, ["blocked", "", "limit"])
     assert summary.splitlines()[-1] == "causes: 1 blocked by the other arm, 1 at a joint limit, 1 neither"
+
+
+def test_late_clearance_tells_where_failed_and_successful_episodes_rest() -> None:
+    clearance = np.full((4, 11), 0.2)
+    clearance[0, 7:] = 0.05  # failed, resting 30 mm above D: inside a 50 mm hinge band
+    clearance[1, 7:] = 0.09  # failed, outside it
+    failed = np.array([True, True, False, False])
+    line = collision_report.late_clearance(clearance, failed, threshold=0.02, band=0.05)
+    assert "failed 54 / 70 / 86 mm (2 episodes, 1 within the hinge band)" in line
+    assert "succeeded 200 / 200 / 200 mm (2 episodes, 0 within the hinge band)" in line
+    assert line.endswith("below D + 50 mm = 70 mm")
+    plain = collision_report.late_clearance(clearance, np.zeros(4, bool), threshold=0.02, band=None)
+    assert "failed" not in plain and "hinge" not in plain
