@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from marl_arms.config import EnvConfig
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
@@ -48,3 +49,11 @@ def test_markdown_rows_come_from_the_json_files(tmp_path) -> None:
     (tmp_path / "run_a" / "stall_rescue.json").write_text(json.dumps(figures))
     rows = stall_rescue.markdown([str(tmp_path / "run_a" / "stall_rescue.json")]).splitlines()
     assert len(rows) == 3 and rows[2] == "| run_a | 4 | 0.50 / 0.75 / 1.00 | 25.0 % | 1 | 3 | 2 |"
+
+
+def test_bad_arguments_are_clear_errors_that_name_the_value(capsys) -> None:
+    for argv, message in (([], "give a run folder"), (["run", "--episodes", "0"], "--episodes must be >= 1, got 0"),
+                          (["run", "--steps", "-3"], "--steps must be >= 1, got -3")):
+        with pytest.raises(SystemExit) as exit_info:
+            stall_rescue.main(argv)
+        assert exit_info.value.code == 2 and message in capsys.readouterr().err

@@ -129,8 +129,9 @@ def resolve_precision(config: TrainConfig, device: str, native: bool | None = No
     Returns:
         ``config`` itself, or a copy with ``runner.algorithm.use_mixed_precision: false`` (and a printed note).
     """
-    values = fp32_fallback(config.to_dict())
-    if values == config.to_dict() or (native if native is not None else native_bf16(device)):
+    given = config.to_dict()
+    values = fp32_fallback(given)
+    if values == given or (native if native is not None else native_bf16(device)):
         return config
     print(f"[marl_arms] {device} has no native bf16 (oneDNN would emulate it, ~8x slower): the PPO update runs in "
           "fp32 (runner.algorithm.use_mixed_precision: false; --set bf16_fallback=false keeps bf16)", flush=True)
