@@ -68,12 +68,15 @@ env:
       weight: -10.0
     clearance_hinge:
       weight: -20.0
-      margin: 0.05
+      margin: 0.02
     clearance_barrier:
       weight: -100.0
       rate: 0.3
     self_collision:
       weight: -5.0
+    joint_pos_limits:
+      weight: -1.0
+      margin: 0.2
 runner:
   num_steps_per_env: 24
   save_interval: 25

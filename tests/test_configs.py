@@ -74,3 +74,18 @@ def test_a_filter_penalty_needs_the_filter_in_the_loop():
     values = apply_overrides(default_config(), ["train_safety_filter=false", "safety_filter_weight=-2"])
     with pytest.raises(ValueError, match="safety_filter_weight=-2 needs the filter in the loop"):
         TrainConfig.from_dict(values)
+
+
+def test_the_cross_default_trains_the_reward_of_its_readme_rows():
+    """``--task cross`` runs the config of ``shield_cross_jl_hinge02_seed*`` but for budget, seed and precision."""
+    budget = {"seed", "iterations", "time_limit_minutes"}
+    for seed in (0, 1):
+        default = TrainConfig.from_dict(default_config("mappo_shield", "cross")).to_dict()
+        record = CONFIGS.parent / "results" / "run_records" / f"shield_cross_jl_hinge02_seed{seed}" / "config.yaml"
+        ran = TrainConfig.from_yaml(str(record)).to_dict()
+        assert ran["env"] == default["env"] and ran["env"]["rewards"]["clearance_hinge"]["margin"] == 0.02
+        ran["runner"]["algorithm"]["use_mixed_precision"] = default["runner"]["algorithm"]["use_mixed_precision"]
+        for key in budget:
+            ran.pop(key), default.pop(key, None)
+        assert ran == default
+    assert EnvConfig(task="cross").rewards["clearance_hinge"]["margin"] == 0.05  # the env's own default stays

@@ -11,7 +11,7 @@ from __future__ import annotations
 import copy
 from typing import Any
 
-from marl_arms.config import EnvConfig
+from marl_arms.config import EnvConfig, default_rewards
 
 HIDDEN_DIMS = [128, 128]
 
@@ -56,6 +56,24 @@ both seeds (85.1 / 87.2 % against 89.6 / 89.3 %, README "A wider margin for the 
 TASK_BUDGETS = {"reach": {"iterations": 1500, "max_steps": 100}, "cross": {"iterations": 1500, "max_steps": 100},
                 "track": {"iterations": 1500, "max_steps": 100}}
 """Per-task default budgets; on a 2-core CPU the 13-minute time limit binds first."""
+
+CROSS_REWARDS = {"joint_pos_limits": {"weight": -1.0, "margin": 0.2},
+                 "clearance_hinge": {"weight": -20.0, "margin": 0.02}}
+"""The cross task's training reward beside the env's default terms: a joint-limit penalty 0.2 rad inside the limits,
+and the shared clearance hinge from 50 mm above D narrowed to 20 mm. With the 50 mm hinge the failed episodes come
+to rest nearer the other arm than the successful ones (median clearance 71-88 mm over the last 30 % of the episode,
+against 117-121): the lagging arm gives up passing it. Both changes: 92.0 / 89.0 % episode success at seeds 0 / 1
+against 83.3 / 82.8 % (fp32 update, same iterations), 0.6 / 0.3 % collisions of the policy alone against 0.2 / 0.1 %,
+none behind the filter; without the hinge at all 88.5 / 87.8 % (README "What holds the stalled arm back")."""
+
+
+def task_rewards(task: str) -> dict[str, dict[str, float]]:
+    """The training reward terms for ``task``: the env's defaults, with :data:`CROSS_REWARDS` on ``cross``."""
+    rewards = default_rewards()
+    if task == "cross":
+        rewards.update(copy.deepcopy(CROSS_REWARDS))
+    return rewards
+
 
 CLOSE_START_SHARE = {"reach": 0.3, "cross": 0.0, "track": 0.0}
 """Share of training episodes started with the arms close (reach only: track episodes start on their trajectory,
@@ -127,7 +145,7 @@ def filter_training(trainer: str, task: str) -> dict[str, Any]:
 
 def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any]:
     """The full default train config for ``trainer`` on ``task`` (a plain dict, see :class:`TrainConfig`)."""
-    env = EnvConfig(task=task, max_steps=TASK_BUDGETS[task]["max_steps"]).to_dict()
+    env = EnvConfig(task=task, max_steps=TASK_BUDGETS[task]["max_steps"], rewards=task_rewards(task)).to_dict()
     return {
         "trainer": trainer,
         "seed": 0,
