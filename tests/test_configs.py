@@ -86,6 +86,7 @@ def test_the_cross_default_trains_the_reward_of_its_readme_rows():
         assert ran["env"] == default["env"] and ran["env"]["rewards"]["clearance_hinge"]["margin"] == 0.02
         ran["runner"]["algorithm"]["use_mixed_precision"] = default["runner"]["algorithm"]["use_mixed_precision"]
         for key in budget:
-            ran.pop(key), default.pop(key, None)
+            ran.pop(key)
+            default.pop(key)
         assert ran == default
     assert EnvConfig(task="cross").rewards["clearance_hinge"]["margin"] == 0.05  # the env's own default stays
