@@ -152,13 +152,19 @@ def late_clearance(clearance: np.ndarray, failed: np.ndarray, threshold: float, 
     return head + "; ".join(parts) + tail
 
 
+def failed_episodes(errors: np.ndarray, collided: np.ndarray, success_threshold: float) -> np.ndarray:
+    """The crossing task's failure, per episode: an arm ends more than ``success_threshold`` (m) off, or a step was
+    below D. Shapes: errors (E, T + 1, 2) m, collided (E,) -> (E,) bool."""
+    return (errors[:, -1] > success_threshold).any(1) | collided
+
+
 def failure_report(errors: np.ndarray, collided: np.ndarray, success_threshold: float, seed: int,
                    cause: list[str] | None = None) -> str:
     """``--failures``: the failed episodes' lines and the summary as text (errors (E, T + 1, 2) m, collided (E,),
     ``cause`` per episode from :func:`causes`, or none)."""
     steps = errors.shape[1] - 1
     final = errors[:, -1]
-    failed = np.flatnonzero((final > success_threshold).any(1) | collided)
+    failed = np.flatnonzero(failed_episodes(errors, collided, success_threshold))
     at = [round(share * steps) for share in CHECKPOINTS]
     late = round(LATE_SHARE * steps)
     lines = [f"{'seed':>6} {'arm':>4} " + " ".join(f"{f'@{round(100 * c)}%':>8}" for c in CHECKPOINTS)
@@ -205,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
                        base_poses)
         print(failure_report(errors, collided, config.success_threshold, args.seed, cause))
         print(limit_base_rate(final_q, final_error, base_poses, config.success_threshold))
-        failed = (errors[:, -1] > config.success_threshold).any(1) | collided
+        failed = failed_episodes(errors, collided, config.success_threshold)
         hinge = config.rewards.get("clearance_hinge", {})
         band = hinge.get("margin") if hinge.get("weight") else None
         print(late_clearance(clearance, failed, config.collision_threshold, band))
