@@ -10,12 +10,18 @@ iterations and reports the median over the repeats:
   timed iterations (rollout, GAE, update and rsl-rl's book-keeping);
 * ``collect_s`` / ``learn_s``: rsl-rl's own split of an iteration (rollout; GAE + update);
 * ``iterations_13_min``: 780 s divided by the seconds per iteration (the main job's time limit, startup excluded);
-* ``speedup``: against the first variant at the same thread count.
+* ``speedup``: against the first variant at the same thread count and number of processes.
+
+With ``--processes N`` (N > 1) it runs N copies of each measurement side by side, each in its own process with the
+given thread count (seeds 0..N-1 of the repeat), and times their iterations from a common start: the figures are
+then per process (``seconds_per_iteration``, the split, ``iterations_13_min``: the median over the processes) and in
+all (``learn_env_steps_per_s``: the processes' env-steps per second added up). That is the question of how to use a
+small CPU for a grid of runs: one run on all cores, or several runs on one core each.
 
 The default variants add the levers one at a time, from rsl-rl's plain ``PPO`` in fp32 (the config before the
 levers) to today's default, and then take each lever out of the default again.
 
-    python scripts/bench_train.py [--iterations 4] [--warmup 2] [--repeats 3] [--threads 2 1]
+    python scripts/bench_train.py [--iterations 4] [--warmup 2] [--repeats 3] [--threads 2 1] [--processes 1 2]
         [--variant NAME=KEY=VALUE,KEY=VALUE ...] [--set KEY=VALUE ...] [--json]
     python scripts/bench_train.py --markdown results/bench_train.json    # the table of a saved --json output
 """
@@ -26,9 +32,11 @@ import argparse
 import contextlib
 import io
 import json
+import multiprocessing
 import statistics
 import time
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -61,8 +69,13 @@ def parse_variant(text: str) -> tuple[str, list[str]]:
     return name, sets.split(",")
 
 
-def time_iterations(config: TrainConfig, seed: int, warmup: int, iterations: int) -> dict[str, float]:
+def time_iterations(config: TrainConfig, seed: int, warmup: int, iterations: int,
+                    barrier: Any = None) -> dict[str, float]:
     """Builds a runner, runs ``warmup`` iterations, then times ``iterations`` more.
+
+    Args:
+        barrier: A ``multiprocessing.Barrier`` waited on between the warm-up and the timed iterations (side-by-side
+            processes start their timed iterations together), or None.
 
     Returns:
         ``{"seconds_per_iteration", "collect_s", "learn_s"}`` of the timed iterations (medians for the split).
@@ -74,6 +87,8 @@ def time_iterations(config: TrainConfig, seed: int, warmup: int, iterations: int
         runner.logger.log = lambda **kw: split.append((kw["collect_time"], kw["learn_time"]))
         runner.learn(warmup, init_at_random_ep_len=True)
         split.clear()
+        if barrier is not None:
+            barrier.wait()
         start = time.perf_counter()
         runner.learn(iterations)
         seconds = (time.perf_counter() - start) / iterations
@@ -81,25 +96,83 @@ def time_iterations(config: TrainConfig, seed: int, warmup: int, iterations: int
             "learn_s": statistics.median(u for _, u in split)}
 
 
-def measure(overrides: list[str], threads: int, args: argparse.Namespace) -> dict[str, float]:
-    """The median figures of one variant at ``threads`` torch threads."""
+def _side_by_side_worker(config: TrainConfig, threads: int, seed: int, warmup: int, iterations: int,
+                         barrier: Any, results: Any) -> None:
+    """One of the side-by-side processes of :func:`time_side_by_side`: its figures go into the ``results`` queue."""
+    torch.set_num_threads(threads)
+    reuse_freed_memory()
+    results.put(time_iterations(config, seed, warmup, iterations, barrier))
+
+
+def time_side_by_side(config: TrainConfig, threads: int, processes: int, warmup: int,
+                      iterations: int) -> list[dict[str, float]]:
+    """:func:`time_iterations` in ``processes`` processes at once (seeds 0..processes-1), timed from a common start.
+
+    Returns:
+        One dict of figures per process.
+    """
+    context = multiprocessing.get_context("spawn")
+    barrier, results = context.Barrier(processes), context.Queue()
+    workers = [context.Process(target=_side_by_side_worker,
+                               args=(config, threads, seed, warmup, iterations, barrier, results))
+               for seed in range(processes)]
+    for worker in workers:
+        worker.start()
+    figures = [results.get() for _ in workers]
+    for worker in workers:
+        worker.join()
+        if worker.exitcode != 0:
+            raise RuntimeError(f"a side-by-side benchmark process failed (exit code {worker.exitcode})")
+    return figures
+
+
+def combine(figures: list[dict[str, float]], per_iteration: int) -> dict[str, float]:
+    """One repeat's figures from those of its side-by-side processes.
+
+    Args:
+        figures: :func:`time_iterations`' dict of each process.
+        per_iteration: Env-steps of one iteration of one process.
+
+    Returns:
+        ``total``: the processes' env-steps per second added up; ``seconds_per_iteration``, ``collect_s``,
+        ``learn_s``: the medians over the processes.
+    """
+    return {"total": sum(per_iteration / f["seconds_per_iteration"] for f in figures),
+            **{key: statistics.median(f[key] for f in figures) for key in ("seconds_per_iteration", "collect_s",
+                                                                            "learn_s")}}
+
+
+def measure(overrides: list[str], threads: int, args: argparse.Namespace, processes: int = 1) -> dict[str, float]:
+    """The median figures of one variant at ``threads`` torch threads, in ``processes`` processes side by side.
+
+    ``learn_env_steps_per_s`` is the processes' throughput added up; the other figures are per process (medians).
+    """
     config = TrainConfig.from_dict(apply_overrides(default_config(), [*args.overrides, *overrides]))
     torch.set_num_threads(threads)
-    runs = [time_iterations(config, seed, args.warmup, args.iterations) for seed in range(args.repeats)]
-    seconds = statistics.median(r["seconds_per_iteration"] for r in runs)
     per_iteration = config.num_envs * config.runner["num_steps_per_env"]
-    return {"learn_env_steps_per_s": per_iteration / seconds, "seconds_per_iteration": seconds,
-            "collect_s": statistics.median(r["collect_s"] for r in runs),
-            "learn_s": statistics.median(r["learn_s"] for r in runs),
+    repeats = []
+    for seed in range(args.repeats):
+        if processes == 1:
+            figures = [time_iterations(config, seed, args.warmup, args.iterations)]
+        else:
+            figures = time_side_by_side(config, threads, processes, args.warmup, args.iterations)
+        repeats.append(combine(figures, per_iteration))
+    seconds = statistics.median(r["seconds_per_iteration"] for r in repeats)
+    return {"learn_env_steps_per_s": statistics.median(r["total"] for r in repeats), "seconds_per_iteration": seconds,
+            "collect_s": statistics.median(r["collect_s"] for r in repeats),
+            "learn_s": statistics.median(r["learn_s"] for r in repeats),
             "iterations_13_min": TIME_LIMIT_S / seconds}
 
 
 def markdown(rows: list[dict]) -> str:
-    """The results as a markdown table."""
-    lines = ["| variant | threads | env-steps/s | s / iteration (collect + learn) | iterations in 13 min | speedup |",
-             "|---|---|---|---|---|---|"]
+    """The results as a markdown table (with a column of processes where any row ran side by side)."""
+    side_by_side = any(r.get("processes", 1) > 1 for r in rows)
+    lines = ["| variant | threads |" + (" processes |" if side_by_side else "")
+             + " env-steps/s | s / iteration (collect + learn) | iterations in 13 min | speedup |",
+             "|---|---|" + ("---|" if side_by_side else "") + "---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['variant']} | {r['threads']} | {r['learn_env_steps_per_s']:,.0f} | "
+        lines.append(f"| {r['variant']} | {r['threads']} | " + (f"{r.get('processes', 1)} | " if side_by_side else "")
+                     + f"{r['learn_env_steps_per_s']:,.0f} | "
                      f"{r['seconds_per_iteration']:.3f} ({r['collect_s']:.3f} + {r['learn_s']:.3f}) | "
                      f"{r['iterations_13_min']:.0f} | {r['speedup']:.2f}x |")
     return "\n".join(lines)
@@ -111,6 +184,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--warmup", type=int, default=2, help="untimed iterations first (compilation happens here)")
     p.add_argument("--repeats", type=int, default=3, help="runs per variant (the median is reported)")
     p.add_argument("--threads", type=int, nargs="+", default=[2, 1], help="torch thread counts to measure")
+    p.add_argument("--processes", type=int, nargs="+", default=[1],
+                   help="copies of each measurement run side by side, one process each (env-steps/s added up)")
     p.add_argument("--variant", type=parse_variant, action="append", default=None,
                    help="NAME=KEY=VALUE,... instead of the default variants (repeatable)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -124,18 +199,24 @@ def main(argv: list[str] | None = None) -> None:
     for key in ("iterations", "warmup", "repeats"):
         if getattr(args, key) < (0 if key == "warmup" else 1):
             p.error(f"--{key} must be >= {0 if key == 'warmup' else 1}, got {getattr(args, key)}")
+    bad = [n for n in args.processes + args.threads if n < 1]
+    if bad:
+        p.error(f"--processes and --threads must be >= 1, got {bad[0]}")
     reuse_freed_memory()
     variants = dict(args.variant) if args.variant else VARIANTS
     rows = []
     for threads in args.threads:
-        first = None
-        for name, overrides in variants.items():
-            row = {"variant": name, "threads": threads, "overrides": overrides, **measure(overrides, threads, args)}
-            first = first or row["learn_env_steps_per_s"]
-            row["speedup"] = row["learn_env_steps_per_s"] / first
-            rows.append(row)
-            if not args.json:
-                print(f"{name} ({threads} threads): {row['learn_env_steps_per_s']:,.0f} env-steps/s", flush=True)
+        for processes in args.processes:
+            first = None
+            for name, overrides in variants.items():
+                row = {"variant": name, "threads": threads, "processes": processes, "overrides": overrides,
+                       **measure(overrides, threads, args, processes)}
+                first = first or row["learn_env_steps_per_s"]
+                row["speedup"] = row["learn_env_steps_per_s"] / first
+                rows.append(row)
+                if not args.json:
+                    print(f"{name} ({threads} threads, {processes} processes): "
+                          f"{row['learn_env_steps_per_s']:,.0f} env-steps/s", flush=True)
     default = next((r for r in rows if not r["overrides"]), rows[0])
     if args.json:
         print(json.dumps({"learn_env_steps_per_s": default["learn_env_steps_per_s"], "threads": default["threads"],

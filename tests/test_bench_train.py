@@ -1,0 +1,56 @@
+"""``scripts/bench_train.py``: side-by-side processes (``--processes``), their figures and the table."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPT = ROOT / "scripts" / "bench_train.py"
+spec = importlib.util.spec_from_file_location("bench_train", SCRIPT)
+bench_train = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(bench_train)
+
+TINY = ["--set", "num_envs=8", "--set", "compile_env=false", "--set", "runner.torch_compile_mode=null",
+        "--variant", "tiny=runner.algorithm.use_mixed_precision=false"]
+
+
+def test_side_by_side_throughput_adds_up_and_the_rest_is_per_process() -> None:
+    figures = [{"seconds_per_iteration": 2.0, "collect_s": 0.5, "learn_s": 1.5},
+               {"seconds_per_iteration": 4.0, "collect_s": 1.0, "learn_s": 3.0},
+               {"seconds_per_iteration": 3.0, "collect_s": 0.7, "learn_s": 2.3}]
+    combined = bench_train.combine(figures, per_iteration=120)
+    assert combined["total"] == pytest.approx(60.0 + 30.0 + 40.0)
+    assert (combined["seconds_per_iteration"], combined["collect_s"], combined["learn_s"]) == (3.0, 0.7, 2.3)
+
+
+def test_the_table_has_a_processes_column_only_when_some_row_ran_side_by_side() -> None:
+    row = {"variant": "v", "threads": 1, "learn_env_steps_per_s": 1000.0, "seconds_per_iteration": 2.0,
+           "collect_s": 0.5, "learn_s": 1.5, "iterations_13_min": 390.0, "speedup": 1.0}
+    alone = bench_train.markdown([row]).splitlines()
+    assert "processes" not in alone[0] and alone[2] == "| v | 1 | 1,000 | 2.000 (0.500 + 1.500) | 390 | 1.00x |"
+    both = bench_train.markdown([{**row, "processes": 1}, {**row, "processes": 2}]).splitlines()
+    assert "| processes |" in both[0] and both[3].startswith("| v | 1 | 2 | 1,000 |")
+
+
+def test_two_processes_run_side_by_side_and_report_their_sum() -> None:
+    cmd = [sys.executable, str(SCRIPT), "--iterations", "1", "--warmup", "0", "--repeats", "1", "--threads", "1",
+           "--processes", "2", "--json", *TINY]
+    out = subprocess.run(cmd, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True,
+                         check=True, timeout=300)
+    (row,) = json.loads(out.stdout)["variants"]
+    assert row["processes"] == 2 and row["threads"] == 1
+    assert row["seconds_per_iteration"] > 0 and row["learn_env_steps_per_s"] > 0
+
+
+@pytest.mark.parametrize("bad", [["--processes", "0"], ["--threads", "0"]])
+def test_bad_counts_are_clear_errors(bad: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        bench_train.main(bad)
+    assert "must be >= 1, got 0" in capsys.readouterr().err
