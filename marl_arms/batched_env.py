@@ -363,10 +363,11 @@ class BatchedDualArmEnv:
         self._target_rot = torch.zeros(self._num_targets, n, 2, 3, 3, **kw) if self._pose else None
         self._hand_rot = torch.zeros(n, 2, 3, 3, **kw) if self._pose else None
         self._base_rot = torch.as_tensor(self.base_poses[:, :3, :3], **kw)  # (2, 3, 3)
-        # failure replay: each episode's start and target joints, and whether it touched anything so far
-        self._episode_q0 = torch.zeros(n, 2, NUM_JOINTS, **kw)
-        self._episode_target_q = torch.zeros(n, 1, 2, NUM_JOINTS, **kw)
-        self._touched = torch.zeros(n, dtype=torch.bool, device=self.device)
+        # failure replay (only with it on): each episode's start and target joints, and whether it touched anything
+        replay = self.replay_share > 0
+        self._episode_q0 = torch.zeros(n, 2, NUM_JOINTS, **kw) if replay else None
+        self._episode_target_q = torch.zeros(n, 1, 2, NUM_JOINTS, **kw) if replay else None
+        self._touched = torch.zeros(n, dtype=torch.bool, device=self.device) if replay else None
 
     @property
     def q(self) -> torch.Tensor:

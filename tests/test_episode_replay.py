@@ -67,7 +67,7 @@ def test_contacts_count_as_failures() -> None:
 def test_zero_replay_share_keeps_rho0() -> None:
     off = BatchedDualArmEnv(None, 32, dtype=torch.float64, seed=4, replay_share=0.0)
     plain = BatchedDualArmEnv(None, 32, dtype=torch.float64, seed=4)
-    assert off.replay is None
+    assert off.replay is None and off._episode_q0 is None and off._touched is None  # no bookkeeping without replay
     for _ in range(2):
         _run_episode(off), _run_episode(plain)
         torch.testing.assert_close(off.q, plain.q)
