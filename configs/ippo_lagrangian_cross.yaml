@@ -68,7 +68,7 @@ env:
       weight: -10.0
     clearance_hinge:
       weight: -20.0
-      margin: 0.02
+      margin: 0.03
     clearance_barrier:
       weight: -100.0
       rate: 0.3
