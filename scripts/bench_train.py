@@ -1,8 +1,8 @@
 """Throughput of the whole learning loop (rollout + PPO update) for MAPPO's config, lever by lever.
 
 Each variant is MAPPO's embedded default config (``trainers/defaults.py``, ``--trainer mappo``: the main job's before
-shield distillation, which adds one safety-filter call per env-step to the rollout) with some ``--set``-style
-overrides. For each variant and thread count it builds the runner ``--repeats`` times
+shield distillation, which adds one safety-filter call per env-step to the rollout; ``--trainer`` and ``--task`` pick
+another) with some ``--set``-style overrides. For each variant and thread count it builds the runner ``--repeats`` times
 (seeds 0, 1, ...), runs ``--warmup`` iterations (``torch.compile`` happens there), then times ``--iterations``
 iterations and reports the median over the repeats:
 
@@ -12,8 +12,9 @@ iterations and reports the median over the repeats:
 * ``iterations_13_min``: 780 s divided by the seconds per iteration (the main job's time limit, startup excluded);
 * ``speedup``: against the first variant at the same thread count and number of processes.
 
-With ``--processes N`` (N > 1) it runs N copies of each measurement side by side, each in its own process with the
-given thread count (seeds 0..N-1 of the repeat), and times their iterations from a common start: the figures are
+Each measurement runs in a new process (``torch.compile``'s caches of one runner would slow the next). With
+``--processes N`` (N > 1) it runs N copies of each measurement side by side, each in its own process with the
+given thread count (the repeat's seed and the next N-1), and times their iterations from a common start: the figures are
 then per process (``seconds_per_iteration``, the split, ``iterations_13_min``: the median over the processes) and in
 all (``learn_env_steps_per_s``: the processes' env-steps per second added up). That is the question of how to use a
 small CPU for a grid of runs: one run on all cores, or several runs on one core each.
@@ -22,6 +23,7 @@ The default variants add the levers one at a time, from rsl-rl's plain ``PPO`` i
 levers) to today's default, and then take each lever out of the default again.
 
     python scripts/bench_train.py [--iterations 4] [--warmup 2] [--repeats 3] [--threads 2 1] [--processes 1 2]
+        [--trainer mappo] [--task reach]
         [--variant NAME=KEY=VALUE,KEY=VALUE ...] [--set KEY=VALUE ...] [--json]
     python scripts/bench_train.py --markdown results/bench_train.json    # the table of a saved --json output
 """
@@ -41,7 +43,8 @@ from typing import Any
 import torch
 
 from marl_arms.batched_env import reuse_freed_memory
-from trainers.config import TrainConfig, apply_overrides
+from marl_arms.config import TASKS
+from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
 from trainers.train import build_runner, seed_everything
 
@@ -104,9 +107,11 @@ def _side_by_side_worker(config: TrainConfig, threads: int, seed: int, warmup: i
     results.put(time_iterations(config, seed, warmup, iterations, barrier))
 
 
-def time_side_by_side(config: TrainConfig, threads: int, processes: int, warmup: int,
-                      iterations: int) -> list[dict[str, float]]:
-    """:func:`time_iterations` in ``processes`` processes at once (seeds 0..processes-1), timed from a common start.
+def time_side_by_side(config: TrainConfig, threads: int, processes: int, warmup: int, iterations: int,
+                      first_seed: int = 0) -> list[dict[str, float]]:
+    """:func:`time_iterations` in ``processes`` new processes at once (seeds ``first_seed``, ``first_seed + 1``, ...),
+    timed from a common start. Every measurement runs in new processes, also with one: ``torch.compile``'s state from an
+    earlier runner in the same process (dynamo's recompile limit) would otherwise slow the later measurements.
 
     Returns:
         One dict of figures per process.
@@ -115,7 +120,7 @@ def time_side_by_side(config: TrainConfig, threads: int, processes: int, warmup:
     barrier, results = context.Barrier(processes), context.Queue()
     workers = [context.Process(target=_side_by_side_worker,
                                args=(config, threads, seed, warmup, iterations, barrier, results))
-               for seed in range(processes)]
+               for seed in range(first_seed, first_seed + processes)]
     for worker in workers:
         worker.start()
     figures = [results.get() for _ in workers]
@@ -147,15 +152,13 @@ def measure(overrides: list[str], threads: int, args: argparse.Namespace, proces
 
     ``learn_env_steps_per_s`` is the processes' throughput added up; the other figures are per process (medians).
     """
-    config = TrainConfig.from_dict(apply_overrides(default_config(), [*args.overrides, *overrides]))
+    defaults = default_config(args.trainer, args.task)
+    config = TrainConfig.from_dict(apply_overrides(defaults, [*args.overrides, *overrides]))
     torch.set_num_threads(threads)
     per_iteration = config.num_envs * config.runner["num_steps_per_env"]
     repeats = []
     for seed in range(args.repeats):
-        if processes == 1:
-            figures = [time_iterations(config, seed, args.warmup, args.iterations)]
-        else:
-            figures = time_side_by_side(config, threads, processes, args.warmup, args.iterations)
+        figures = time_side_by_side(config, threads, processes, args.warmup, args.iterations, first_seed=seed)
         repeats.append(combine(figures, per_iteration))
     seconds = statistics.median(r["seconds_per_iteration"] for r in repeats)
     return {"learn_env_steps_per_s": statistics.median(r["total"] for r in repeats), "seconds_per_iteration": seconds,
@@ -184,6 +187,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--warmup", type=int, default=2, help="untimed iterations first (compilation happens here)")
     p.add_argument("--repeats", type=int, default=3, help="runs per variant (the median is reported)")
     p.add_argument("--threads", type=int, nargs="+", default=[2, 1], help="torch thread counts to measure")
+    p.add_argument("--trainer", choices=TRAINERS, default="mappo", help="whose embedded default config (default mappo)")
+    p.add_argument("--task", choices=TASKS, default="reach", help="task of the config (default reach)")
     p.add_argument("--processes", type=int, nargs="+", default=[1],
                    help="copies of each measurement run side by side, one process each (env-steps/s added up)")
     p.add_argument("--variant", type=parse_variant, action="append", default=None,

@@ -63,9 +63,10 @@ CROSS_REWARDS = {"joint_pos_limits": {"weight": -1.0, "margin": 0.2},
 and the shared clearance hinge from 50 mm above D narrowed to 30 mm. With the 50 mm hinge the failed episodes come
 to rest nearer the other arm than the successful ones (median clearance 71-88 mm over the last 30 % of the episode,
 against 117-121): the lagging arm gives up passing it. Both changes: 92.7 / 88.1 % episode success at seeds 0 / 1
-against 83.3 / 82.8 % (fp32 update, same iterations), 0.1 / 0.2 % collisions of the policy alone against 0.2 / 0.1 %,
-none behind the filter; with a 20 mm hinge as successful (92.0 / 89.0 %) but 0.6 / 0.3 % collisions; without the
-hinge at all 88.5 / 87.8 % (README "What holds the stalled arm back")."""
+against 83.3 / 82.8 % (fp32 update, same iterations; 86.2 / 90.4 % at seeds 2 / 3), 0.1-0.3 % collisions of the
+policy alone at the four seeds against 0.2 / 0.1 %, none behind the filter; with a 20 mm hinge as successful
+(92.0 / 89.0 %) but 0.6 / 0.3 % collisions; without the hinge at all 88.5 / 87.8 % (README "What holds the stalled
+arm back")."""
 
 
 def task_rewards(task: str) -> dict[str, dict[str, float]]:
