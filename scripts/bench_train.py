@@ -35,6 +35,7 @@ import contextlib
 import io
 import json
 import multiprocessing
+import queue
 import statistics
 import time
 from pathlib import Path
@@ -123,11 +124,18 @@ def time_side_by_side(config: TrainConfig, threads: int, processes: int, warmup:
                for seed in range(first_seed, first_seed + processes)]
     for worker in workers:
         worker.start()
-    figures = [results.get() for _ in workers]
+    figures: list[dict[str, float]] = []
+    while len(figures) < processes:
+        try:
+            figures.append(results.get(timeout=1.0))
+        except queue.Empty:
+            failed = [w.exitcode for w in workers if w.exitcode not in (None, 0)]
+            if failed:  # the others would wait at the barrier for good
+                for worker in workers:
+                    worker.terminate()
+                raise RuntimeError(f"a side-by-side benchmark process failed (exit code {failed[0]})") from None
     for worker in workers:
         worker.join()
-        if worker.exitcode != 0:
-            raise RuntimeError(f"a side-by-side benchmark process failed (exit code {worker.exitcode})")
     return figures
 
 
@@ -154,7 +162,6 @@ def measure(overrides: list[str], threads: int, args: argparse.Namespace, proces
     """
     defaults = default_config(args.trainer, args.task)
     config = TrainConfig.from_dict(apply_overrides(defaults, [*args.overrides, *overrides]))
-    torch.set_num_threads(threads)
     per_iteration = config.num_envs * config.runner["num_steps_per_env"]
     repeats = []
     for seed in range(args.repeats):

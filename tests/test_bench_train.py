@@ -54,3 +54,13 @@ def test_bad_counts_are_clear_errors(bad: list[str], capsys: pytest.CaptureFixtu
     with pytest.raises(SystemExit):
         bench_train.main(bad)
     assert "must be >= 1, got 0" in capsys.readouterr().err
+
+
+
+def test_a_failing_side_by_side_process_is_an_error_not_a_hang() -> None:
+    """No CUDA device on the test machines: building the runner fails inside the workers, before the barrier."""
+    cmd = [sys.executable, str(SCRIPT), "--iterations", "1", "--warmup", "0", "--repeats", "1", "--threads", "1",
+           "--processes", "2", "--json", *TINY, "--set", "device=cuda:7"]
+    out = subprocess.run(cmd, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode != 0 and "side-by-side benchmark process failed" in out.stderr
