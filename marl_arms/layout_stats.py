@@ -1,8 +1,15 @@
-"""Measured overlap of the two work areas: how often naive joint-space motion collides.
+"""Measured overlap of the two work areas: how often naive joint-space motion collides, and where each arm's
+targets lie.
 
-For each episode of the ``reach`` task (or of ``cross``, whose arms must pass each other), each arm moves straight in
-joint space from its start configuration to the configuration that generated its target; the episode counts when any
-of ``num_points`` evenly spaced configurations on the way has a clearance below D.
+:func:`naive_motion_collision_share`: for each episode of the ``reach`` task (or of ``cross``, whose arms must pass
+each other), each arm moves straight in joint space from its start configuration to the configuration that generated
+its target; the episode counts when any of ``num_points`` evenly spaced configurations on the way has a clearance
+below D.
+
+:func:`target_sides`: per arm, how often its target lies in front of the shoulders and past the mid-plane, on the
+other arm's side. Both arms have the same joint ranges, but the left arm is the right one turned about the vertical
+(a proper rotation, :mod:`marl_arms.layout`), not its mirror image, so in the default layout the two arms' targets
+are not distributed alike: the right arm's lie in front and across the body more often.
 """
 
 from __future__ import annotations
@@ -10,7 +17,9 @@ from __future__ import annotations
 import numpy as np
 
 from marl_arms.config import STATIC_TASKS, EnvConfig
+from marl_arms.parallel_env import DualArmParallelEnv
 from marl_arms.simulator import DualArmSim
+from marl_arms.tasks import mid_plane, past_mid_plane
 
 
 def naive_motion_collision_share(config: EnvConfig | None = None, episodes: int = 1000, num_points: int = 25,
@@ -33,3 +42,43 @@ def naive_motion_collision_share(config: EnvConfig | None = None, episodes: int 
                 hits += 1
                 break
     return hits / episodes
+
+
+def target_sides(config: EnvConfig | None = None, episodes: int = 2000, seed: int = 0) -> dict[str, dict[str, float]]:
+    """Where each arm's targets lie, over ``episodes`` episodes of ``config``'s static task (collision-free pairs,
+    as the env draws them).
+
+    Returns:
+        Per agent (``arm_0``, ``arm_1``): ``front`` (share of targets in front of the line through the two
+        shoulders, world ``+x``), ``past_mid_plane`` (share past the mid-plane, on the other arm's side) and
+        ``past_mid_plane_mean_m`` (mean signed distance past it, m; negative: on the own side).
+    """
+    config = config or EnvConfig()
+    if config.task not in STATIC_TASKS:
+        raise ValueError(f"task must be one of {list(STATIC_TASKS)} (a static target), got {config.task!r}")
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    sim = DualArmSim(config)
+    rng = np.random.default_rng(seed)
+    targets = np.empty((episodes, 2, 3))
+    for k in range(episodes):
+        sim.reset(sim.sample_episode(rng))
+        targets[k] = sim.target_pos[0]
+    past = past_mid_plane(targets, *mid_plane(sim.base_poses))
+    front = targets[..., 0] > sim.base_poses[:, 0, 3]
+    return {f"arm_{i}": {"front": float(front[:, i].mean()), "past_mid_plane": float((past[:, i] > 0).mean()),
+                         "past_mid_plane_mean_m": float(past[:, i].mean())} for i in range(2)}
+
+
+def episode_past_mid_plane(config: EnvConfig, episodes: int, seed: int) -> np.ndarray:
+    """How far each arm's target lies past the mid-plane (m; negative: own side) in the seeded ParallelEnv episodes
+    ``seed .. seed + episodes - 1`` (those of ``marl-arms eval``; static tasks). Shape: (episodes, 2)."""
+    if config.task not in STATIC_TASKS:
+        raise ValueError(f"task must be one of {list(STATIC_TASKS)} (a static target), got {config.task!r}")
+    env = DualArmParallelEnv(config)
+    plane = mid_plane(env.sim.base_poses)
+    past = np.empty((episodes, 2))
+    for k in range(episodes):
+        env.reset(seed=seed + k)
+        past[k] = past_mid_plane(env.sim.target_pos[0], *plane)
+    return past

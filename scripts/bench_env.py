@@ -3,7 +3,8 @@
 Prints env-steps/s (one env-step = both arms stepped once, resets included) as the median of ``--repeats`` timed
 runs under uniform random actions:
 
-* the ParallelEnv (numpy + coal, one env) and the naive-motion collision share of the default layout;
+* the ParallelEnv (numpy + coal, one env), the naive-motion collision share of the default layout and, per arm, the
+  share of reach targets past the mid-plane and in front of the shoulders (:func:`marl_arms.layout_stats.target_sides`);
 * the batched torch env at 1,024 / 4,096 / 16,384 envs with each collision backend (``torch``, ``coal``), eager, and
   with ``torch.compile`` (torch backend; compile time excluded, compiled results checked against eager first);
 * the collision kernels alone at 4,096 envs (torch closed form vs the coal functor loop) and their ratio;
@@ -32,7 +33,7 @@ import torch
 from marl_arms import parallel_env
 from marl_arms.batched_env import BatchedDualArmEnv, reuse_freed_memory
 from marl_arms.config import EnvConfig
-from marl_arms.layout_stats import naive_motion_collision_share
+from marl_arms.layout_stats import naive_motion_collision_share, target_sides
 from marl_arms.rsl_rl_env import JointVecEnv, MultiAgentVecEnv
 
 SIZES = (1024, 4096, 16384)
@@ -127,6 +128,9 @@ def measure(args: argparse.Namespace) -> dict[str, float]:
         [parallel_env_rate(args.seconds, seed=k) for k in range(args.repeats)])
     figures["naive_motion_collision_share"] = naive_motion_collision_share(episodes=args.episodes)
     figures["naive_motion_collision_share_cross"] = naive_motion_collision_share(episodes=args.episodes, task="cross")
+    for arm, sides in target_sides(episodes=args.episodes).items():
+        figures[f"reach_target_past_mid_plane_share_{arm}"] = sides["past_mid_plane"]
+        figures[f"reach_target_front_share_{arm}"] = sides["front"]
     for n in sizes:
         for backend in BACKENDS:
             figures[f"batched_{backend}_{n}_env_steps_per_s"] = batched_rate(n, backend, args.seconds, args.repeats)
@@ -150,6 +154,9 @@ def report(figures: dict[str, float], args: argparse.Namespace) -> None:
     print(f"ParallelEnv, random actions: {figures['parallel_env_steps_per_s']:,.0f} env-steps/s")
     print(f"naive joint-space motion through a collision: {100 * figures['naive_motion_collision_share']:.1f} % "
           f"of {args.episodes} reach episodes, {100 * figures['naive_motion_collision_share_cross']:.1f} % of cross")
+    print("reach targets past the mid-plane (on the other arm's side) / in front of the shoulders: " + ", ".join(
+        f"{arm} {100 * figures[f'reach_target_past_mid_plane_share_{arm}']:.1f} / "
+        f"{100 * figures[f'reach_target_front_share_{arm}']:.1f} %" for arm in ("arm_0", "arm_1")))
     for key, value in figures.items():
         if key.startswith(("batched_", "rsl_rl_")):
             print(f"{key.removesuffix('_env_steps_per_s'):>40}: {value:>12,.0f} env-steps/s")

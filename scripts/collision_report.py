@@ -19,7 +19,9 @@ error's descent direction ``J_pᵀ e`` (e = target - hand) points past the limit
 is the one the limit stops. A joint merely resting on its limit does not count (trained policies park joints on their
 limits in most successful episodes too; the summary gives that base rate). The last line says where the failed and
 the successful episodes come to rest: their inter-arm clearance over the last 30 %, and how many rest inside the
-band where the shared ``clearance_hinge`` reward term pushes the arms apart.
+band where the shared ``clearance_hinge`` reward term pushes the arms apart. On ``reach`` a line before it says how
+often the lagging arm's target lies past the mid-plane, on the other arm's side, against how often each arm's
+targets do in all the episodes (:func:`marl_arms.layout_stats.episode_past_mid_plane`).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import torch
 
 from marl_arms.ik import position_jacobian
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
+from marl_arms.layout_stats import episode_past_mid_plane
 from marl_arms.parallel_env import AGENTS, DualArmParallelEnv
 from marl_arms.safety import FilteredController
 from trainers.loading import load_controller
@@ -152,6 +155,19 @@ def late_clearance(clearance: np.ndarray, failed: np.ndarray, threshold: float, 
     return head + "; ".join(parts) + tail
 
 
+def failure_sides(errors: np.ndarray, failed: np.ndarray, past: np.ndarray) -> str:
+    """Per arm: in how many failed episodes it lags with its target past the mid-plane (on the other arm's side),
+    against the share of all episodes whose target for that arm lies there. Shapes: errors (E, T + 1, 2) m, failed
+    (E,) bool, past (E, 2) m (:func:`marl_arms.layout_stats.episode_past_mid_plane`)."""
+    lagging = errors[:, -1].argmax(1)
+    parts = []
+    for arm in range(2):
+        mine = failed & (lagging == arm)
+        parts.append(f"arm_{arm} {int((past[mine, arm] > 0).sum())} of its {int(mine.sum())} failures "
+                     f"(all episodes: {100 * (past[:, arm] > 0).mean():.1f} %)")
+    return "lagging arm's target past the mid-plane, on the other arm's side: " + "; ".join(parts)
+
+
 def failed_episodes(errors: np.ndarray, collided: np.ndarray, success_threshold: float) -> np.ndarray:
     """The crossing task's failure, per episode: an arm ends more than ``success_threshold`` (m) off, or a step was
     below D. Shapes: errors (E, T + 1, 2) m, collided (E,) -> (E,) bool."""
@@ -212,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
         print(failure_report(errors, collided, config.success_threshold, args.seed, cause))
         print(limit_base_rate(final_q, final_error, base_poses, config.success_threshold))
         failed = failed_episodes(errors, collided, config.success_threshold)
+        if config.task == "reach":
+            print(failure_sides(errors, failed, episode_past_mid_plane(config, args.episodes, args.seed)))
         hinge = config.rewards.get("clearance_hinge", {})
         band = hinge.get("margin") if hinge.get("weight") else None
         print(late_clearance(clearance, failed, config.collision_threshold, band))

@@ -314,6 +314,9 @@ def test_bench_script_reports_batched_figures() -> None:
                 "rsl_rl_joint_4096_env_steps_per_s"):
         assert figures[key] > 0
     assert 0 <= figures["naive_motion_collision_share_cross"] <= 1 and "naive_motion_collision_share" in figures
+    for arm in ("arm_0", "arm_1"):
+        assert 0 <= figures[f"reach_target_past_mid_plane_share_{arm}"] <= 1
+        assert 0 <= figures[f"reach_target_front_share_{arm}"] <= 1
 
 
 def test_cross_task_couples_the_arms_more_than_reach() -> None:

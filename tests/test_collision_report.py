@@ -114,3 +114,16 @@ def test_late_clearance_tells_where_failed_and_successful_episodes_rest() -> Non
     assert line.endswith("below D + 50 mm = 70 mm")
     plain = collision_report.late_clearance(clearance, np.zeros(4, bool), threshold=0.02, band=None)
     assert "failed" not in plain and "hinge" not in plain
+
+
+def test_failure_sides_counts_the_lagging_arm_whose_target_is_across() -> None:
+    errors = np.zeros((4, 3, 2))
+    errors[0, -1] = [0.05, 0.0]   # arm_0 lags, its target across
+    errors[1, -1] = [0.0, 0.04]   # arm_1 lags, its target on its own side
+    errors[2, -1] = [0.03, 0.0]   # arm_0 lags, own side
+    failed = np.array([True, True, True, False])
+    past = np.array([[0.1, -0.2], [-0.1, -0.3], [-0.05, 0.02], [0.2, 0.1]])
+    line = collision_report.failure_sides(errors, failed, past)
+    assert "arm_0 1 of its 2 failures (all episodes: 50.0 %)" in line
+    assert "arm_1 0 of its 1 failures (all episodes: 50.0 %)" in line
+
