@@ -70,15 +70,22 @@ def target_sides(config: EnvConfig | None = None, episodes: int = 2000, seed: in
                          "past_mid_plane_mean_m": float(past[:, i].mean())} for i in range(2)}
 
 
-def episode_past_mid_plane(config: EnvConfig, episodes: int, seed: int) -> np.ndarray:
-    """How far each arm's target lies past the mid-plane (m; negative: own side) in the seeded ParallelEnv episodes
-    ``seed .. seed + episodes - 1`` (those of ``marl-arms eval``; static tasks). Shape: (episodes, 2)."""
+def episode_targets(config: EnvConfig, episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where the targets of the seeded ParallelEnv episodes ``seed .. seed + episodes - 1`` (those of ``marl-arms
+    eval``; static tasks) lie.
+
+    Returns:
+        How far each arm's target lies past the mid-plane (m; negative: on the own side), shape (episodes, 2), and
+        the target clearance: the inter-arm clearance with both arms at their target configurations (m; >= D, the
+        tightest end an episode asks for), shape (episodes,).
+    """
     if config.task not in STATIC_TASKS:
         raise ValueError(f"task must be one of {list(STATIC_TASKS)} (a static target), got {config.task!r}")
     env = DualArmParallelEnv(config)
     plane = mid_plane(env.sim.base_poses)
-    past = np.empty((episodes, 2))
+    past, clearance = np.empty((episodes, 2)), np.empty(episodes)
     for k in range(episodes):
         env.reset(seed=seed + k)
         past[k] = past_mid_plane(env.sim.target_pos[0], *plane)
-    return past
+        clearance[k] = env.sim.geometry(env.sim.episode.target_q[0])[0]
+    return past, clearance

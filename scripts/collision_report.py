@@ -19,9 +19,11 @@ error's descent direction ``J_pᵀ e`` (e = target - hand) points past the limit
 is the one the limit stops. A joint merely resting on its limit does not count (trained policies park joints on their
 limits in most successful episodes too; the summary gives that base rate). The last line says where the failed and
 the successful episodes come to rest: their inter-arm clearance over the last 30 %, and how many rest inside the
-band where the shared ``clearance_hinge`` reward term pushes the arms apart. On ``reach`` a line before it says how
-often the lagging arm's target lies past the mid-plane, on the other arm's side, against how often each arm's
-targets do in all the episodes (:func:`marl_arms.layout_stats.episode_past_mid_plane`).
+band where the shared ``clearance_hinge`` reward term pushes the arms apart. Two lines before it say where the
+targets of the failed episodes lie (:func:`marl_arms.layout_stats.episode_targets`): the failure rate by *target
+clearance* (the clearance with both arms at their targets: how tight the end the episode asks for is) and, on
+``reach``, how often the lagging arm's target lies past the mid-plane, on the other arm's side, against how often
+each arm's targets do in all the episodes.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import torch
 
 from marl_arms.ik import position_jacobian
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
-from marl_arms.layout_stats import episode_past_mid_plane
+from marl_arms.layout_stats import episode_targets
 from marl_arms.parallel_env import AGENTS, DualArmParallelEnv
 from marl_arms.safety import FilteredController
 from trainers.loading import load_controller
@@ -48,6 +50,8 @@ BLOCKED_MARGIN = 0.03
 """A failed episode whose median clearance over its last 30 % is below D plus this (m) is ``blocked``."""
 LIMIT_MARGIN = 0.02
 """A lagging arm that ends with a joint this close (rad) to a limit of Table 1 is at a ``limit``."""
+TARGET_CLEARANCE_BINS_MM = (0, 3, 10, 20, 30, 60)
+"""Lower edges of the target-clearance bins of ``--failures``, in mm above D (the last bin is open)."""
 
 
 def clearance_traces(controller, config, episodes: int, seed: int
@@ -158,7 +162,7 @@ def late_clearance(clearance: np.ndarray, failed: np.ndarray, threshold: float, 
 def failure_sides(errors: np.ndarray, failed: np.ndarray, past: np.ndarray) -> str:
     """Per arm: in how many failed episodes it lags with its target past the mid-plane (on the other arm's side),
     against the share of all episodes whose target for that arm lies there. Shapes: errors (E, T + 1, 2) m, failed
-    (E,) bool, past (E, 2) m (:func:`marl_arms.layout_stats.episode_past_mid_plane`)."""
+    (E,) bool, past (E, 2) m (:func:`marl_arms.layout_stats.episode_targets`)."""
     lagging = errors[:, -1].argmax(1)
     parts = []
     for arm in range(2):
@@ -166,6 +170,20 @@ def failure_sides(errors: np.ndarray, failed: np.ndarray, past: np.ndarray) -> s
         parts.append(f"arm_{arm} {int((past[mine, arm] > 0).sum())} of its {int(mine.sum())} failures "
                      f"(all episodes: {100 * (past[:, arm] > 0).mean():.1f} %)")
     return "lagging arm's target past the mid-plane, on the other arm's side: " + "; ".join(parts)
+
+
+def failure_by_target_clearance(failed: np.ndarray, target_clearance: np.ndarray, threshold: float) -> str:
+    """Failed episodes and episodes per bin of :data:`TARGET_CLEARANCE_BINS_MM` of the target clearance. Shapes:
+    failed (E,) bool, target_clearance (E,) m."""
+    above = (target_clearance - threshold) * 1000
+    edges = (*TARGET_CLEARANCE_BINS_MM, np.inf)
+    parts = []
+    for lo, hi in zip(edges, edges[1:]):
+        inside = (above >= lo) & (above < hi)
+        name = f"{lo:g}-{hi:g}" if np.isfinite(hi) else f">= {lo:g}"
+        rate = f" ({100 * failed[inside].mean():.0f} %)" if inside.any() else ""
+        parts.append(f"{name} mm: {int(failed[inside].sum())} of {int(inside.sum())}{rate}")
+    return "failed episodes by target clearance (both arms at their targets; above D): " + ", ".join(parts)
 
 
 def failed_episodes(errors: np.ndarray, collided: np.ndarray, success_threshold: float) -> np.ndarray:
@@ -228,8 +246,10 @@ def main(argv: list[str] | None = None) -> int:
         print(failure_report(errors, collided, config.success_threshold, args.seed, cause))
         print(limit_base_rate(final_q, final_error, base_poses, config.success_threshold))
         failed = failed_episodes(errors, collided, config.success_threshold)
+        past, target_clearance = episode_targets(config, args.episodes, args.seed)
+        print(failure_by_target_clearance(failed, target_clearance, config.collision_threshold))
         if config.task == "reach":
-            print(failure_sides(errors, failed, episode_past_mid_plane(config, args.episodes, args.seed)))
+            print(failure_sides(errors, failed, past))
         hinge = config.rewards.get("clearance_hinge", {})
         band = hinge.get("margin") if hinge.get("weight") else None
         print(late_clearance(clearance, failed, config.collision_threshold, band))

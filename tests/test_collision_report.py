@@ -127,3 +127,12 @@ def test_failure_sides_counts_the_lagging_arm_whose_target_is_across() -> None:
     assert "arm_0 1 of its 2 failures (all episodes: 50.0 %)" in line
     assert "arm_1 0 of its 1 failures (all episodes: 50.0 %)" in line
 
+
+
+def test_failures_are_binned_by_how_tight_the_targets_are() -> None:
+    d = 0.02
+    target_clearance = d + np.array([0.001, 0.002, 0.015, 0.08, 0.2])
+    failed = np.array([True, False, True, False, True])
+    line = collision_report.failure_by_target_clearance(failed, target_clearance, d)
+    assert "0-3 mm: 1 of 2 (50 %)" in line and "10-20 mm: 1 of 1 (100 %)" in line
+    assert "3-10 mm: 0 of 0," in line and ">= 60 mm: 2 of 2 (100 %)" not in line and ">= 60 mm: 1 of 2 (50 %)" in line

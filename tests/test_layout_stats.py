@@ -1,10 +1,10 @@
-"""Where each arm's targets lie (marl_arms.layout_stats: target_sides, episode_past_mid_plane)."""
+"""Where each arm's targets lie (marl_arms.layout_stats: target_sides, episode_targets)."""
 
 import numpy as np
 import pytest
 
 from marl_arms.config import EnvConfig
-from marl_arms.layout_stats import episode_past_mid_plane, target_sides
+from marl_arms.layout_stats import episode_targets, target_sides
 from marl_arms.parallel_env import DualArmParallelEnv
 from marl_arms.tasks import mid_plane, past_mid_plane
 
@@ -44,11 +44,15 @@ def test_a_moving_target_is_a_clear_error():
         target_sides(EnvConfig(task="track"), episodes=1)
 
 
-def test_episode_sides_are_those_of_the_evaluation_episodes():
-    past = episode_past_mid_plane(EnvConfig(), 3, seed=10_001)
-    env = DualArmParallelEnv(EnvConfig())
+def test_episode_targets_are_those_of_the_evaluation_episodes():
+    config = EnvConfig(task="cross")
+    past, clearance = episode_targets(config, 3, seed=10_001)
+    env = DualArmParallelEnv(config)
     env.reset(seed=10_002)
-    assert past.shape == (3, 2) and not np.allclose(past[0], past[1])
+    assert past.shape == (3, 2) and clearance.shape == (3,) and not np.allclose(past[0], past[1])
     assert np.allclose(past[1], past_mid_plane(env.sim.target_pos[0], *mid_plane(env.sim.base_poses)))
+    env.sim.q = env.sim.episode.target_q[0].copy()   # both arms at their targets
+    assert clearance[1] == pytest.approx(env.sim.geometry(env.sim.q)[0])
+    assert (clearance >= config.collision_threshold).all() and (past > 0).all()
     with pytest.raises(ValueError, match="task must be one of"):
-        episode_past_mid_plane(EnvConfig(task="track"), 1, seed=0)
+        episode_targets(EnvConfig(task="track"), 1, seed=0)
