@@ -20,8 +20,8 @@ is the one the limit stops. A joint merely resting on its limit does not count (
 limits in most successful episodes too; the summary gives that base rate). The last line says where the failed and
 the successful episodes come to rest: their inter-arm clearance over the last 30 %, and how many rest inside the
 band where the shared ``clearance_hinge`` reward term pushes the arms apart. Two lines before it say where the
-targets of the failed episodes lie (:func:`marl_arms.layout_stats.episode_targets`): the failure rate by *target
-clearance* (the clearance with both arms at their targets: how tight the end the episode asks for is) and, on
+targets of the failed episodes lie (static tasks; :func:`marl_arms.layout_stats.episode_targets`): the failure rate
+by *target clearance* (the clearance with both arms at their targets: how tight the end the episode asks for is) and, on
 ``reach``, how often the lagging arm's target lies past the mid-plane, on the other arm's side, against how often
 each arm's targets do in all the episodes.
 """
@@ -33,6 +33,7 @@ import argparse
 import numpy as np
 import torch
 
+from marl_arms.config import STATIC_TASKS
 from marl_arms.ik import position_jacobian
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
 from marl_arms.layout_stats import episode_targets
@@ -246,10 +247,11 @@ def main(argv: list[str] | None = None) -> int:
         print(failure_report(errors, collided, config.success_threshold, args.seed, cause))
         print(limit_base_rate(final_q, final_error, base_poses, config.success_threshold))
         failed = failed_episodes(errors, collided, config.success_threshold)
-        past, target_clearance = episode_targets(config, args.episodes, args.seed)
-        print(failure_by_target_clearance(failed, target_clearance, config.collision_threshold))
-        if config.task == "reach":
-            print(failure_sides(errors, failed, past))
+        if config.task in STATIC_TASKS:
+            past, target_clearance = episode_targets(config, args.episodes, args.seed)
+            print(failure_by_target_clearance(failed, target_clearance, config.collision_threshold))
+            if config.task == "reach":
+                print(failure_sides(errors, failed, past))
         hinge = config.rewards.get("clearance_hinge", {})
         band = hinge.get("margin") if hinge.get("weight") else None
         print(late_clearance(clearance, failed, config.collision_threshold, band))

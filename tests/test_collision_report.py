@@ -6,11 +6,14 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
+import yaml
 
 from marl_arms.config import EnvConfig
 from marl_arms.ik import position_jacobian
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
+from tests.test_cli import make_run
 
 SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "collision_report.py"
 spec = importlib.util.spec_from_file_location("collision_report", SCRIPT)
@@ -136,3 +139,17 @@ def test_failures_are_binned_by_how_tight_the_targets_are() -> None:
     line = collision_report.failure_by_target_clearance(failed, target_clearance, d)
     assert "0-3 mm: 1 of 2 (50 %)" in line and "10-20 mm: 1 of 1 (100 %)" in line
     assert "3-10 mm: 0 of 0," in line and ">= 60 mm: 2 of 2 (100 %)" not in line and ">= 60 mm: 1 of 2 (50 %)" in line
+
+
+@pytest.mark.parametrize("task", ["reach", "track"])
+def test_failures_of_a_run_say_where_the_targets_lie_on_static_tasks(task, tmp_path, capsys) -> None:
+    run = make_run(tmp_path / "run")
+    config = yaml.safe_load((run / "config.yaml").read_text())
+    config["env"]["task"] = task
+    config["close_start_share"] = 0.3 if task == "reach" else 0.0
+    (run / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
+    assert collision_report.main([str(run), "--episodes", "3", "--failures"]) == 0
+    out = capsys.readouterr().out
+    assert "episodes failed" in out and "clearance over the last 30 %" in out
+    assert ("failed episodes by target clearance" in out) == (task == "reach")
+    assert ("lagging arm's target past the mid-plane" in out) == (task == "reach")
