@@ -52,7 +52,8 @@ def test_the_script_prints_one_line_per_count(tmp_path: Path, capsys: pytest.Cap
     b = write_run(tmp_path / "b", [10002])
     assert failure_overlap.main([str(a), str(b)]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert [line.split(":")[0] for line in out] == [f"failed in {k} of 2 runs" for k in range(3)]
+    assert [line.split(":")[0] for line in out[:3]] == [f"failed in {k} of 2 runs" for k in range(3)]
+    assert out[3] == "failed in every run: [10002]"
     assert out[2].startswith("failed in 2 of 2 runs: 1 episodes") and out[0].startswith("failed in 0 of 2 runs: 2 ")
 
 
@@ -75,3 +76,14 @@ def test_lists_of_other_episodes_or_envs_are_refused(tmp_path: Path) -> None:
     track = write_run(tmp_path / "g", [10000], task="track")
     with pytest.raises(ValueError, match="target clearance needs one of"):
         failure_overlap.episode_env(track)
+
+
+def test_references_are_tried_on_the_episodes_failed_in_every_run(tmp_path: Path, capsys: pytest.CaptureFixture
+                                                                 ) -> None:
+    config = EnvConfig(task="cross")
+    # The IK reference behind the filter solves seed 10000 of the cross task and not 10052 (measured, 100 steps).
+    assert failure_overlap.solved_by("ik", config, [10000, 10052]) == [10000]
+    a = write_run(tmp_path / "a", [10000, 10001], episodes=3)
+    b = write_run(tmp_path / "b", [10001], episodes=3)
+    assert failure_overlap.main([str(a), str(b)]) == 0
+    assert "failed in every run: [10001]" in capsys.readouterr().out
