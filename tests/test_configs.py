@@ -77,14 +77,15 @@ def test_a_filter_penalty_needs_the_filter_in_the_loop():
 
 
 def test_the_cross_default_trains_the_reward_of_its_readme_rows():
-    """``--task cross`` runs the config of ``shield_cross_jl_hinge03_seed*`` but for budget, seed, threads and
-    precision."""
+    """``--task cross`` runs the config of ``shield_cross_ent01_seed*`` (the 30 mm hinge and the larger entropy bonus)
+    but for budget, seed, threads and precision."""
     budget = {"seed", "iterations", "time_limit_minutes", "torch_threads"}
     for seed in (0, 1):
         default = TrainConfig.from_dict(default_config("mappo_shield", "cross")).to_dict()
-        record = CONFIGS.parent / "results" / "run_records" / f"shield_cross_jl_hinge03_seed{seed}" / "config.yaml"
+        record = CONFIGS.parent / "results" / "run_records" / f"shield_cross_ent01_seed{seed}" / "config.yaml"
         ran = TrainConfig.from_yaml(str(record)).to_dict()
         assert ran["env"] == default["env"] and ran["env"]["rewards"]["clearance_hinge"]["margin"] == 0.03
+        assert ran["runner"]["algorithm"]["entropy_coef"] == 0.01
         ran["runner"]["algorithm"]["use_mixed_precision"] = default["runner"]["algorithm"]["use_mixed_precision"]
         for key in budget:
             ran.pop(key)

@@ -82,6 +82,13 @@ CLOSE_START_SHARE = {"reach": 0.3, "cross": 0.0, "track": 0.0}
 cross episodes on the own side)."""
 
 
+ENTROPY_COEF = {"reach": 0.002, "cross": 0.01, "track": 0.002}
+"""PPO's entropy bonus per task. On cross, 0.01 instead of 0.002: more exploration while the arms learn how to pass
+each other. mappo_shield, 30 mm hinge: episode success alone 93.9 / 95.0 / 92.8 / 95.5 % at seeds 0-3 against
+92.7 / 88.1 / 86.2 / 90.4 % (fp32 update, same iterations), collisions alone 0.1-0.4 % (README "More exploration on
+the crossing task")."""
+
+
 NO_FILTER = {"train_safety_filter": False, "safety_filter_weight": 0.0}
 SAFETY_FILTER_TRAINING = {"reach": {"train_safety_filter": True, "safety_filter_weight": -5.0}, "cross": NO_FILTER,
                           "track": NO_FILTER}
@@ -121,7 +128,7 @@ def default_runner(trainer: str, task: str = "reach") -> dict[str, Any]:
             "gamma": 0.99,
             "lam": 0.95,
             "value_loss_coef": 1.0,
-            "entropy_coef": 0.002,
+            "entropy_coef": ENTROPY_COEF[task],
             "learning_rate": 0.001,
             "max_grad_norm": 1.0,
             "schedule": "adaptive",
