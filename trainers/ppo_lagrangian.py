@@ -131,6 +131,7 @@ class PPOLagrangian(PPO):
     @staticmethod
     def check_config(spec: dict) -> None:
         """Checks the λ settings of an ``algorithm`` config dict (called when a train config is validated)."""
+        PPO.check_config(spec)
         params = inspect.signature(PPOLagrangian.__init__).parameters
         check_lagrangian(*(spec.get(k, params[k].default)
                            for k in ("cost_limit", "lagrangian_init", "lagrangian_lr", "lagrangian_max")))

@@ -109,6 +109,7 @@ class PPOShieldDistillation(PPO):
     @staticmethod
     def check_config(spec: dict) -> None:
         """Checks the distillation settings of an ``algorithm`` config dict (when a train config is validated)."""
+        PPO.check_config(spec)
         check_distillation(spec.get("distill_coef", 1000.0), spec.get("shield_margin"))
 
     @staticmethod

@@ -79,6 +79,7 @@ class ProgressPrinter:
         rewards = self.runner.logger.rewbuffer
         self._log(it=it, start_it=start_it, total_it=total_it, **kwargs)
         lagrangian = self._log_lagrangian(it)
+        self._log_entropy_schedule(it)
         self.done += 1
         elapsed = time.time() - self.start
         eta = elapsed / self.done * (total_it - start_it - self.done)
@@ -95,6 +96,12 @@ class ProgressPrinter:
               f"ETA {eta / 60:.1f} min", flush=True)
         if self.time_limit_s and elapsed > self.time_limit_s and it + 1 < total_it:
             raise TimeLimitReached(it)
+
+    def _log_entropy_schedule(self, it: int) -> None:
+        """``Policy/entropy_coef`` to TensorBoard when the entropy bonus follows a schedule."""
+        alg, writer = self.runner.alg, self.runner.logger.writer
+        if getattr(alg, "entropy_coef_final", None) is not None and writer is not None:
+            writer.add_scalar("Policy/entropy_coef", alg.entropy_coef, it)
 
     def _log_lagrangian(self, it: int) -> str:
         """``Metrics/lambda`` and ``Metrics/episode_cost`` to TensorBoard for a constrained trainer; their text."""
