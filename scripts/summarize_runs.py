@@ -4,13 +4,17 @@
     python scripts/summarize_runs.py runs/a runs/b --names "today" "new"
     python scripts/summarize_runs.py --track results/run_records/mappo_track_seed0   # tracking columns
     python scripts/summarize_runs.py --cross results/run_records/shield_cross_seed0  # with episode success
+    python scripts/summarize_runs.py --accuracy --eval-file eval_10000_episodes.json results/run_records/new_seed0
 
 Columns: iterations and env-steps; the policy alone (mean error of both arms and per arm, share within 10 mm, the
 share of episodes with an inter-arm collision and with a self-collision); the same behind the safety filter, and the
 share of steps the filter changed. A run folder without ``with_safety_filter`` gets empty filter columns. With
 ``--track``: tracking RMS per arm, the largest error of any step, the orientation RMS (pose targets), collisions,
 and the same behind the filter. With ``--cross``: the reach columns plus the episode success (both arms within 10 mm
-and no collision in the episode, the crossing task's target figure), alone and behind the filter.
+and no collision in the episode, the crossing task's target figure), alone and behind the filter. With
+``--accuracy``: the policy alone only, with the episode count, the median and the share within 1 mm beside the mean,
+and the collisions as episode counts (for large evaluations, where a share of 0.0 % hides one episode in 10,000).
+``--eval-file`` reads another file of the run folder than ``eval.json`` (e.g. a 10,000-episode evaluation).
 """
 
 from __future__ import annotations
@@ -72,6 +76,19 @@ def cross_row(name: str, metrics: dict) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+ACCURACY_HEADER = ("| run | episodes | alone: mean (arm_0 / arm_1) mm | median mm | ≤ 1 mm | ≤ 10 mm | "
+                   "episodes with a collision | with a self-collision |")
+
+
+def accuracy_row(name: str, metrics: dict) -> str:
+    """The markdown row of the policy alone in one evaluation: accuracy figures and collision counts."""
+    episodes = metrics["episodes"]
+    cells = [name, f"{episodes:,}", _block(metrics)[0], f"{metrics['pos_error_mm_median']:.2f}",
+             f"{100 * metrics['success_rate_1mm']:.1f} %", f"{100 * metrics['success_rate_10mm']:.1f} %",
+             str(round(metrics["collision_rate"] * episodes)), str(round(metrics["self_collision_rate"] * episodes))]
+    return "| " + " | ".join(cells) + " |"
+
+
 def row(name: str, metrics: dict) -> str:
     """The markdown row of one run's ``eval.json``."""
     cells = [name, str(metrics.get("iterations", "")), f"{metrics.get('env_steps', 0):,}", *_block(metrics),
@@ -88,18 +105,21 @@ def main(argv: list[str] | None = None) -> None:
     kind = p.add_mutually_exclusive_group()
     kind.add_argument("--track", action="store_true", help="tracking columns (task track)")
     kind.add_argument("--cross", action="store_true", help="with the episode success (task cross)")
+    kind.add_argument("--accuracy", action="store_true",
+                      help="the policy alone: median, within 1 mm, collisions as episode counts")
+    p.add_argument("--eval-file", default="eval.json", help="the file of each run folder to read (default eval.json)")
     args = p.parse_args(argv)
     names = args.names or [r.name for r in args.runs]
     if len(names) != len(args.runs):
         p.error(f"--names needs one name per run: {len(names)} names for {len(args.runs)} runs")
     header, make_row = ((TRACK_HEADER, track_row) if args.track else (CROSS_HEADER, cross_row) if args.cross
-                        else (HEADER, row))
+                        else (ACCURACY_HEADER, accuracy_row) if args.accuracy else (HEADER, row))
     print(header)
     print("|" + "---|" * header.count(" | ") + "---|")
     for name, run in zip(names, args.runs):
-        path = run / "eval.json"
+        path = run / args.eval_file
         if not path.is_file():
-            p.error(f"{path}: no eval.json (run the evaluation first: marl-arms eval {run} --json {path})")
+            p.error(f"{path}: no {args.eval_file} (run the evaluation first: marl-arms eval {run} --json {path})")
         print(make_row(name, json.loads(path.read_text())))
 
 

@@ -19,8 +19,8 @@ import summarize_runs  # noqa: E402
 
 def test_readme_run_tables_match_results():
     readme = (ROOT / "README.md").read_text()
-    commands = re.findall(r"`python scripts/summarize_runs.py ((?:--track |--cross )?(?:results/run_records/\S+\s*)+)`",
-                          readme)
+    commands = re.findall(r"`python scripts/summarize_runs.py ((?:--track |--cross |--accuracy )?(?:--eval-file \S+ )?"
+                          r"(?:results/run_records/\S+\s*)+)`", readme)
     assert commands, "the README quotes no summarize_runs command"
     for command in commands:
         out = io.StringIO()
@@ -59,6 +59,14 @@ def test_readme_comparison_tables_match_results():
         for line in table.read_text().splitlines():
             if line.startswith("|") or line.startswith("Significant"):
                 assert line in readme, f"README differs from {table.relative_to(ROOT)}: missing {line!r}"
+
+
+def test_accuracy_rows_count_the_collided_episodes():
+    metrics = {"episodes": 10000, "pos_error_mm_mean": 3.0, "pos_error_mm_median": 1.18, "success_rate_1mm": 0.3975,
+               "success_rate_10mm": 0.9807, "collision_rate": 0.0003, "self_collision_rate": 0.0001,
+               "per_arm": {"arm_0": {"pos_error_mm_mean": 3.8}, "arm_1": {"pos_error_mm_mean": 2.2}}}
+    assert summarize_runs.accuracy_row("r", metrics) == (
+        "| r | 10,000 | 3.00 (3.80 / 2.20) | 1.18 | 39.8 % | 98.1 % | 3 | 1 |")
 
 
 def test_cross_rows_add_the_episode_success_and_leave_it_empty_where_unmeasured():
