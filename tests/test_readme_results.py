@@ -25,7 +25,7 @@ def test_readme_run_tables_match_results():
     for command in commands:
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
-            summarize_runs.main([p if p.startswith("--") else str(ROOT / p) for p in command.split()])
+            summarize_runs.main([p if not p.startswith("results/") else str(ROOT / p) for p in command.split()])
         for line in out.getvalue().splitlines():
             assert line in readme, f"README differs from `summarize_runs.py {command}`: missing {line!r}"
 
