@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import copy
 import inspect
-import math
 from types import SimpleNamespace
 
 import torch
@@ -43,6 +42,7 @@ from rsl_rl.algorithms import PPO as RslRlPPO
 from rsl_rl.utils import compile_model
 from tensordict import TensorDict
 
+from trainers.checks import check_number
 from trainers.ppo import PPO, IndexSelectRolloutStorage
 
 
@@ -55,10 +55,7 @@ def check_lagrangian(cost_limit: float, lagrangian_init: float, lagrangian_lr: f
     if lagrangian_max is not None:
         checks.append(("lagrangian_max", lagrangian_max, True))
     for name, value, strict in checks:
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        if not ok or value < 0 or (strict and value == 0):
-            raise ValueError(f"runner.algorithm.{name} must be a finite number {'> 0' if strict else '>= 0'}"
-                             f"{' or null (no cap)' if name == 'lagrangian_max' else ''}, got {value!r}")
+        check_number(name, value, strict, " or null (no cap)" if name == "lagrangian_max" else "")
     if lagrangian_max is not None and lagrangian_max < lagrangian_init:
         raise ValueError(f"runner.algorithm.lagrangian_max must be >= lagrangian_init ({lagrangian_init!r}) or null, "
                          f"got {lagrangian_max!r}")

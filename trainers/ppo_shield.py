@@ -28,7 +28,6 @@ mini-batching and the runner stay rsl-rl's.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import torch
@@ -36,6 +35,7 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from marl_arms.safe_motion import check_safety_filter
+from trainers.checks import check_number
 from trainers.ppo import PPO, IndexSelectRolloutStorage, gather_rows
 
 Shield = Callable[[torch.Tensor, float | None], tuple[torch.Tensor, torch.Tensor]]
@@ -45,10 +45,7 @@ Shield = Callable[[torch.Tensor, float | None], tuple[torch.Tensor, torch.Tensor
 def check_distillation(distill_coef: float, shield_margin: float | None = None) -> None:
     """Raises ``ValueError`` naming a bad ``distill_coef`` (a finite number >= 0) or ``shield_margin`` (None or a
     number in [0, 0.1] m)."""
-    if isinstance(distill_coef, bool) or not isinstance(distill_coef, (int, float)) or not math.isfinite(
-            distill_coef) or distill_coef < 0:
-        raise ValueError(f"runner.algorithm.distill_coef must be a finite number >= 0 (0: no distillation), "
-                         f"got {distill_coef!r}")
+    check_number("distill_coef", distill_coef, note=" (0: no distillation)")
     if shield_margin is not None:
         try:
             check_safety_filter(shield_margin)

@@ -9,7 +9,7 @@ updates, not minutes, so a run stopped early by its time limit has followed the 
 
 from __future__ import annotations
 
-import math
+from trainers.checks import check_number
 
 
 def linear_schedule(step: int, start: float, final: float, steps: int) -> float:
@@ -22,11 +22,9 @@ def linear_schedule(step: int, start: float, final: float, steps: int) -> float:
 def check_entropy_schedule(entropy_coef: float, entropy_coef_final: float | None, entropy_decay_updates: int) -> None:
     """Raises ``ValueError`` naming a bad setting: ``entropy_coef_final`` None or a finite number >= 0, and with it
     ``entropy_decay_updates`` an integer >= 1 (without it, 0); ``entropy_coef`` a finite number >= 0."""
-    for name, value in (("entropy_coef", entropy_coef), ("entropy_coef_final", entropy_coef_final)):
-        if value is None and name == "entropy_coef_final":
-            continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-            raise ValueError(f"runner.algorithm.{name} must be a finite number >= 0, got {value!r}")
+    check_number("entropy_coef", entropy_coef)
+    if entropy_coef_final is not None:
+        check_number("entropy_coef_final", entropy_coef_final)
     if isinstance(entropy_decay_updates, bool) or not isinstance(entropy_decay_updates, int):
         raise ValueError(f"runner.algorithm.entropy_decay_updates must be an integer, got {entropy_decay_updates!r}")
     if entropy_coef_final is None and entropy_decay_updates != 0:
