@@ -69,6 +69,17 @@ def test_accuracy_rows_count_the_collided_episodes():
         "| r | 10,000 | 3.00 (3.80 / 2.20) | 1.18 | 39.8 % | 98.1 % | 3 | 1 |")
 
 
+def test_a_missing_eval_file_is_a_clear_error(tmp_path, capsys):
+    try:
+        summarize_runs.main(["--accuracy", "--eval-file", "eval_10000_episodes.json", str(tmp_path)])
+    except SystemExit as exc:
+        assert exc.code == 2
+    else:
+        raise AssertionError("a run folder without the file must be refused")
+    err = capsys.readouterr().err
+    assert "no eval_10000_episodes.json" in err and f"marl-arms eval {tmp_path}" in err
+
+
 def test_cross_rows_add_the_episode_success_and_leave_it_empty_where_unmeasured():
     block = {"pos_error_mm_mean": 2.0, "success_rate_10mm": 0.9, "collision_rate": 0.01,
              "per_arm": {"arm_0": {"pos_error_mm_mean": 1.0}, "arm_1": {"pos_error_mm_mean": 3.0}}}
