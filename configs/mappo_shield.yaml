@@ -93,7 +93,7 @@ runner:
     gamma: 0.99
     lam: 0.95
     value_loss_coef: 1.0
-    entropy_coef: 0.002
+    entropy_coef: 0.005
     learning_rate: 0.001
     max_grad_norm: 1.0
     schedule: adaptive

@@ -76,6 +76,23 @@ def test_a_filter_penalty_needs_the_filter_in_the_loop():
         TrainConfig.from_dict(values)
 
 
+def test_the_main_job_trains_the_config_of_its_entropy_rows():
+    """``python scripts/train_marl.py`` runs the config of ``shield_reach_ent005_seed*`` (entropy bonus 0.005) but
+    for budget, seed, threads and precision; the other trainers keep 0.002 on reach."""
+    budget = {"seed", "iterations", "time_limit_minutes", "torch_threads"}
+    for seed in (0, 1, 2):
+        default = TrainConfig.from_dict(default_config("mappo_shield", "reach")).to_dict()
+        record = CONFIGS.parent / "results" / "run_records" / f"shield_reach_ent005_seed{seed}" / "config.yaml"
+        ran = TrainConfig.from_yaml(str(record)).to_dict()
+        ran["runner"]["algorithm"]["use_mixed_precision"] = default["runner"]["algorithm"]["use_mixed_precision"]
+        for key in budget:
+            ran.pop(key)
+            default.pop(key)
+        assert ran == default
+    assert default_config("mappo", "reach")["runner"]["algorithm"]["entropy_coef"] == 0.002
+    assert default_config("mappo_shield", "track")["runner"]["algorithm"]["entropy_coef"] == 0.002
+
+
 def test_the_cross_default_trains_the_reward_of_its_readme_rows():
     """``--task cross`` runs the config of ``shield_cross_ent01_seed*`` (the 30 mm hinge and the larger entropy bonus)
     but for budget, seed, threads and precision."""

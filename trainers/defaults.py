@@ -88,6 +88,19 @@ each other. mappo_shield, 30 mm hinge: episode success alone 93.9 / 95.0 / 92.8 
 92.7 / 88.1 / 86.2 / 90.4 % (fp32 update, same iterations), collisions alone 0.1-0.4 % (README "More exploration on
 the crossing task")."""
 
+DISTILLED_ENTROPY_COEF = {"reach": 0.005}
+"""The entropy bonus of the shield-distilled trainers where it differs from :data:`ENTROPY_COEF`. On reach (the main
+job), 0.005: mean final error alone 3.67 / 3.58 / 2.92 mm on 10,000 episodes at seeds 0-2 against 4.16 / 4.14 / 3.60
+(fp32 update, the same 856 iterations), the same median and collisions (README "More exploration on the reach
+task"). The other trainers' reach configs keep 0.002: unmeasured there."""
+
+
+def entropy_coef(trainer: str, task: str) -> float:
+    """PPO's entropy bonus for ``trainer`` on ``task``."""
+    if trainer in DISTILLED:
+        return DISTILLED_ENTROPY_COEF.get(task, ENTROPY_COEF[task])
+    return ENTROPY_COEF[task]
+
 
 NO_FILTER = {"train_safety_filter": False, "safety_filter_weight": 0.0}
 SAFETY_FILTER_TRAINING = {"reach": {"train_safety_filter": True, "safety_filter_weight": -5.0}, "cross": NO_FILTER,
@@ -128,7 +141,7 @@ def default_runner(trainer: str, task: str = "reach") -> dict[str, Any]:
             "gamma": 0.99,
             "lam": 0.95,
             "value_loss_coef": 1.0,
-            "entropy_coef": ENTROPY_COEF[task],
+            "entropy_coef": entropy_coef(trainer, task),
             "learning_rate": 0.001,
             "max_grad_norm": 1.0,
             "schedule": "adaptive",
