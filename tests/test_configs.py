@@ -80,7 +80,7 @@ def test_the_main_job_trains_the_config_of_its_entropy_rows():
     """``python scripts/train_marl.py`` runs the config of ``shield_reach_ent005_seed*`` (entropy bonus 0.005) but
     for budget, seed, threads and precision; the other trainers keep 0.002 on reach."""
     budget = {"seed", "iterations", "time_limit_minutes", "torch_threads"}
-    for seed in (0, 1, 2):
+    for seed in (0, 1, 2, 3):
         default = TrainConfig.from_dict(default_config("mappo_shield", "reach")).to_dict()
         record = CONFIGS.parent / "results" / "run_records" / f"shield_reach_ent005_seed{seed}" / "config.yaml"
         ran = TrainConfig.from_yaml(str(record)).to_dict()

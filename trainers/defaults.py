@@ -90,9 +90,10 @@ the crossing task")."""
 
 DISTILLED_ENTROPY_COEF = {"reach": 0.005}
 """The entropy bonus of the shield-distilled trainers where it differs from :data:`ENTROPY_COEF`. On reach (the main
-job), 0.005: mean final error alone 3.67 / 3.58 / 2.92 mm on 10,000 episodes at seeds 0-2 against 4.16 / 4.14 / 3.60
-(an AVX2 CPU with the fp32 update, the 856 iterations of the main job's 13 minutes on its AVX-512 machine), the median
-within 0.05 mm and as many collisions (README "More exploration on the reach task"). At the 13-minute limit of the
+job), 0.005: mean final error alone 3.67 / 3.58 / 2.92 / 3.44 mm on 10,000 episodes at seeds 0-3 against 4.16 /
+4.14 / 3.60 / 4.05 (an AVX2 CPU with the fp32 update, the 856 iterations of the main job's 13 minutes on its AVX-512
+machine), the median within 0.08 mm, but 18 inter-arm contacts in the 40,000 episodes against 11 (not shown to be a
+difference; README "More exploration on the reach task"). At the 13-minute limit of the
 AVX2 CPU (520 iterations, one seed) a trade: the mean lower (4.02 against 4.40 mm), the median higher (1.14 against
 0.92). The other trainers' reach configs keep 0.002: unmeasured there."""
 
