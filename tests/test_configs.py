@@ -76,18 +76,26 @@ def test_a_filter_penalty_needs_the_filter_in_the_loop():
         TrainConfig.from_dict(values)
 
 
+BUDGET = ("seed", "iterations", "time_limit_minutes", "torch_threads")
+
+
+def default_and_record(trainer: str, task: str, record: str) -> tuple[dict, dict]:
+    """The default config of ``trainer`` on ``task`` and a run record's config, both without the budget keys and with
+    the record's precision set to the default's (a CPU without native bf16 writes ``use_mixed_precision: false``)."""
+    default = TrainConfig.from_dict(default_config(trainer, task)).to_dict()
+    ran = TrainConfig.from_yaml(str(CONFIGS.parent / "results" / "run_records" / record / "config.yaml")).to_dict()
+    ran["runner"]["algorithm"]["use_mixed_precision"] = default["runner"]["algorithm"]["use_mixed_precision"]
+    for key in BUDGET:
+        ran.pop(key)
+        default.pop(key)
+    return default, ran
+
+
 def test_the_main_job_trains_the_config_of_its_entropy_rows():
     """``python scripts/train_marl.py`` runs the config of ``shield_reach_ent005_seed*`` (entropy bonus 0.005) but
     for budget, seed, threads and precision; the other trainers keep 0.002 on reach."""
-    budget = {"seed", "iterations", "time_limit_minutes", "torch_threads"}
     for seed in (0, 1, 2, 3):
-        default = TrainConfig.from_dict(default_config("mappo_shield", "reach")).to_dict()
-        record = CONFIGS.parent / "results" / "run_records" / f"shield_reach_ent005_seed{seed}" / "config.yaml"
-        ran = TrainConfig.from_yaml(str(record)).to_dict()
-        ran["runner"]["algorithm"]["use_mixed_precision"] = default["runner"]["algorithm"]["use_mixed_precision"]
-        for key in budget:
-            ran.pop(key)
-            default.pop(key)
+        default, ran = default_and_record("mappo_shield", "reach", f"shield_reach_ent005_seed{seed}")
         assert ran == default
     assert default_config("mappo", "reach")["runner"]["algorithm"]["entropy_coef"] == 0.002
     assert default_config("mappo_shield", "track")["runner"]["algorithm"]["entropy_coef"] == 0.002
@@ -96,16 +104,9 @@ def test_the_main_job_trains_the_config_of_its_entropy_rows():
 def test_the_cross_default_trains_the_reward_of_its_readme_rows():
     """``--task cross`` runs the config of ``shield_cross_ent01_seed*`` (the 30 mm hinge and the larger entropy bonus)
     but for budget, seed, threads and precision."""
-    budget = {"seed", "iterations", "time_limit_minutes", "torch_threads"}
     for seed in (0, 1):
-        default = TrainConfig.from_dict(default_config("mappo_shield", "cross")).to_dict()
-        record = CONFIGS.parent / "results" / "run_records" / f"shield_cross_ent01_seed{seed}" / "config.yaml"
-        ran = TrainConfig.from_yaml(str(record)).to_dict()
+        default, ran = default_and_record("mappo_shield", "cross", f"shield_cross_ent01_seed{seed}")
         assert ran["env"] == default["env"] and ran["env"]["rewards"]["clearance_hinge"]["margin"] == 0.03
         assert ran["runner"]["algorithm"]["entropy_coef"] == 0.01
-        ran["runner"]["algorithm"]["use_mixed_precision"] = default["runner"]["algorithm"]["use_mixed_precision"]
-        for key in budget:
-            ran.pop(key)
-            default.pop(key)
         assert ran == default
     assert EnvConfig(task="cross").rewards["clearance_hinge"]["margin"] == 0.05  # the env's own default stays
