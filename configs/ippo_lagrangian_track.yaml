@@ -10,6 +10,8 @@ compile_env: true
 torch_threads: 0
 close_start_share: 0.0
 close_start_clearance: 0.1
+close_target_share: 0.0
+close_target_clearance: 0.08
 cross_share: 0.0
 replay_share: 0.0
 replay_capacity: 4096

@@ -103,16 +103,17 @@ def _check_share(name: str, share: float) -> None:
         raise ValueError(f"{name} must be a number in [0, 1], got {share!r}")
 
 
-def check_close_starts(config: EnvConfig, share: float, clearance: float) -> None:
-    """Raises ``ValueError`` naming a bad close-start curriculum setting (see :class:`BatchedDualArmEnv`)."""
-    _check_share("close_start_share", share)
+def check_close_starts(config: EnvConfig, share: float, clearance: float, what: str = "start") -> None:
+    """Raises ``ValueError`` naming a bad close-start (``what="start"``) or close-target (``what="target"``)
+    curriculum setting (see :class:`BatchedDualArmEnv`)."""
+    _check_share(f"close_{what}_share", share)
     if share and config.task != "reach":
-        raise ValueError(f"close_start_share applies to the reach task only (track episodes start on their "
+        raise ValueError(f"close_{what}_share applies to the reach task only (track episodes start on their "
                          f"trajectory, cross episodes on the own side), got {share!r} with task={config.task!r}; "
-                         f"set close_start_share=0")
+                         f"set close_{what}_share=0")
     d = config.collision_threshold
     if isinstance(clearance, bool) or not isinstance(clearance, (int, float)) or (share and not clearance > d):
-        raise ValueError(f"close_start_clearance must be a number > collision_threshold={d} m, got {clearance!r}")
+        raise ValueError(f"close_{what}_clearance must be a number > collision_threshold={d} m, got {clearance!r}")
 
 
 def check_cross_share(config: EnvConfig, share: float) -> None:
@@ -272,6 +273,12 @@ class BatchedDualArmEnv:
             arms close, i.e. inter-arm clearance at most ``close_start_clearance`` (still collision-free). The rest
             start as in the ParallelEnv's ρ0. 0 (default) keeps ρ0 exactly; evaluation always uses ρ0.
         close_start_clearance: Largest start clearance of a close start (m); must exceed the threshold D.
+        close_target_share: Training curriculum (``reach`` only): the share of episodes whose targets are drawn with
+            the arms close *at their targets*, i.e. the inter-arm clearance of the two target configurations at most
+            ``close_target_clearance`` (still collision-free). About one reach episode in eight has its targets that
+            close, and those fail several times as often as the others; drawn independently of ``close_start_share``.
+            0 (default) keeps ρ0 exactly; evaluation always uses ρ0.
+        close_target_clearance: Largest clearance of a close pair of target configurations (m); must exceed D.
         cross_share: Training curriculum (``reach`` only): the share of episodes drawn as ``cross`` episodes (each
             target past the mid-plane, each start on the own side; they never start close). In plain ``reach``
             the arms rarely need to pass each other, so the episodes where they must (the far-off tail of the
@@ -294,9 +301,11 @@ class BatchedDualArmEnv:
                  dtype: torch.dtype = torch.float32, collision_backend: str = "torch", seed: int = 0,
                  compile: bool = False, close_start_share: float = 0.0, close_start_clearance: float = 0.1,
                  safety_filter_margin: float | None = None, safety_filter_weight: float = 0.0,
-                 cross_share: float = 0.0, replay_share: float = 0.0, replay_capacity: int = 4096) -> None:
+                 cross_share: float = 0.0, replay_share: float = 0.0, replay_capacity: int = 4096,
+                 close_target_share: float = 0.0, close_target_clearance: float = 0.08) -> None:
         self.config = config if isinstance(config, EnvConfig) else EnvConfig.from_dict(config)
         check_close_starts(self.config, close_start_share, close_start_clearance)
+        check_close_starts(self.config, close_target_share, close_target_clearance, what="target")
         check_cross_share(self.config, cross_share)
         check_replay(self.config.task, replay_share, replay_capacity)
         self.replay_share = float(replay_share)
@@ -306,6 +315,8 @@ class BatchedDualArmEnv:
         self.safety_filter_weight = float(safety_filter_weight)
         self._pairs = speed_pairs(DEFAULT_LEVELS)
         self.close_start_share, self.close_start_clearance = float(close_start_share), float(close_start_clearance)
+        self.close_target_share = float(close_target_share)
+        self.close_target_clearance = float(close_target_clearance)
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if dtype not in (torch.float32, torch.float64):
@@ -490,21 +501,22 @@ class BatchedDualArmEnv:
             return
         if sided:
             draw_target, draw_start = (lambda m: self._draw_sided(m, True)), (lambda m: self._draw_sided(m, False))
-            bounds = None
+            target_bounds = bounds = None
         else:
             draw_target = draw_start = lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS))  # noqa: E731
-            bounds = self._start_clearance_bounds(k)
-        target_q, targets = self._sample_free(k, draw_target)
+            target_bounds = self._clearance_bounds(k, self.close_target_share, self.close_target_clearance)
+            bounds = self._clearance_bounds(k, self.close_start_share, self.close_start_clearance)
+        target_q, targets = self._sample_free(k, draw_target, target_bounds)
         q0, _ = self._sample_free(k, draw_start, bounds)
         self._start(env_ids, q0[:, 0], targets, target_q)
 
-    def _start_clearance_bounds(self, k: int) -> torch.Tensor | None:
-        """Largest allowed start clearance per new episode (m; inf for ρ0 starts), None without the curriculum."""
-        if self.close_start_share == 0.0:
+    def _clearance_bounds(self, k: int, share: float, clearance: float) -> torch.Tensor | None:
+        """Largest allowed clearance per new episode (m): ``clearance`` for a ``share`` of them, inf for the ρ0
+        rest; None without the curriculum (``share`` 0, and then no random numbers are drawn). Shape: (k,)."""
+        if share == 0.0:
             return None
         u = self._rand(k)
-        return torch.where(u < self.close_start_share, torch.full_like(u, self.close_start_clearance),
-                           torch.full_like(u, math.inf))
+        return torch.where(u < share, torch.full_like(u, clearance), torch.full_like(u, math.inf))
 
     def _rand(self, *shape: int) -> torch.Tensor:
         return torch.rand(shape, generator=self._generator, dtype=self.dtype, device=self.device)

@@ -214,6 +214,47 @@ def test_close_start_share_zero_keeps_rho0() -> None:
     torch.testing.assert_close(off.target_pos, plain.target_pos)
 
 
+def sampled_target_configs(monkeypatch, **kwargs) -> tuple[BatchedDualArmEnv, torch.Tensor]:
+    """A reach env built with ``kwargs`` and the target configurations its first reset drew. Shape: (N, 2, 7)."""
+    drawn = []
+    sample_free = BatchedDualArmEnv._sample_free
+
+    def spy(self, k, draw, max_clearance=None):
+        out = sample_free(self, k, draw, max_clearance)
+        drawn.append(out[0][:, 0])
+        return out
+
+    monkeypatch.setattr(BatchedDualArmEnv, "_sample_free", spy)
+    env = BatchedDualArmEnv(None, dtype=torch.float64, seed=6, **kwargs)
+    return env, drawn[0]  # the targets are drawn first, then the starts
+
+
+def test_close_target_curriculum_draws_close_collision_free_targets(monkeypatch) -> None:
+    env, target_q = sampled_target_configs(monkeypatch, num_envs=256, close_target_share=1.0,
+                                           close_target_clearance=0.06)
+    ee, clearance, self_d = env.geometry(target_q)
+    torch.testing.assert_close(ee, env.target_pos[:, 0])  # these are the configurations of the targets
+    assert is_collision_free(clearance, self_d, env.config.collision_threshold).all()
+    assert (clearance <= 0.06).all()
+    _, start_clearance, _ = env.geometry(env.q)
+    assert (start_clearance > 0.06).float().mean() > 0.5  # the starts stay rho0
+    plain, plain_q = sampled_target_configs(monkeypatch, num_envs=2000)
+    rho0_share = float((plain.geometry(plain_q)[1] <= 0.06).float().mean())
+    assert rho0_share < 0.2  # rho0's targets are rarely that close
+    half, half_q = sampled_target_configs(monkeypatch, num_envs=2000, close_target_share=0.5,
+                                          close_target_clearance=0.06)
+    share = float((half.geometry(half_q)[1] <= 0.06).float().mean())
+    assert abs(share - (0.5 + 0.5 * rho0_share)) < 0.05
+
+
+def test_close_target_share_zero_keeps_rho0() -> None:
+    off = BatchedDualArmEnv(None, 64, dtype=torch.float64, seed=4, close_target_share=0.0, close_target_clearance=0.3,
+                            close_start_share=0.3)
+    plain = BatchedDualArmEnv(None, 64, dtype=torch.float64, seed=4, close_start_share=0.3)
+    torch.testing.assert_close(off.q, plain.q)
+    torch.testing.assert_close(off.target_pos, plain.target_pos)
+
+
 def test_cross_share_mixes_crossing_episodes_into_reach() -> None:
     """``cross_share`` draws that share of reach episodes from the cross task's ρ0: targets past the mid-plane and
     starts on the own side, both by ``cross_margin``, collision-free; 0 keeps ρ0 bit for bit."""
@@ -241,6 +282,10 @@ def test_cross_share_mixes_crossing_episodes_into_reach() -> None:
     ({"close_start_share": 0.2, "close_start_clearance": 0.01}, "close_start_clearance must be a number > "
                                                                "collision_threshold=0.02 m, got 0.01"),
     ({"close_start_share": 0.2, "config": EnvConfig(task="track")}, "reach task only"),
+    ({"close_target_share": -0.5}, r"close_target_share must be a number in \[0, 1\], got -0.5"),
+    ({"close_target_share": 0.2, "close_target_clearance": 0.02}, "close_target_clearance must be a number > "
+                                                                 "collision_threshold=0.02 m, got 0.02"),
+    ({"close_target_share": 0.2, "config": EnvConfig(task="cross")}, "close_target_share applies to the reach task"),
 ])
 def test_bad_close_start_arguments(kwargs, message: str) -> None:
     config = kwargs.pop("config", None)

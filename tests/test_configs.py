@@ -42,6 +42,7 @@ def test_env_yaml_equals_env_defaults():
     ("runner.num_steps_per_env=0", "num_steps_per_env must be an integer >= 1"),
     ("close_start_share=2.0", "close_start_share must be a number in"),
     ("close_start_clearance=0.0", "close_start_clearance must be a number >"),
+    ("close_target_share=2.0", "close_target_share must be a number in"),
     ("cross_share=1.5", r"cross_share must be a number in \[0, 1\], got 1.5"),
     ("replay_share=-0.5", r"replay_share must be a number in \[0, 1\], got -0.5"),
     ("replay_capacity=0", "replay_capacity must be an integer >= 1, got 0"),

@@ -124,9 +124,11 @@ def test_sigkill_loses_only_steps_since_last_checkpoint(tmp_path):
 
 def test_close_start_curriculum_reaches_the_training_env():
     values = apply_overrides(default_config(), ["num_envs=8", "close_start_share=0.5", "close_start_clearance=0.08",
-                                                "cross_share=0.25", "replay_share=0.3", "replay_capacity=64"])
+                                                "cross_share=0.25", "replay_share=0.3", "replay_capacity=64",
+                                                "close_target_share=0.2", "close_target_clearance=0.05"])
     env = build_runner(TrainConfig.from_dict(values), None, "cpu", 0).env.env
     assert (env.close_start_share, env.close_start_clearance, env.cross_share) == (0.5, 0.08, 0.25)
+    assert (env.close_target_share, env.close_target_clearance) == (0.2, 0.05)
     assert (env.replay_share, env.replay.capacity) == (0.3, 64)
     assert default_config(task="track")["close_start_share"] == 0.0  # the track task starts on its trajectory
 

@@ -59,6 +59,11 @@ class TrainConfig:
     """Training curriculum (reach): share of episodes started with the arms close (see ``BatchedDualArmEnv``)."""
     close_start_clearance: float = 0.1
     """Largest inter-arm clearance of a close start (m)."""
+    close_target_share: float = 0.0
+    """Training curriculum (reach): share of episodes whose two target configurations are close to each other
+    (see ``BatchedDualArmEnv``)."""
+    close_target_clearance: float = 0.08
+    """Largest inter-arm clearance of a close pair of target configurations (m)."""
     cross_share: float = 0.0
     """Training curriculum (reach): share of episodes drawn as crossing episodes (see ``BatchedDualArmEnv``)."""
     replay_share: float = 0.0
@@ -144,6 +149,7 @@ class TrainConfig:
         if self.eval_episodes < 0:
             raise ValueError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
         check_close_starts(self.env_config(), self.close_start_share, self.close_start_clearance)
+        check_close_starts(self.env_config(), self.close_target_share, self.close_target_clearance, what="target")
         check_cross_share(self.env_config(), self.cross_share)
         check_replay(self.env_config().task, self.replay_share, self.replay_capacity)
         check_residual(self.residual_base, self.residual_scale)

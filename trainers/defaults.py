@@ -183,6 +183,8 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "torch_threads": 0,
         "close_start_share": CLOSE_START_SHARE[task],
         "close_start_clearance": 0.1,
+        "close_target_share": 0.0,
+        "close_target_clearance": 0.08,
         "cross_share": 0.0,
         "replay_share": 0.0,
         "replay_capacity": 4096,

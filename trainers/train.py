@@ -162,6 +162,8 @@ def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: i
                             collision_backend=config.collision_backend, seed=seed, compile=config.compile_env,
                             close_start_share=config.close_start_share,
                             close_start_clearance=config.close_start_clearance, cross_share=config.cross_share,
+                            close_target_share=config.close_target_share,
+                            close_target_clearance=config.close_target_clearance,
                             replay_share=config.replay_share, replay_capacity=config.replay_capacity,
                             safety_filter_margin=config.safety_filter_margin if config.train_safety_filter else None,
                             safety_filter_weight=config.safety_filter_weight)
