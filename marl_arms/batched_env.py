@@ -108,9 +108,10 @@ def check_close_starts(config: EnvConfig, share: float, clearance: float, what: 
     curriculum setting (see :class:`BatchedDualArmEnv`)."""
     _check_share(f"close_{what}_share", share)
     if share and config.task != "reach":
-        raise ValueError(f"close_{what}_share applies to the reach task only (track episodes start on their "
-                         f"trajectory, cross episodes on the own side), got {share!r} with task={config.task!r}; "
-                         f"set close_{what}_share=0")
+        why = {"start": "track episodes start on their trajectory, cross episodes on the own side",
+               "target": "track targets follow a trajectory, cross targets lie on the other side"}[what]
+        raise ValueError(f"close_{what}_share applies to the reach task only ({why}), got {share!r} with "
+                         f"task={config.task!r}; set close_{what}_share=0")
     d = config.collision_threshold
     if isinstance(clearance, bool) or not isinstance(clearance, (int, float)) or (share and not clearance > d):
         raise ValueError(f"close_{what}_clearance must be a number > collision_threshold={d} m, got {clearance!r}")

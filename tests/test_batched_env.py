@@ -285,7 +285,9 @@ def test_cross_share_mixes_crossing_episodes_into_reach() -> None:
     ({"close_target_share": -0.5}, r"close_target_share must be a number in \[0, 1\], got -0.5"),
     ({"close_target_share": 0.2, "close_target_clearance": 0.02}, "close_target_clearance must be a number > "
                                                                  "collision_threshold=0.02 m, got 0.02"),
-    ({"close_target_share": 0.2, "config": EnvConfig(task="cross")}, "close_target_share applies to the reach task"),
+    ({"close_target_share": 0.2, "config": EnvConfig(task="cross")},
+     r"close_target_share applies to the reach task only \(track targets follow a trajectory, cross targets lie on "
+     r"the other side\), got 0.2 with task='cross'"),
 ])
 def test_bad_close_start_arguments(kwargs, message: str) -> None:
     config = kwargs.pop("config", None)
