@@ -2,6 +2,7 @@
 task: reach
 target: position
 observe_target_motion: false
+observe_joint_motion: false
 max_steps: 100
 dt: 0.05
 action_mode: delta

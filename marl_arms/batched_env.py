@@ -52,11 +52,13 @@ from marl_arms.simulator import (
     CLEARANCE_SLOT,
     ERROR_SLOT,
     FINE_ORIENT_RADIUS,
+    JOINT_MOTION_SLOTS,
     MOTION_SLOTS,
     POSE_SLOTS,
     STATE_DIM,
     Episode,
     fine_error,
+    joint_motion_slots,
     near_contact,
     observation_map,
 )
@@ -363,6 +365,7 @@ class BatchedDualArmEnv:
         self._mid_plane = tuple(torch.as_tensor(v, **kw) for v in mid_plane(self.base_poses))
         # internal layouts put the batch last (joint or xyz first): elementwise ops and reductions stay contiguous
         self._q = torch.zeros(NUM_JOINTS, 2, n, **kw)
+        self._joint_velocity = torch.zeros(NUM_JOINTS, 2, n, **kw) if c.observe_joint_motion else None
         self.t = torch.zeros(n, dtype=torch.long, device=self.device)
         """Steps taken in the current episode. Shape: (N,)."""
         self._targets = torch.zeros(3, 2, self._num_targets, n, **kw)
@@ -651,6 +654,9 @@ class BatchedDualArmEnv:
             _writable(v) for v in (self._q, self.t, self._ee, self.clearance, self._self_d, self._sep))
         self._q[:, :, env_ids] = q0
         self.t[env_ids] = 0
+        if self._joint_velocity is not None:
+            self._joint_velocity = _writable(self._joint_velocity)
+            self._joint_velocity[:, :, env_ids] = 0.0
         self._targets[..., env_ids] = targets
         ee, clearance, self_d, sep = self._geometry(q0)
         self._ee[:, :, env_ids], self.clearance[env_ids], self._self_d[:, env_ids] = ee, clearance, self_d
@@ -791,8 +797,11 @@ class BatchedDualArmEnv:
         slowdown = None
         if self.safety_filter_margin is not None:
             actions, slowdown, _ = self.filter_actions(actions)
+        previous_q = self._q
         (self._q, self.t, self._ee, self.clearance, self._self_d, self._sep, pos_error, reward, terms, clipped,
          hand_rot, orient) = self._transition_fn(actions)
+        if self._joint_velocity is not None:
+            self._joint_velocity = (self._q - previous_q) / self.config.dt
         truncated = self.t >= self.max_steps
         info = {"pos_error": pos_error, "clearance": self.clearance,
                 "cost": safety_cost(self.config.cost_shape, self.clearance, self._self_d.T,
@@ -847,7 +856,8 @@ class BatchedDualArmEnv:
 
     def _state_feature_first(self) -> torch.Tensor:
         """The global state with the feature axis first. Shape: (S, N), S = :func:`~marl_arms.simulator.state_dim`:
-        37, plus 6 with ``target: pose``, plus 6 with ``observe_target_motion``."""
+        37, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``, plus 6 with
+        ``observe_target_motion``."""
         n = self.num_envs
         target = self._target(self.t + 1)
         rows = lambda v: v.permute(1, 0, 2).reshape(-1, n)  # noqa: E731 - (k, 2, N) -> (2k, N), arm-major
@@ -856,6 +866,8 @@ class BatchedDualArmEnv:
                  time_left[None], self._sep]
         if self._pose:  # both arms' rotation errors to the next step's target, arm-major: (6, N)
             parts.append(rotation_error(self._rotation_target(self.t + 1), self._hand_rot).reshape(n, 6).T)
+        if self._joint_velocity is not None:  # both arms' joint velocities over the last step, arm-major: (14, N)
+            parts.append(rows(self._joint_velocity))
         if self.config.observe_target_motion:  # both arms' target motion over the next step, arm-major: (6, N)
             parts.append(rows(self._target(self.t + 2) - target))
         return torch.cat(parts, 0)
@@ -866,8 +878,9 @@ class BatchedDualArmEnv:
 
     def observe(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(observations (N, 2, 38), state (N, 37))`` (the longer layouts of ``target: pose`` and
-        ``observe_target_motion``: see the env card); observations: an affine
-        map of the state, the fine error, the near-contact clearance and (pose) the own rotation error."""
+        ``observe_joint_motion`` and ``observe_target_motion``: see the env card); observations: an affine map of the
+        state, the fine error, the near-contact clearance, (pose) the own rotation error and (joint motion) the own,
+        then the other arm's joint velocities."""
         s = self._state_feature_first()
         affine = (self._obs_matrix @ s[:STATE_DIM] + self._obs_offset).T.reshape(self.num_envs, 2, AFFINE_OBS_DIM)
         contact = near_contact(affine[..., CLEARANCE_SLOT:CLEARANCE_SLOT + 1], self.config.collision_threshold)
@@ -875,6 +888,10 @@ class BatchedDualArmEnv:
         if self._pose:  # own rotation error in the own base frame, then magnified
             local = self._to_base(s[STATE_DIM:STATE_DIM + POSE_SLOTS])
             parts += [local, fine_error(local, FINE_ORIENT_RADIUS)]
+        if self._joint_velocity is not None:  # own joints' velocities, then the other arm's
+            start = joint_motion_slots(self.config)[1]
+            velocity = s[start:start + JOINT_MOTION_SLOTS].T.reshape(self.num_envs, 2, NUM_JOINTS)
+            parts.append(torch.cat([velocity, velocity.flip(1)], -1))
         if self.config.observe_target_motion:  # own target motion in the own base frame
             parts.append(self._to_base(s[-2 * MOTION_SLOTS:]))
         return torch.cat(parts, -1), s.T

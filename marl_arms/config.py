@@ -61,6 +61,11 @@ class EnvConfig:
     """Feed-forward input: append each arm's target motion over the next step, ``l(t+2) - l(t+1)`` (m), to the
     observation (own, own base frame: 3 slots) and the state (both arms, world: 6 slots). Zero on static tasks;
     ``False`` keeps the paper's ``s_t = <q_t, l_{t+1}>`` and the default layout."""
+    observe_joint_motion: bool = False
+    """Append both arms' joint velocities over the last step, ``(q_t - q_{t-1}) / dt`` (rad/s; 0 at the start of an
+    episode), to the observation (own, then the other arm's: 14 slots) and the state (arm 0, arm 1: 14 slots), as
+    Isaac Lab's ``joint_vel`` term does. With it the policy can tell an arm that has stopped from one passing
+    through the same joint angles. ``False`` keeps the default layout."""
     max_steps: int = 100
     """Episode length; the episode is truncated after this many steps."""
     dt: float = 0.05
@@ -142,6 +147,7 @@ class EnvConfig:
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("target", self.target, TARGETS)
         self.observe_target_motion = _flag("observe_target_motion", self.observe_target_motion)
+        self.observe_joint_motion = _flag("observe_joint_motion", self.observe_joint_motion)
         _integer("max_steps", self.max_steps, 1)
         _integer("max_sampling_tries", self.max_sampling_tries, 1)
         for name in ("dt", "max_joint_speed", "max_ee_speed", "max_ee_angular_speed", "task_damping",

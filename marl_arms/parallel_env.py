@@ -4,8 +4,10 @@
 Import             ``from marl_arms import parallel_env, env, raw_env``
 Agents             ``arm_0`` (right shoulder), ``arm_1`` (left shoulder)
 Action (each)      ``Box(-1, 1, (7,), float32)``
-Observation        ``Box((38,), float64)``; +6 with ``target="pose"``, +3 with ``observe_target_motion=True``
-State              ``Box((37,), float64)``; +6 with ``target="pose"``, +6 with ``observe_target_motion=True``
+Observation        ``Box((38,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``,
+                   +3 with ``observe_target_motion=True``
+State              ``Box((37,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``,
+                   +6 with ``observe_target_motion=True``
 =================  ==========================================================================================
 
 Two arms with Table 1's kinematics sit on a torso whose shoulders are 0.30 m apart and turned 70° inward, so their
@@ -64,6 +66,10 @@ index    meaning                             unit   range
          ``log(R_t(t+1) Rᵀ)``, base frame
          (norm: the geodesic angle)
 41-43    (pose) ``e / max(|e|, 0.05 rad)``   1      [-1, 1]
+next 14  (``observe_joint_motion``) own      rad/s  ±max_joint_speed
+         joints' velocities over the last          (``absolute``:
+         step ``(q_t - q_{t-1}) / dt``, then       ±range / dt)
+         the other arm's (0 after a reset)
 last 3   (``observe_target_motion``) own     m      [-2, 2]
          target's motion over the next
          step ``l_i(t+2) - l_i(t+1)``, own
@@ -75,6 +81,7 @@ last 3   (``observe_target_motion``) own     m      [-2, 2]
 effectors (20-25), errors target - end effector (26-31), clearance (32), share of the episode left (33), the
 separation direction from arm 0 to arm 1 (34-36; the axis of the closest capsule pair, coal's ``normal``); with
 ``target="pose"`` the rotation errors of arm 0 and arm 1 in the world frame (37-42); with
+``observe_joint_motion=True`` the joint velocities of arm 0 and arm 1 over the last step (the next 14, rad/s); with
 ``observe_target_motion=True`` the target motion ``l(t+2) - l(t+1)`` of arm 0 and arm 1 (world, the last 6).
 
 **Reward of agent i**: the weighted terms of ``config.rewards`` (:mod:`marl_arms.rewards`): its own position error
@@ -111,7 +118,8 @@ Version history: v0 — first release; v0.1 — task ``cross`` (``cross_margin``
 safety cost); v0.2 — flat ``reward/<term>`` infos instead of the nested ``reward_terms``, ``action_mode="task"``
 (``max_ee_speed``, ``max_ee_angular_speed``, ``task_damping``) and ``target="pose"`` (default layouts unchanged);
 v0.3 — ``observe_target_motion`` (opt-in feed-forward slots; default layouts unchanged) and ``cost_shape``;
-v0.4 — ``task_limit_gain`` and the team reward terms ``partner_position_error_*`` (opt-in; defaults unchanged).
+v0.4 — ``task_limit_gain`` and the team reward terms ``partner_position_error_*`` (opt-in; defaults unchanged);
+v0.5 — ``observe_joint_motion`` (opt-in joint-velocity slots; default layouts unchanged).
 """
 
 from __future__ import annotations
@@ -127,7 +135,17 @@ from pettingzoo import ParallelEnv
 from marl_arms.config import EnvConfig
 from marl_arms.costs import safety_cost
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
-from marl_arms.simulator import OBS_DIM, POSE_SLOTS, STATE_DIM, DualArmSim, Episode, observation_dim, state_dim
+from marl_arms.simulator import (
+    JOINT_MOTION_SLOTS,
+    OBS_DIM,
+    POSE_SLOTS,
+    STATE_DIM,
+    DualArmSim,
+    Episode,
+    joint_motion_slots,
+    observation_dim,
+    state_dim,
+)
 
 AGENTS = ("arm_0", "arm_1")
 POS_BOUND = 2.0
@@ -158,6 +176,10 @@ def _observation_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     if config.target == "pose":
         low[OBS_DIM:OBS_DIM + 3], high[OBS_DIM:OBS_DIM + 3] = -math.pi, math.pi  # rotation error
         low[OBS_DIM + 3:OBS_DIM + POSE_SLOTS], high[OBS_DIM + 3:OBS_DIM + POSE_SLOTS] = -1.0, 1.0
+    if config.observe_joint_motion:
+        start = joint_motion_slots(config)[0]
+        high[start:start + JOINT_MOTION_SLOTS] = np.tile(_max_joint_velocity(config), 2)
+        low[start:start + JOINT_MOTION_SLOTS] = -high[start:start + JOINT_MOTION_SLOTS]
     return low, high  # the target motion (observe_target_motion, last slots) stays within POS_BOUND
 
 
@@ -168,7 +190,19 @@ def _state_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     low[33], high[33] = 0.0, 1.0
     if config.target == "pose":
         low[STATE_DIM:STATE_DIM + POSE_SLOTS], high[STATE_DIM:STATE_DIM + POSE_SLOTS] = -math.pi, math.pi
+    if config.observe_joint_motion:
+        start = joint_motion_slots(config)[1]
+        high[start:start + JOINT_MOTION_SLOTS] = np.tile(_max_joint_velocity(config), 2)
+        low[start:start + JOINT_MOTION_SLOTS] = -high[start:start + JOINT_MOTION_SLOTS]
     return low, high
+
+
+def _max_joint_velocity(config: EnvConfig) -> np.ndarray:
+    """The largest joint speed one step can produce (rad/s): ``max_joint_speed``, or a whole joint range per step in
+    ``absolute`` mode, with room for the rounding of ``(q_t - q_{t-1}) / dt``. Shape: (7,)."""
+    if config.action_mode == "absolute":
+        return (JOINT_UPPER - JOINT_LOWER) / config.dt * (1.0 + 1e-9)
+    return np.full(NUM_JOINTS, config.max_joint_speed * (1.0 + 1e-9))
 
 
 def validate_actions(actions: Any, agents: list[str]) -> np.ndarray:

@@ -47,15 +47,28 @@ MOTION_SLOTS = 3
 ``l(t+2) - l(t+1)`` (own base frame), the state's ``2 * 3`` of both arms (world, arm-major)."""
 
 
+JOINT_MOTION_SLOTS = 14
+"""Extra slots of ``observe_joint_motion``, after the pose slots: the observation's own then the other arm's joint
+velocities over the last step (rad/s), the state's arm 0's then arm 1's."""
+
+
+def joint_motion_slots(config: EnvConfig) -> tuple[int, int]:
+    """Where the ``observe_joint_motion`` slots start: ``(in the observation, in the state)``."""
+    pose = POSE_SLOTS if config.target == "pose" else 0
+    return OBS_DIM + pose, STATE_DIM + pose
+
+
 def observation_dim(config: EnvConfig) -> int:
-    """Length of an agent's observation: 38, plus 6 with ``target: pose``, plus 3 with ``observe_target_motion``."""
-    return OBS_DIM + (POSE_SLOTS if config.target == "pose" else 0) + (
+    """Length of an agent's observation: 38, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``,
+    plus 3 with ``observe_target_motion``."""
+    return joint_motion_slots(config)[0] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0) + (
         MOTION_SLOTS if config.observe_target_motion else 0)
 
 
 def state_dim(config: EnvConfig) -> int:
-    """Length of the global state: 37, plus 6 with ``target: pose``, plus 6 with ``observe_target_motion``."""
-    return STATE_DIM + (POSE_SLOTS if config.target == "pose" else 0) + (
+    """Length of the global state: 37, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``, plus 6
+    with ``observe_target_motion``."""
+    return joint_motion_slots(config)[1] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0) + (
         2 * MOTION_SLOTS if config.observe_target_motion else 0)
 
 
@@ -241,6 +254,8 @@ class DualArmSim:
         self.fk = DualArmFK(self.base_poses)
         self.checker = CoalCollisionChecker(config.link_radii)
         self.q = np.zeros((2, NUM_JOINTS))
+        self.joint_velocity = np.zeros((2, NUM_JOINTS))
+        """Joint velocities over the last step, ``(q_t - q_{t-1}) / dt`` (rad/s; 0 after a reset). Shape: (2, 7)."""
         self.t = 0
         self.episode: Episode | None = None
         self.target_pos = np.zeros((config.max_steps + 1, 2, 3))
@@ -345,6 +360,7 @@ class DualArmSim:
         self.episode = episode
         self.t = 0
         self.q = np.array(episode.q0, dtype=np.float64)
+        self.joint_velocity = np.zeros((2, NUM_JOINTS))
         unique = episode.target_q[:1] if self.config.task in STATIC_TASKS else episode.target_q
         tips = forward_kinematics(unique, self.base_poses)[..., -1, :, :]
         tips = np.broadcast_to(tips, (len(episode.target_q), *tips.shape[1:]))
@@ -378,7 +394,7 @@ class DualArmSim:
     def step(self, action: np.ndarray) -> StepResult:
         """Applies ``action`` (shape (2, 7)) and returns the transition's quantities."""
         q, dq, clipped = self.next_q(action)
-        self.q = q
+        self.q, self.joint_velocity = q, dq / self.config.dt
         self.t += 1
         prev_clearance = self.clearance
         self._measure(q)
@@ -413,6 +429,9 @@ class DualArmSim:
             upcoming = now if self.config.task in STATIC_TASKS else rotation_error(
                 self.target_rot[min(self.t + 1, self.config.max_steps)], hand)
             self._state[STATE_DIM:STATE_DIM + POSE_SLOTS] = upcoming.reshape(-1)
+        if self.config.observe_joint_motion:
+            start = joint_motion_slots(self.config)[1]
+            self._state[start:start + JOINT_MOTION_SLOTS] = self.joint_velocity.reshape(-1)
         if self.config.observe_target_motion:
             after = self.target_pos[min(self.t + 2, self.config.max_steps)]
             self._state[-2 * MOTION_SLOTS:] = (after - self.current_target()).reshape(-1)
@@ -428,8 +447,8 @@ class DualArmSim:
         near-contact clearance.
 
         Returns:
-            Shape: (2, 38), plus the rotation errors (6) with ``target: pose``, plus the own target motion (3) with
-            ``observe_target_motion``.
+            Shape: (2, 38), plus the rotation errors (6) with ``target: pose``, plus the joint velocities (14) with
+            ``observe_joint_motion``, plus the own target motion (3) with ``observe_target_motion``.
         """
         out = np.empty((2, observation_dim(self.config)))
         _observe(self._obs_matrix, self._obs_offset, self._state, ERROR_SLOT, FINE_ERROR_RADIUS, CLEARANCE_SLOT,
@@ -438,6 +457,10 @@ class DualArmSim:
             local = self._to_base(self._state[STATE_DIM:STATE_DIM + POSE_SLOTS])
             out[:, OBS_DIM:OBS_DIM + 3] = local
             out[:, OBS_DIM + 3:OBS_DIM + POSE_SLOTS] = fine_error(local, FINE_ORIENT_RADIUS)
+        if self.config.observe_joint_motion:  # own joints' velocities, then the other arm's
+            obs_start, state_start = joint_motion_slots(self.config)
+            velocity = self._state[state_start:state_start + JOINT_MOTION_SLOTS].reshape(2, NUM_JOINTS)
+            out[:, obs_start:obs_start + JOINT_MOTION_SLOTS] = np.concatenate([velocity, velocity[::-1]], 1)
         if self.config.observe_target_motion:
             out[:, -MOTION_SLOTS:] = self._to_base(self._state[-2 * MOTION_SLOTS:])
         return out

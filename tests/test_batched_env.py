@@ -62,6 +62,15 @@ def test_equal_to_parallel_env_with_target_motion(task: str, target: str, dtype:
     _check_equal(task, "delta", dtype, tol, "torch", target=target, observe_target_motion=True)
 
 
+@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
+@pytest.mark.parametrize("task, target, action_mode",
+                         [("reach", "position", "delta"), ("cross", "position", "absolute"), ("track", "pose", "task")])
+def test_equal_to_parallel_env_with_joint_motion(task: str, target: str, action_mode: str, dtype: torch.dtype,
+                                                  tol: float) -> None:
+    _check_equal(task, action_mode, dtype, tol, "torch", target=target, observe_joint_motion=True,
+                 observe_target_motion=task == "track")
+
+
 @pytest.mark.parametrize("task", ["reach", "cross"])
 def test_equal_to_parallel_env_with_the_hinge_cost(task: str) -> None:
     _check_equal(task, "delta", torch.float64, 1e-9, "torch", cost_shape="hinge", cost_margin=0.05)

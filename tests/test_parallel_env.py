@@ -175,6 +175,35 @@ def test_target_motion_is_zero_on_static_tasks():
     parallel_api_test(parallel_env(task="track", observe_target_motion=True, max_steps=30), num_cycles=40)
 
 
+@pytest.mark.parametrize("target, action_mode", [("position", "delta"), ("pose", "delta"), ("position", "absolute")])
+def test_joint_motion_slots_hold_the_last_steps_joint_velocities(target, action_mode):
+    e = parallel_env(task="reach", target=target, action_mode=action_mode, observe_joint_motion=True, max_steps=20)
+    plain = parallel_env(task="reach", target=target, action_mode=action_mode, max_steps=20)
+    obs, _ = e.reset(seed=3)
+    plain_obs, _ = plain.reset(seed=3)
+    start, size = 38 + (6 if target == "pose" else 0), 14
+    assert obs["arm_0"].shape == e.observation_space("arm_0").shape == (start + size,)
+    assert e.state().shape == e.state_space.shape == (37 + (start - 38) + size,)
+    assert not obs["arm_0"][start:].any() and not e.state()[-size:].any()  # at rest after the reset
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q_before = e.sim.q.copy()
+        actions = {a: rng.uniform(-1.5, 1.5, 7).astype(np.float32) for a in e.agents}  # some clip
+        obs, *_ = e.step(actions)
+        plain_obs, *_ = plain.step(actions)
+        velocity = (e.sim.q - q_before) / e.config.dt  # (2, 7)
+        np.testing.assert_allclose(e.state()[-size:], velocity.reshape(-1), atol=1e-9)
+        for i, agent in enumerate(e.possible_agents):
+            np.testing.assert_allclose(obs[agent][start:], np.concatenate([velocity[i], velocity[1 - i]]), atol=1e-9)
+            np.testing.assert_array_equal(obs[agent][:start], plain_obs[agent])  # the other slots: the plain layout
+            assert e.observation_space(agent).contains(obs[agent])
+    assert np.abs(velocity).max() > 0.5 * (e.config.max_joint_speed if action_mode == "delta" else 1.0)
+
+
+def test_joint_motion_env_passes_the_api_test():
+    parallel_api_test(parallel_env(task="reach", observe_joint_motion=True, max_steps=30), num_cycles=40)
+
+
 def test_truncation_at_max_steps(small_env):
     small_env.reset(seed=0)
     for t in range(small_env.config.max_steps):
@@ -247,6 +276,7 @@ def test_bad_action_is_rejected_and_changes_nothing(actions, message):
     ({"local_ratio": 1.5}, "local_ratio.*\\[0, 1\\].*1.5"),
     ({"local_ratio": -0.5}, "local_ratio.*>= 0.*-0.5"),
     ({"observe_target_motion": "yes"}, "observe_target_motion.*true or false.*'yes'"),
+    ({"observe_joint_motion": 1}, "observe_joint_motion.*true or false.*1"),
     ({"cost_shape": "square"}, "cost_shape.*indicator.*hinge.*square"),
     ({"cost_shape": "hinge", "cost_margin": 0.0}, "hinge.*cost_margin > 0.*0.0"),
     ({"max_steps": 0}, "max_steps.*>= 1"),
