@@ -29,7 +29,7 @@ env:
   task: reach
   target: position
   observe_target_motion: false
-  observe_joint_motion: false
+  observe_joint_motion: true
   max_steps: 100
   dt: 0.05
   action_mode: delta

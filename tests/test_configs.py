@@ -94,12 +94,20 @@ def default_and_record(trainer: str, task: str, record: str) -> tuple[dict, dict
     return default, ran
 
 
-def test_the_main_job_trains_the_config_of_its_entropy_rows():
-    """``python scripts/train_marl.py`` runs the config of ``shield_reach_ent005_seed*`` (entropy bonus 0.005) but
-    for budget, seed, threads and precision; the other trainers keep 0.002 on reach."""
+def test_the_main_job_trains_the_config_of_its_joint_velocity_rows():
+    """``python scripts/train_marl.py`` runs the config of ``shield_reach_jointvel_seed*`` (joint velocities in the
+    observation) but for budget, seed, threads and precision, and that of ``shield_reach_ent005_seed*`` (entropy
+    bonus 0.005, the rows it is measured against) but for the observation; the other trainers keep the default
+    layout and 0.002 on reach."""
+    for seed in (0, 1):
+        default, ran = default_and_record("mappo_shield", "reach", f"shield_reach_jointvel_seed{seed}")
+        assert ran == default and ran["env"]["observe_joint_motion"] is True
     for seed in (0, 1, 2, 3):
         default, ran = default_and_record("mappo_shield", "reach", f"shield_reach_ent005_seed{seed}")
+        default["env"]["observe_joint_motion"] = False
         assert ran == default
+    assert default_config("mappo", "reach")["env"]["observe_joint_motion"] is False
+    assert default_config("mappo_shield", "cross")["env"]["observe_joint_motion"] is False
     assert default_config("mappo", "reach")["runner"]["algorithm"]["entropy_coef"] == 0.002
     assert default_config("mappo_shield", "track")["runner"]["algorithm"]["entropy_coef"] == 0.002
 

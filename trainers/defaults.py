@@ -98,6 +98,21 @@ AVX2 CPU (520 iterations, one seed) a trade: the mean lower (4.02 against 4.40 m
 0.92). The other trainers' reach configs keep 0.002: unmeasured there."""
 
 
+DISTILLED_OBSERVATION = {"reach": {"observe_joint_motion": True}}
+"""Observation options of the shield-distilled trainers per task (env fields; the others keep the default layout).
+On reach (the main job), both arms' joint velocities over the last step (``observe_joint_motion``, 14 more slots):
+mean final error alone 2.68 / 3.13 mm on 10,000 episodes at seeds 0 / 1 against 3.67 / 3.58, median 0.65 / 0.70
+against 0.76 / 0.72 mm, 98.4 / 98.1 % within 10 mm against 97.6 / 97.8, 4 + 3 inter-arm contacts against 2 + 2
+(an AVX2 CPU with the fp32 update, the main job's 856 iterations; README "Joint velocities in the observation").
+The other trainers are unmeasured with it."""
+
+
+def env_options(trainer: str, task: str) -> dict[str, Any]:
+    """Env fields that ``trainer`` sets on ``task`` beyond the task's budget and reward (see
+    :data:`DISTILLED_OBSERVATION`)."""
+    return dict(DISTILLED_OBSERVATION.get(task, {})) if trainer in DISTILLED else {}
+
+
 def entropy_coef(trainer: str, task: str) -> float:
     """PPO's entropy bonus for ``trainer`` on ``task``."""
     if trainer in DISTILLED:
@@ -170,7 +185,8 @@ def filter_training(trainer: str, task: str) -> dict[str, Any]:
 
 def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any]:
     """The full default train config for ``trainer`` on ``task`` (a plain dict, see :class:`TrainConfig`)."""
-    env = EnvConfig(task=task, max_steps=TASK_BUDGETS[task]["max_steps"], rewards=task_rewards(task)).to_dict()
+    env = EnvConfig(task=task, max_steps=TASK_BUDGETS[task]["max_steps"], rewards=task_rewards(task),
+                    **env_options(trainer, task)).to_dict()
     return {
         "trainer": trainer,
         "seed": 0,
