@@ -103,8 +103,8 @@ DISTILLED_OBSERVATION = {"reach": {"observe_joint_motion": True}}
 On reach (the main job), both arms' joint velocities over the last step (``observe_joint_motion``, 14 more slots):
 mean final error alone 2.68 / 3.13 mm on 10,000 episodes at seeds 0 / 1 against 3.67 / 3.58, median 0.65 / 0.70
 against 0.76 / 0.72 mm, 98.4 / 98.1 % within 10 mm against 97.6 / 97.8, 4 + 3 inter-arm contacts against 2 + 2
-(an AVX2 CPU with the fp32 update, the main job's 856 iterations; README "Joint velocities in the observation").
-The other trainers are unmeasured with it."""
+(an AVX2 CPU with the fp32 update, the main job's 856 iterations; README "Joint velocities in the observation and
+a coarse pull"). The other trainers are unmeasured with it."""
 
 
 def env_options(trainer: str, task: str) -> dict[str, Any]:
