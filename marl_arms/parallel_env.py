@@ -176,10 +176,7 @@ def _observation_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     if config.target == "pose":
         low[OBS_DIM:OBS_DIM + 3], high[OBS_DIM:OBS_DIM + 3] = -math.pi, math.pi  # rotation error
         low[OBS_DIM + 3:OBS_DIM + POSE_SLOTS], high[OBS_DIM + 3:OBS_DIM + POSE_SLOTS] = -1.0, 1.0
-    if config.observe_joint_motion:
-        start = joint_motion_slots(config)[0]
-        high[start:start + JOINT_MOTION_SLOTS] = np.tile(_max_joint_velocity(config), 2)
-        low[start:start + JOINT_MOTION_SLOTS] = -high[start:start + JOINT_MOTION_SLOTS]
+    _bound_joint_motion(config, joint_motion_slots(config)[0], low, high)
     return low, high  # the target motion (observe_target_motion, last slots) stays within POS_BOUND
 
 
@@ -190,19 +187,22 @@ def _state_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     low[33], high[33] = 0.0, 1.0
     if config.target == "pose":
         low[STATE_DIM:STATE_DIM + POSE_SLOTS], high[STATE_DIM:STATE_DIM + POSE_SLOTS] = -math.pi, math.pi
-    if config.observe_joint_motion:
-        start = joint_motion_slots(config)[1]
-        high[start:start + JOINT_MOTION_SLOTS] = np.tile(_max_joint_velocity(config), 2)
-        low[start:start + JOINT_MOTION_SLOTS] = -high[start:start + JOINT_MOTION_SLOTS]
+    _bound_joint_motion(config, joint_motion_slots(config)[1], low, high)
     return low, high
 
 
-def _max_joint_velocity(config: EnvConfig) -> np.ndarray:
-    """The largest joint speed one step can produce (rad/s): ``max_joint_speed``, or a whole joint range per step in
-    ``absolute`` mode, with room for the rounding of ``(q_t - q_{t-1}) / dt``. Shape: (7,)."""
+def _bound_joint_motion(config: EnvConfig, start: int, low: np.ndarray, high: np.ndarray) -> None:
+    """Bounds the ``observe_joint_motion`` slots from ``start`` on (when they are on) by the largest joint speed one
+    step can produce: ``max_joint_speed``, or a whole joint range per step in ``absolute`` mode (rad/s), with room
+    for the rounding of ``(q_t - q_{t-1}) / dt``."""
+    if not config.observe_joint_motion:
+        return
     if config.action_mode == "absolute":
-        return (JOINT_UPPER - JOINT_LOWER) / config.dt * (1.0 + 1e-9)
-    return np.full(NUM_JOINTS, config.max_joint_speed * (1.0 + 1e-9))
+        speed = (JOINT_UPPER - JOINT_LOWER) / config.dt
+    else:
+        speed = np.full(NUM_JOINTS, config.max_joint_speed)
+    high[start:start + JOINT_MOTION_SLOTS] = np.tile(speed * (1.0 + 1e-9), 2)
+    low[start:start + JOINT_MOTION_SLOTS] = -high[start:start + JOINT_MOTION_SLOTS]
 
 
 def validate_actions(actions: Any, agents: list[str]) -> np.ndarray:
