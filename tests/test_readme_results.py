@@ -1,5 +1,6 @@
-"""The README's run tables are what ``scripts/summarize_runs.py``, ``scripts/error_tails.py --markdown`` and
-``scripts/stall_rescue.py --markdown`` write from ``results/``."""
+"""The run tables of the README and ``docs/results/*.md`` are what ``scripts/summarize_runs.py``,
+``scripts/error_tails.py --markdown`` and ``scripts/stall_rescue.py --markdown`` write from ``results/``: each file
+holds the output of every command it quotes."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 sys.path.insert(0, str(ROOT / "scripts"))
 
 import error_tails  # noqa: E402
@@ -17,38 +19,44 @@ import stall_rescue  # noqa: E402
 import summarize_runs  # noqa: E402
 
 
+def quoted(pattern: str) -> list[tuple[str, str, object]]:
+    """``(file name, its text, match)`` for every match of ``pattern`` in the README and the docs."""
+    found = []
+    for doc in DOCS:
+        text = doc.read_text(encoding="utf-8")
+        found += [(doc.name, text, match) for match in re.findall(pattern, text)]
+    return found
+
+
 def test_readme_run_tables_match_results():
-    readme = (ROOT / "README.md").read_text()
-    commands = re.findall(r"`python scripts/summarize_runs.py ((?:--track |--cross |--accuracy )?(?:--eval-file \S+ )?"
-                          r"(?:results/run_records/\S+\s*)+)`", readme)
-    assert commands, "the README quotes no summarize_runs command"
-    for command in commands:
+    commands = quoted(r"`python scripts/summarize_runs.py ((?:--track |--cross |--accuracy )?(?:--eval-file \S+ )?"
+                      r"(?:results/run_records/\S+\s*)+)`")
+    assert commands, "the docs quote no summarize_runs command"
+    for name, text, command in commands:
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
             summarize_runs.main([p if not p.startswith("results/") else str(ROOT / p) for p in command.split()])
         for line in out.getvalue().splitlines():
-            assert line in readme, f"README differs from `summarize_runs.py {command}`: missing {line!r}"
+            assert line in text, f"{name} differs from `summarize_runs.py {command}`: missing {line!r}"
 
 
 def test_readme_error_tail_tables_match_results():
-    readme = (ROOT / "README.md").read_text()
-    commands = re.findall(r"`python scripts/error_tails.py --markdown (results/\S+) (results/\S+)`", readme)
-    assert commands, "the README quotes no error_tails --markdown command"
-    for alone, behind in commands:
+    commands = quoted(r"`python scripts/error_tails.py --markdown (results/\S+) (results/\S+)`")
+    assert commands, "the docs quote no error_tails --markdown command"
+    for name, text, (alone, behind) in commands:
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
             error_tails.main(["--markdown", str(ROOT / alone), str(ROOT / behind)])
         for line in out.getvalue().splitlines():
-            assert line in readme, f"README differs from `error_tails.py --markdown {alone} {behind}`: {line!r}"
+            assert line in text, f"{name} differs from `error_tails.py --markdown {alone} {behind}`: {line!r}"
 
 
 def test_readme_stall_rescue_tables_match_results():
-    readme = (ROOT / "README.md").read_text()
-    commands = re.findall(r"`python scripts/stall_rescue.py --markdown ((?:results/\S+\s*)+)`", readme)
-    assert commands, "the README quotes no stall_rescue --markdown command"
-    for command in commands:
+    commands = quoted(r"`python scripts/stall_rescue.py --markdown ((?:results/\S+\s*)+)`")
+    assert commands, "the docs quote no stall_rescue --markdown command"
+    for name, text, command in commands:
         for line in stall_rescue.markdown([str(ROOT / p) for p in command.split()]).splitlines():
-            assert line in readme, f"README differs from `stall_rescue.py --markdown {command}`: missing {line!r}"
+            assert line in text, f"{name} differs from `stall_rescue.py --markdown {command}`: missing {line!r}"
 
 
 def test_readme_comparison_tables_match_results():

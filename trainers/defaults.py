@@ -31,7 +31,7 @@ LAGRANGIAN = {"class_name": "trainers.ppo_lagrangian:PPOLagrangian", "cost_limit
               "lagrangian_lr": 0.05, "lagrangian_max": None, "cost_value_loss_coef": 1.0}
 """``mappo_lagrangian``'s algorithm settings beside PPO's: at most 0.05 near-contact steps per episode on average
 (at 0.5 the stochastic policy met the limit within 20 iterations of a cross run and λ decayed to 0, leaving MAPPO with
-an unused cost critic; 0.05 keeps λ active on reach and cross, README "Constrained MAPPO")."""
+an unused cost critic; 0.05 keeps λ active on reach and cross, docs/results/crossing-and-constrained-mappo.md)."""
 
 MAIN_JOB = "mappo_shield"
 """The trainer of the main job (``python scripts/train_marl.py`` with no ``--trainer``): MAPPO with shield
@@ -46,12 +46,13 @@ SHIELD_DISTILLATION = {"class_name": "trainers.ppo_shield:PPOShieldDistillation"
 """``mappo_shield``'s algorithm settings beside PPO's. At 1000 the term's gradient is of the order of PPO's clipped
 one while the filter changes ~0.1 % of the mean actions; the targets keep 10 mm above D (the in-the-loop filter 3 mm),
 so that the policy's imitation error does not use up the clearance: 4-9x fewer collisions of the policy alone on
-10,000 reach episodes than with the filter's own 3 mm (README "Shield distillation")."""
+10,000 reach episodes than with the filter's own 3 mm (docs/results/shield-distillation.md)."""
 
 SHIELD_MARGIN = {"reach": 0.01, "cross": None, "track": 0.01}
 """``shield_margin`` of shield distillation per task: 10 mm on reach and track; on cross the filter's own 3 mm (null),
 where passing the other arm needs the closeness: with 10 mm the cross runs lost 2-4 points of episode success at
-both seeds (85.1 / 87.2 % against 89.6 / 89.3 %, README "A wider margin for the targets")."""
+both seeds (85.1 / 87.2 % against 89.6 / 89.3 %, docs/results/shield-distillation.md "A wider margin for the
+targets")."""
 
 TASK_BUDGETS = {"reach": {"iterations": 1500, "max_steps": 100}, "cross": {"iterations": 1500, "max_steps": 100},
                 "track": {"iterations": 1500, "max_steps": 100}}
@@ -65,8 +66,8 @@ to rest nearer the other arm than the successful ones (median clearance 71-88 mm
 against 117-121): the lagging arm gives up passing it. Both changes: 92.7 / 88.1 % episode success at seeds 0 / 1
 against 83.3 / 82.8 % (fp32 update, same iterations; 86.2 / 90.4 % at seeds 2 / 3), 0.1-0.3 % collisions of the
 policy alone at the four seeds against 0.2 / 0.1 %, none behind the filter; with a 20 mm hinge as successful
-(92.0 / 89.0 %) but 0.6 / 0.3 % collisions; without the hinge at all 88.5 / 87.8 % (README "What holds the stalled
-arm back")."""
+(92.0 / 89.0 %) but 0.6 / 0.3 % collisions; without the hinge at all 88.5 / 87.8 %
+(docs/results/shield-distillation.md "What holds the stalled arm back")."""
 
 
 def task_rewards(task: str) -> dict[str, dict[str, float]]:
@@ -85,15 +86,15 @@ cross episodes on the own side)."""
 ENTROPY_COEF = {"reach": 0.002, "cross": 0.01, "track": 0.002}
 """PPO's entropy bonus per task. On cross, 0.01 instead of 0.002: more exploration while the arms learn how to pass
 each other. mappo_shield, 30 mm hinge: episode success alone 93.9 / 95.0 / 92.8 / 95.5 % at seeds 0-3 against
-92.7 / 88.1 / 86.2 / 90.4 % (fp32 update, same iterations), collisions alone 0.1-0.4 % (README "More exploration on
-the crossing task")."""
+92.7 / 88.1 / 86.2 / 90.4 % (fp32 update, same iterations), collisions alone 0.1-0.4 %
+(docs/results/shield-distillation.md "More exploration on the crossing task")."""
 
 DISTILLED_ENTROPY_COEF = {"reach": 0.005}
 """The entropy bonus of the shield-distilled trainers where it differs from :data:`ENTROPY_COEF`. On reach (the main
 job), 0.005: mean final error alone 3.67 / 3.58 / 2.92 / 3.44 mm on 10,000 episodes at seeds 0-3 against 4.16 /
 4.14 / 3.60 / 4.05 (an AVX2 CPU with the fp32 update, the 856 iterations of the main job's 13 minutes on its AVX-512
 machine), the median within 0.08 mm, but 18 inter-arm contacts in the 40,000 episodes against 11 (not shown to be a
-difference; README "More exploration on the reach task"). At the 13-minute limit of the
+difference; docs/results/reach.md "More exploration on the reach task"). At the 13-minute limit of the
 AVX2 CPU (520 iterations, one seed) a trade: the mean lower (4.02 against 4.40 mm), the median higher (1.14 against
 0.92). The other trainers' reach configs keep 0.002: unmeasured there."""
 
@@ -103,8 +104,8 @@ DISTILLED_OBSERVATION = {"reach": {"observe_joint_motion": True}}
 On reach (the main job), both arms' joint velocities over the last step (``observe_joint_motion``, 14 more slots):
 mean final error alone 2.68 / 3.13 mm on 10,000 episodes at seeds 0 / 1 against 3.67 / 3.58, median 0.65 / 0.70
 against 0.76 / 0.72 mm, 98.4 / 98.1 % within 10 mm against 97.6 / 97.8, 4 + 3 inter-arm contacts against 2 + 2
-(an AVX2 CPU with the fp32 update, the main job's 856 iterations; README "Joint velocities in the observation and
-a coarse pull"). The other trainers are unmeasured with it."""
+(an AVX2 CPU with the fp32 update, the main job's 856 iterations; docs/results/reach.md "Joint velocities in the
+observation and a coarse pull"). The other trainers are unmeasured with it."""
 
 
 def env_options(trainer: str, task: str) -> dict[str, Any]:

@@ -2,8 +2,9 @@
 
 A constant bonus trades the crossing task's exploration against the reach task's last millimetre: at 0.01 the reach
 policy's action std stays near 0.3-0.4 instead of shrinking to 0.06, the failed tail gets shorter and the typical
-episode less exact (README, "More exploration on the reach task"). The schedule starts at ``entropy_coef`` (rsl-rl's
-key), goes linearly to ``entropy_coef_final`` over ``entropy_decay_updates`` PPO updates, and stays there. It counts
+episode less exact (docs/results/reach.md, "More exploration on the reach task"). The schedule starts at
+``entropy_coef`` (rsl-rl's key), goes linearly to ``entropy_coef_final`` over ``entropy_decay_updates`` PPO updates,
+and stays there. It counts
 updates, not minutes, so a run stopped early by its time limit has followed the same schedule up to where it stopped.
 """
 
