@@ -24,6 +24,7 @@ eval_seed: 10000
 train_safety_filter: true
 safety_filter_weight: -5.0
 safety_filter_margin: 0.003
+unfiltered_share: 0.0
 eval_safety_filter: true
 env:
   task: reach

@@ -127,10 +127,14 @@ def check_cross_share(config: EnvConfig, share: float) -> None:
                          f"task={config.task!r}; set cross_share=0 (or task=cross for crossing episodes only)")
 
 
-def check_training_filter(margin: float | None, weight: float) -> None:
+def check_training_filter(margin: float | None, weight: float, unfiltered_share: float = 0.0) -> None:
     """Raises ``ValueError`` naming a bad in-the-loop safety filter setting (see :class:`BatchedDualArmEnv`)."""
     if margin is not None:
         check_safety_filter(margin)
+    _check_share("unfiltered_share", unfiltered_share)
+    if unfiltered_share and margin is None:
+        raise ValueError(f"unfiltered_share={unfiltered_share!r} is a share of the envs with the filter in the loop, "
+                         "and there is none: set safety_filter_margin (e.g. 0.003) or unfiltered_share to 0")
     if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not math.isfinite(weight):
         raise ValueError(f"safety_filter_weight must be a finite number, got {weight!r}")
     if weight and margin is None:
@@ -298,6 +302,10 @@ class BatchedDualArmEnv:
         safety_filter_weight: Reward per step and agent times the share of motion the filter took away, averaged over
             both arms (a shared term like the collision penalty; the sign lives in the weight, e.g. -2). Reported in
             ``info["reward_terms"]["safety_filter"]``.
+        unfiltered_share: With the filter in the loop, the share of the envs (the first ``round(share · N)``) that
+            step their actions as given, with no filter penalty: the policy meets its own contacts there, which the
+            filter keeps out of every other env. :meth:`filter_actions` still answers for them (the targets of shield
+            distillation). 0 (default): the filter acts in every env.
     """
 
     def __init__(self, config: EnvConfig | dict | None, num_envs: int, device: str | torch.device = "cpu",
@@ -305,7 +313,8 @@ class BatchedDualArmEnv:
                  compile: bool = False, close_start_share: float = 0.0, close_start_clearance: float = 0.1,
                  safety_filter_margin: float | None = None, safety_filter_weight: float = 0.0,
                  cross_share: float = 0.0, replay_share: float = 0.0, replay_capacity: int = 4096,
-                 close_target_share: float = 0.0, close_target_clearance: float = 0.08) -> None:
+                 close_target_share: float = 0.0, close_target_clearance: float = 0.08,
+                 unfiltered_share: float = 0.0) -> None:
         self.config = config if isinstance(config, EnvConfig) else EnvConfig.from_dict(config)
         check_close_starts(self.config, close_start_share, close_start_clearance)
         check_close_starts(self.config, close_target_share, close_target_clearance, what="target")
@@ -313,9 +322,10 @@ class BatchedDualArmEnv:
         check_replay(self.config.task, replay_share, replay_capacity)
         self.replay_share = float(replay_share)
         self.cross_share = float(cross_share)
-        check_training_filter(safety_filter_margin, safety_filter_weight)
+        check_training_filter(safety_filter_margin, safety_filter_weight, unfiltered_share)
         self.safety_filter_margin = None if safety_filter_margin is None else float(safety_filter_margin)
         self.safety_filter_weight = float(safety_filter_weight)
+        self.unfiltered_share = float(unfiltered_share)
         self._pairs = speed_pairs(DEFAULT_LEVELS)
         self.close_start_share, self.close_start_clearance = float(close_start_share), float(close_start_clearance)
         self.close_target_share = float(close_target_share)
@@ -328,6 +338,8 @@ class BatchedDualArmEnv:
             raise ValueError(f"collision_backend must be one of {list(COLLISION_BACKENDS)}, got {collision_backend!r}")
         self.num_envs, self.device, self.dtype = num_envs, torch.device(device), dtype
         self.collision_backend = collision_backend
+        self._unfiltered = torch.arange(num_envs, device=self.device) < round(self.unfiltered_share * num_envs)
+        """Envs that step without the in-loop filter (``unfiltered_share``). Shape: (N,), bool."""
         self.max_steps = self.config.max_steps
         self._setup_constants()
         self.replay = FailureReplay(replay_capacity, dtype, self.device) if self.replay_share else None
@@ -789,6 +801,15 @@ class BatchedDualArmEnv:
         back = back / back.abs().amax(-1, keepdim=True).clamp_min(1.0)
         return torch.where(changed[:, None, None], back, actions), changed
 
+    def _filter_in_loop(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`filter_actions` in every env but the ``unfiltered_share`` ones, which keep their actions and no
+        slowdown. Shapes: actions (N, 2, 7) in and out, slowdown (N, 2)."""
+        filtered, slowdown, _ = self.filter_actions(actions)
+        if not self.unfiltered_share:
+            return filtered, slowdown
+        keep = self._unfiltered[:, None, None]
+        return torch.where(keep, actions, filtered), slowdown.masked_fill(keep[..., 0], 0.0)
+
     def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
         """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""
         actions = self.check_actions(actions)
@@ -796,7 +817,7 @@ class BatchedDualArmEnv:
             actions = self._task_fn(self.q, actions)
         slowdown = None
         if self.safety_filter_margin is not None:
-            actions, slowdown, _ = self.filter_actions(actions)
+            actions, slowdown = self._filter_in_loop(actions)
         previous_q = self._q
         (self._q, self.t, self._ee, self.clearance, self._self_d, self._sep, pos_error, reward, terms, clipped,
          hand_rot, orient) = self._transition_fn(actions)

@@ -48,6 +48,7 @@ def test_env_yaml_equals_env_defaults():
     ("replay_capacity=0", "replay_capacity must be an integer >= 1, got 0"),
     ("safety_filter_margin=0.2", r"safety filter margin must be a number in \[0, 0.1\] m, got 0.2"),
     ("safety_filter_weight=inf", "safety_filter_weight must be of type float"),
+    ("unfiltered_share=1.2", r"unfiltered_share must be a number in \[0, 1\], got 1.2"),
     ("torch_threads=-1", "torch_threads must be >= 0.*-1"),
     ("compile_env=maybe", "compile_env must be of type bool"),
     ("env.cost_margin=-0.01", "cost_margin.*>= 0.*-0.01"),

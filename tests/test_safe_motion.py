@@ -118,6 +118,27 @@ def test_training_filter_makes_the_evaluation_filters_choice(action_mode: str) -
     assert slowed >= 5  # the test has teeth: the reckless actions were stopped
 
 
+def test_unfiltered_envs_step_as_without_the_filter_the_others_as_with_it() -> None:
+    """``unfiltered_share``: the first round(share · N) envs step their own actions (no filter, no penalty), the rest
+    exactly as in an env with the filter everywhere."""
+    kw = {"dtype": torch.float64, "seed": 3, "close_start_share": 1.0, "close_start_clearance": 0.05}
+    config = EnvConfig(max_steps=25)
+    free, shielded = BatchedDualArmEnv(config, 8, **kw), BatchedDualArmEnv(config, 8, safety_filter_margin=0.003,
+                                                                           safety_filter_weight=-1.0, **kw)
+    mixed = BatchedDualArmEnv(config, 8, safety_filter_margin=0.003, safety_filter_weight=-1.0, unfiltered_share=0.3,
+                              **kw)
+    below_d = 0
+    for a in _bang_bang(config.max_steps - 1, 0):
+        actions = torch.as_tensor(np.broadcast_to(a, (8, 2, 7)).copy())
+        steps = [env.step(actions) for env in (free, shielded, mixed)]
+        torch.testing.assert_close(mixed.q[:2], free.q[:2])  # round(0.3 · 8) = 2 envs unfiltered
+        torch.testing.assert_close(mixed.q[2:], shielded.q[2:])
+        torch.testing.assert_close(steps[2].reward[:2], steps[0].reward[:2])  # no filter penalty where it is off
+        assert not steps[2].info["safety_filter_slowdown"][:2].any()
+        below_d += int((steps[2].info["clearance"][:2] < config.collision_threshold).sum())
+    assert below_d > 0 and not (mixed.q[:2] == shielded.q[:2]).all()  # the test has teeth: the filter would act
+
+
 def test_training_filter_off_by_default_leaves_the_step_alone() -> None:
     env = BatchedDualArmEnv(None, 4, seed=0)
     step = env.step(torch.zeros(4, 2, 7))
@@ -128,6 +149,8 @@ def test_training_filter_off_by_default_leaves_the_step_alone() -> None:
     ({"safety_filter_margin": 0.5}, r"margin must be a number in \[0, 0.1\] m, got 0.5"),
     ({"safety_filter_weight": -1.0}, "safety_filter_weight=-1.0 needs the filter in the loop"),
     ({"safety_filter_margin": 0.003, "safety_filter_weight": float("nan")}, "safety_filter_weight must be a finite"),
+    ({"unfiltered_share": 0.5}, r"unfiltered_share=0.5 is a share of the envs with the filter in the loop"),
+    ({"safety_filter_margin": 0.003, "unfiltered_share": 1.5}, r"unfiltered_share must be a number in \[0, 1\]"),
 ])
 def test_bad_training_filter_arguments(kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):

@@ -135,9 +135,10 @@ def test_close_start_curriculum_reaches_the_training_env():
 
 def test_safety_filter_reaches_the_training_env():
     values = apply_overrides(default_config(), ["num_envs=8", "train_safety_filter=true", "safety_filter_margin=0.005",
-                                                "safety_filter_weight=-1.5"])
+                                                "safety_filter_weight=-1.5", "unfiltered_share=0.25"])
     env = build_runner(TrainConfig.from_dict(values), None, "cpu", 0).env.env
-    assert (env.safety_filter_margin, env.safety_filter_weight) == (0.005, -1.5)
+    assert (env.safety_filter_margin, env.safety_filter_weight, env.unfiltered_share) == (0.005, -1.5, 0.25)
+    assert int(env._unfiltered.sum()) == 2
 
 
 def test_bf16_falls_back_to_fp32_only_where_the_device_lacks_native_bf16(capsys):

@@ -78,6 +78,10 @@ class TrainConfig:
     """Clearance the safety filter keeps above D (m), in training and in the filtered evaluation."""
     safety_filter_weight: float = 0.0
     """Reward weight of the share of motion the in-the-loop filter took away (shared by both agents; e.g. -2)."""
+    unfiltered_share: float = 0.0
+    """With ``train_safety_filter``: the share of the training envs that step without the filter (the policy meets
+    its own contacts there; shield distillation still learns the filter's answers in them). 0: the filter acts in
+    every env."""
     residual_base: str | None = None
     """Residual policy learning (:mod:`marl_arms.residual`): the classical controller the agents' actions are added
     to (``tracker``: :mod:`marl_arms.tracker`), or null (the actions are the env's own). Multi-agent trainers only."""
@@ -158,7 +162,7 @@ class TrainConfig:
                              f"got trainer='joint'; set residual_base: null")
         check_safety_filter(self.safety_filter_margin)
         check_training_filter(self.safety_filter_margin if self.train_safety_filter else None,
-                              self.safety_filter_weight)
+                              self.safety_filter_weight, self.unfiltered_share)
         validate_runner(self.runner)
         self._check_shield_distillation()
 

@@ -213,6 +213,7 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "eval_seed": 10_000,
         **filter_training(trainer, task),
         "safety_filter_margin": 0.003,
+        "unfiltered_share": 0.0,
         "eval_safety_filter": True,
         "env": env,
         "runner": default_runner(trainer, task),

@@ -166,7 +166,8 @@ def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: i
                             close_target_clearance=config.close_target_clearance,
                             replay_share=config.replay_share, replay_capacity=config.replay_capacity,
                             safety_filter_margin=config.safety_filter_margin if config.train_safety_filter else None,
-                            safety_filter_weight=config.safety_filter_weight)
+                            safety_filter_weight=config.safety_filter_weight,
+                            unfiltered_share=config.unfiltered_share)
     make_vec_env = trainer_module(config.trainer).make_vec_env
     if config.residual_base is None:
         vec_env = make_vec_env(env)
