@@ -105,7 +105,8 @@ On reach (the main job), both arms' joint velocities over the last step (``obser
 mean final error alone 2.68 / 3.13 mm on 10,000 episodes at seeds 0 / 1 against 3.67 / 3.58, median 0.65 / 0.70
 against 0.76 / 0.72 mm, 98.4 / 98.1 % within 10 mm against 97.6 / 97.8, 4 + 3 inter-arm contacts against 2 + 2
 (an AVX2 CPU with the fp32 update, the main job's 856 iterations; docs/results/reach.md "Joint velocities in the
-observation and a coarse pull"). The other trainers are unmeasured with it."""
+observation and a coarse pull"); at seeds 2 / 3 3.15 / 2.45 mm against 2.92 / 3.44 ("The joint-velocity default at
+four seeds"). The other trainers are unmeasured with it."""
 
 
 def env_options(trainer: str, task: str) -> dict[str, Any]:
