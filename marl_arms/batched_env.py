@@ -397,6 +397,12 @@ class BatchedDualArmEnv:
         self._touched = torch.zeros(n, dtype=torch.bool, device=self.device) if replay else None
 
     @property
+    def unfiltered(self) -> torch.Tensor:
+        """Envs that step without the in-loop filter (the first ``round(unfiltered_share · N)``; all False when
+        ``unfiltered_share`` is 0). Shape: (N,), bool."""
+        return self._unfiltered
+
+    @property
     def q(self) -> torch.Tensor:
         """Joint angles of both arms (rad); a view, writable. Shape: (N, 2, 7)."""
         return self._q.permute(2, 1, 0)

@@ -76,6 +76,8 @@ def step_log(env: BatchedDualArmEnv, step: BatchedStep) -> dict[str, torch.Tenso
     log = {f"Reward/{name}": value.mean() for name, value in info["reward_terms"].items()}
     log["Metrics/pos_error_mm"] = 1000.0 * info["pos_error"].mean()
     log["Metrics/collision_rate"] = info["collision"].to(env.dtype).mean()
+    if env.unfiltered_share:  # the envs without the in-loop filter: the only ones that can go below D
+        log["Metrics/collision_rate_unfiltered"] = info["collision"][env.unfiltered].to(env.dtype).mean()
     log["Metrics/cost"] = info["cost"].mean()
     log["Metrics/clearance_mean_m"] = info["clearance"].mean()
     if "safety_filter_slowdown" in info:  # share of env-steps the in-the-loop safety filter changed

@@ -44,6 +44,14 @@ def test_trainer_smoke_run(trainer, tmp_path):
     assert list(tmp_path.glob("events.out.tfevents*")), "TensorBoard logs missing"
 
 
+def test_the_progress_line_gives_the_collisions_of_the_unfiltered_envs(tmp_path):
+    result = run_script("--iterations", "1", "--run-dir", str(tmp_path), "--no-eval", "--set", "unfiltered_share=0.5",
+                        *TINY)
+    assert result.returncode == 0, result.stderr[-3000:]
+    line = next(s for s in result.stdout.splitlines() if s.startswith("[marl_arms] it 1/1"))
+    assert " %  (unfiltered envs " in line
+
+
 def test_the_main_job_is_mappo_with_shield_distillation():
     spec = importlib.util.spec_from_file_location("train_marl", ROOT / "scripts" / "train_marl.py")
     script = importlib.util.module_from_spec(spec)
@@ -138,7 +146,7 @@ def test_safety_filter_reaches_the_training_env():
                                                 "safety_filter_weight=-1.5", "unfiltered_share=0.25"])
     env = build_runner(TrainConfig.from_dict(values), None, "cpu", 0).env.env
     assert (env.safety_filter_margin, env.safety_filter_weight, env.unfiltered_share) == (0.005, -1.5, 0.25)
-    assert int(env._unfiltered.sum()) == 2
+    assert int(env.unfiltered.sum()) == 2
 
 
 def test_bf16_falls_back_to_fp32_only_where_the_device_lacks_native_bf16(capsys):

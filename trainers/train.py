@@ -74,7 +74,7 @@ class ProgressPrinter:
         extras = {k: float(torch.stack([torch.as_tensor(e[k]).float().mean() for e in self.runner.logger.ep_extras
                                         if k in e]).mean())
                   for k in ("Metrics/final_pos_error_mm", "Metrics/collision_rate", "Metrics/safety_filter_rate",
-                            "Metrics/cost")
+                            "Metrics/cost", "Metrics/collision_rate_unfiltered")
                   if any(k in e for e in self.runner.logger.ep_extras)}
         rewards = self.runner.logger.rewbuffer
         self._log(it=it, start_it=start_it, total_it=total_it, **kwargs)
@@ -91,6 +91,8 @@ class ProgressPrinter:
               f"reward {np.mean(rewards) if rewards else float('nan'):.2f}  "
               f"final error {extras.get('Metrics/final_pos_error_mm', float('nan')):.1f} mm  "
               f"collisions {100 * extras.get('Metrics/collision_rate', float('nan')):.2f} %  "
+              + (f"(unfiltered envs {100 * extras['Metrics/collision_rate_unfiltered']:.2f} %)  "
+                 if "Metrics/collision_rate_unfiltered" in extras else "")
               + (f"filter {100 * extras['Metrics/safety_filter_rate']:.2f} %  "
                  if "Metrics/safety_filter_rate" in extras else "") + lagrangian +
               f"ETA {eta / 60:.1f} min", flush=True)
