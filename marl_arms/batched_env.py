@@ -45,7 +45,14 @@ from marl_arms.kinematics import (
 )
 from marl_arms.orientation import rotation_error
 from marl_arms.rewards import RewardTerms, StepQuantities, share_rewards
-from marl_arms.safe_motion import DEFAULT_LEVELS, check_safety_filter, reachable_box, safe_step, speed_pairs
+from marl_arms.safe_motion import (
+    DEFAULT_LEVELS,
+    check_safety_filter,
+    reachable_box,
+    safe_step,
+    speed_margin,
+    speed_pairs,
+)
 from marl_arms.segment_distance import segment_distance_xyz_first, segment_gap_xyz_first
 from marl_arms.simulator import (
     AFFINE_OBS_DIM,
@@ -754,8 +761,8 @@ class BatchedDualArmEnv:
         reward = share_rewards(reward, self.config.local_ratio)
         return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped, hand_rot, orient
 
-    def filter_actions(self, actions: torch.Tensor,
-                       margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def filter_actions(self, actions: torch.Tensor, margin: float | torch.Tensor | None = None
+                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The in-the-loop safety filter: actions slowed per arm where they would come closer than D + margin.
 
         Reads the current state only (nothing is stepped), so it also answers "what would the filter do with these
@@ -763,7 +770,8 @@ class BatchedDualArmEnv:
 
         Args:
             actions: Validated actions. Shape: (N, 2, 7).
-            margin: Clearance to keep above D (m); None: the env's ``safety_filter_margin``.
+            margin: Clearance to keep above D (m), a number or one per env (shape (N,)); None: the env's
+                ``safety_filter_margin``.
 
         Returns:
             ``(actions (N, 2, 7), slowdown (N, 2), changed (N,))``: rows the filter left alone (``changed`` False)
@@ -782,8 +790,8 @@ class BatchedDualArmEnv:
             new = (q_next - self._mid.flatten()) / self._half.flatten()
         return torch.where(changed[:, None, None], new.clamp(-1.0, 1.0), actions), 1.0 - alpha, changed
 
-    def shield_actions(self, actions: torch.Tensor,
-                       margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def shield_actions(self, actions: torch.Tensor, margin: float | None = None,
+                       fast_margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`filter_actions` in the env's own action space; nothing is stepped.
 
         Joint-space actions go to the filter as they are. Task-space actions are mapped to the joint steps they ask
@@ -794,10 +802,18 @@ class BatchedDualArmEnv:
         Args:
             actions: Validated actions. Shape: (N, 2, 7).
             margin: Clearance to keep above D (m); None: the env's ``safety_filter_margin``.
+            fast_margin: The clearance to keep at full speed (m): the margin then grows from ``margin`` for an env
+                whose arms stand still to ``fast_margin`` for one that asks for full speed on some joint
+                (:func:`marl_arms.safe_motion.speed_margin`); None: ``margin`` at every speed.
 
         Returns:
             ``(actions (N, 2, 7), changed (N,))``: rows the filter left alone hold the input actions.
         """
+        if fast_margin is not None:
+            if self.config.action_mode == "absolute":
+                raise ValueError("fast_margin scales the margin with the speed asked for, and absolute actions are "
+                                 "positions: use action_mode 'delta' or 'task', or fast_margin=None")
+            margin = speed_margin(actions, self.safety_filter_margin if margin is None else margin, fast_margin)
         if not self._task_mode:
             safe, _, changed = self.filter_actions(actions, margin)
             return safe, changed

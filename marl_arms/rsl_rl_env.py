@@ -115,13 +115,16 @@ class _BatchedVecEnv(VecEnv):
         """Per-env filtered actions (N, 2, 7) and changed flags (N,) onto rows: (rows, A) and (rows,)."""
         raise NotImplementedError
 
-    def shield(self, actions: torch.Tensor, margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def shield(self, actions: torch.Tensor, margin: float | None = None,
+               fast_margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """What the in-the-loop safety filter makes of ``actions`` at the current state; nothing is stepped.
 
         Args:
             actions: Actions in this adapter's row layout (any finite values; the env clips them to [-1, 1]).
                 Shape: (num_envs, num_actions).
             margin: Clearance to keep above D (m); None: the in-the-loop filter's.
+            fast_margin: Clearance to keep at full speed (m); None: ``margin`` at every speed
+                (:meth:`marl_arms.batched_env.BatchedDualArmEnv.shield_actions`).
 
         Returns:
             ``(safe, changed)``: the filtered actions (rows of unchanged envs hold the input) and whether the filter
@@ -139,9 +142,10 @@ class _BatchedVecEnv(VecEnv):
         if tuple(actions.shape) != (self.num_envs, self.num_actions):
             raise ValueError(f"actions must have shape {(self.num_envs, self.num_actions)}, "
                              f"got shape {tuple(actions.shape)}")
-        if margin is not None:
-            check_safety_filter(margin)
-        safe, changed = env.shield_actions(env.check_actions(self._to_env(actions)), margin)
+        for value in (margin, fast_margin):
+            if value is not None:
+                check_safety_filter(value)
+        safe, changed = env.shield_actions(env.check_actions(self._to_env(actions)), margin, fast_margin)
         return self._from_env(safe.to(actions.dtype), changed)
 
     def _step(self, actions: torch.Tensor) -> tuple[BatchedStep, dict]:

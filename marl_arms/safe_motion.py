@@ -91,9 +91,22 @@ def reachable_box(q: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor, act
     return torch.maximum(lower, q - max_step), torch.minimum(upper, q + max_step)
 
 
-def required_distance(current: torch.Tensor, threshold: float, margin: float) -> torch.Tensor:
-    """Smallest acceptable next distance: ``D + margin``, or the current one where closer (m). Shape as ``current``."""
-    return torch.clamp(current, min=threshold + TOLERANCE).clamp(max=threshold + margin)
+def speed_margin(actions: torch.Tensor, margin: float, fast_margin: float) -> torch.Tensor:
+    """A margin that grows with the motion asked for: ``margin`` at rest, ``fast_margin`` at full speed, linear in
+    between in the largest ``|action|`` of the env's two arms (each action in [-1, 1] of its range). A step at full
+    speed sweeps the links farthest, and a policy imitating a filter's answer errs most there. Shapes: actions
+    (N, 2, A) -> (N,)."""
+    speed = actions.abs().flatten(1).amax(1).clamp(max=1.0)
+    return margin + (fast_margin - margin) * speed
+
+
+def required_distance(current: torch.Tensor, threshold: float, margin: float | torch.Tensor) -> torch.Tensor:
+    """Smallest acceptable next distance: ``D + margin``, or the current one where closer (m). Shape as ``current``
+    (E,) or (E, 2); ``margin`` a number or one per row, shape (E,)."""
+    floor = torch.clamp(current, min=threshold + TOLERANCE)
+    if isinstance(margin, torch.Tensor):
+        return torch.minimum(floor, threshold + margin.to(current).reshape(-1, *([1] * (current.dim() - 1))))
+    return floor.clamp(max=threshold + margin)
 
 
 def _gradients(q: torch.Tensor, current: tuple[torch.Tensor, torch.Tensor], distances: Distances,
@@ -143,7 +156,7 @@ def slide(q: torch.Tensor, step: torch.Tensor, current: tuple[torch.Tensor, torc
 
 def safe_step(q: torch.Tensor, step: torch.Tensor, current: tuple[torch.Tensor, torch.Tensor],
               distances: Distances, pairs: torch.Tensor, bounds: tuple[torch.Tensor, torch.Tensor], threshold: float,
-              margin: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+              margin: float | torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The first acceptable candidate configuration and its speed factors (see the module docstring).
 
     Only rows whose full step fails the check evaluate the other candidates, so a step where nothing is near costs one
@@ -158,7 +171,7 @@ def safe_step(q: torch.Tensor, step: torch.Tensor, current: tuple[torch.Tensor, 
         bounds: Lower and upper ends of what one step can reach (the joint limits, and in ``delta`` mode the speed
             limit), broadcastable to (E, 2, 7) (rad); the slid and backed-off candidates are clipped to them.
         threshold: The collision threshold D (m).
-        margin: Clearance kept above D (m).
+        margin: Clearance kept above D (m): a number, or one per row, shape (E,).
 
     Returns:
         ``(q_next (E, 2, 7), α (E, 2), changed (E,))``: the chosen configuration (``q + step`` where that is safe),

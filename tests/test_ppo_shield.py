@@ -89,7 +89,8 @@ def test_update_reports_the_distillation_and_the_shielded_share():
 
 
 @pytest.mark.parametrize("key, value", [("distill_coef", -1.0), ("distill_coef", float("inf")), ("distill_coef", True),
-                                        ("shield_margin", -0.01), ("shield_margin", 0.5)])
+                                        ("shield_margin", -0.01), ("shield_margin", 0.5),
+                                        ("shield_margin_fast", -0.01), ("shield_margin_fast", "0.02")])
 def test_bad_distillation_settings_are_clear_errors(key, value):
     values = apply_overrides(default_config("mappo_shield"), [*TINY])
     values["runner"]["algorithm"][key] = value
@@ -102,6 +103,39 @@ def test_a_wider_shield_margin_changes_more_rows():
     actions = torch.rand(vec.num_envs, 7, generator=torch.Generator().manual_seed(0)) * 2.0 - 1.0
     narrow, wide = vec.shield(actions)[1], vec.shield(actions, 0.03)[1]
     assert (narrow & ~wide).sum() == 0 and wide.sum() > narrow.sum()
+
+
+def test_a_fast_margin_gives_each_env_the_margin_of_its_speed():
+    """``fast_margin``: an env whose action asks for a share s of full speed (its largest |action|) gets the answer of
+    the margin ``margin + s · (fast_margin - margin)``, as if filtered alone at that margin (starts up to 40 mm
+    above D, where margins of 10-30 mm differ)."""
+    vec = tiny_runner("close_start_clearance=0.06").env
+    g = torch.Generator().manual_seed(0)
+    share = torch.linspace(0.0, 1.0, vec.env.num_envs)  # (N,): from standing still to full speed
+    actions = torch.rand(vec.num_envs, 7, generator=g) * 2.0 - 1.0
+    actions = actions * (share / actions.view(-1, 14).abs().amax(1)).repeat_interleave(2)[:, None]  # max |a| = share
+    safe, changed = vec.shield(actions, 0.01, 0.03)
+    for env, s in enumerate(share.tolist()):
+        alone = vec.shield(actions, 0.01 + s * 0.02)
+        torch.testing.assert_close(safe[2 * env:2 * env + 2], alone[0][2 * env:2 * env + 2])
+        assert torch.equal(changed[2 * env:2 * env + 2], alone[1][2 * env:2 * env + 2])
+    assert not torch.allclose(safe, vec.shield(actions, 0.01)[0])  # the test has teeth: not the 10 mm answer
+
+
+def test_the_algorithm_asks_for_its_fast_margin():
+    runner = tiny_runner("runner.algorithm.shield_margin_fast=0.03")
+    alg, asked = runner.alg, []
+    shield = alg.shield
+    alg.shield = lambda actions, margin, fast: asked.append((margin, fast)) or shield(actions, margin, fast)
+    with torch.inference_mode():
+        alg.act(runner.env.get_observations())
+    assert asked == [(0.01, 0.03)]
+
+
+def test_a_fast_margin_needs_speed_actions():
+    with pytest.raises(ValueError, match="absolute actions are positions"):
+        vec = tiny_runner("env.action_mode=absolute").env
+        vec.shield(torch.zeros(vec.num_envs, 7), 0.01, 0.03)
 
 
 def test_needs_the_filter_in_the_training_loop():

@@ -9,9 +9,24 @@ import torch
 from marl_arms.batched_env import BatchedDualArmEnv
 from marl_arms.config import EnvConfig
 from marl_arms.parallel_env import DualArmParallelEnv
-from marl_arms.safe_motion import required_distance, safe_step, speed_pairs
+from marl_arms.safe_motion import required_distance, safe_step, speed_margin, speed_pairs
 from marl_arms.safety import SafetyFilter
 from marl_arms.simulator import Episode
+
+
+def test_speed_margin_grows_from_the_margin_at_rest_to_the_fast_one_at_full_speed() -> None:
+    actions = torch.zeros(3, 2, 7)
+    actions[1, 0, 3], actions[2, 1, 6] = -0.5, 1.0  # half speed on one joint; full speed on one joint of arm 1
+    torch.testing.assert_close(speed_margin(actions, 0.01, 0.03), torch.tensor([0.01, 0.02, 0.03]))
+
+
+def test_required_distance_takes_one_margin_per_row() -> None:
+    current = torch.tensor([[0.03, 0.05], [0.03, 0.05]])  # (E, 2): self distances of two rows
+    margins = torch.tensor([0.0, 0.02])
+    per_row = required_distance(current, 0.02, margins)
+    for row, m in enumerate(margins.tolist()):
+        torch.testing.assert_close(per_row[row], required_distance(current[row], 0.02, m))
+    assert per_row[0].tolist() != per_row[1].tolist()
 
 
 def test_speed_pairs_try_the_most_motion_first_then_back_off() -> None:

@@ -42,7 +42,7 @@ DISTILLED = ("mappo_shield",)
 """The trainers with shield distillation (:mod:`trainers.ppo_shield`): the safety filter in the loop on every task."""
 
 SHIELD_DISTILLATION = {"class_name": "trainers.ppo_shield:PPOShieldDistillation", "distill_coef": 1000.0,
-                       "shield_margin": 0.01}
+                       "shield_margin": 0.01, "shield_margin_fast": None}
 """``mappo_shield``'s algorithm settings beside PPO's. At 1000 the term's gradient is of the order of PPO's clipped
 one while the filter changes ~0.1 % of the mean actions; the targets keep 10 mm above D (the in-the-loop filter 3 mm),
 so that the policy's imitation error does not use up the clearance: 4-9x fewer collisions of the policy alone on

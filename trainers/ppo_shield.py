@@ -38,19 +38,24 @@ from marl_arms.safe_motion import check_safety_filter
 from trainers.checks import check_number
 from trainers.ppo import PPO, IndexSelectRolloutStorage, gather_rows
 
-Shield = Callable[[torch.Tensor, float | None], tuple[torch.Tensor, torch.Tensor]]
-"""``(actions (R, A), margin) -> (filtered actions (R, A), changed (R,))`` at the env's current state."""
+Shield = Callable[[torch.Tensor, float | None, float | None], tuple[torch.Tensor, torch.Tensor]]
+"""``(actions (R, A), margin, fast margin) -> (filtered actions (R, A), changed (R,))`` at the env's current
+state."""
 
 
-def check_distillation(distill_coef: float, shield_margin: float | None = None) -> None:
-    """Raises ``ValueError`` naming a bad ``distill_coef`` (a finite number >= 0) or ``shield_margin`` (None or a
-    number in [0, 0.1] m)."""
+def check_distillation(distill_coef: float, shield_margin: float | None = None,
+                       shield_margin_fast: float | None = None) -> None:
+    """Raises ``ValueError`` naming a bad ``distill_coef`` (a finite number >= 0), ``shield_margin`` or
+    ``shield_margin_fast`` (each None or a number in [0, 0.1] m)."""
     check_number("distill_coef", distill_coef, note=" (0: no distillation)")
-    if shield_margin is not None:
-        try:
-            check_safety_filter(shield_margin)
-        except ValueError as exc:
-            raise ValueError(f"runner.algorithm.shield_margin: {exc} (or null: the filter's own)") from None
+    for name, value in (("shield_margin", shield_margin), ("shield_margin_fast", shield_margin_fast)):
+        if value is not None:
+            try:
+                check_safety_filter(value)
+            except ValueError as exc:
+                raise ValueError(f"runner.algorithm.{name}: {exc} (or null: "
+                                 + ("the filter's own)" if name == "shield_margin" else "shield_margin at every speed)")
+                                 ) from None
 
 
 class ShieldRolloutStorage(IndexSelectRolloutStorage):
@@ -85,6 +90,10 @@ class PPOShieldDistillation(PPO):
             and the term reported).
         shield_margin: Clearance above D the targets keep (m); None: the in-the-loop filter's margin. A larger one
             teaches the policy a buffer that its own imitation error cannot use up.
+        shield_margin_fast: Clearance above D the targets keep when the actor's mean action asks for full speed (m):
+            the margin then grows linearly from ``shield_margin`` at rest (:func:`marl_arms.safe_motion.speed_margin`),
+            so the buffer is widest where a step sweeps the links farthest and narrow where the arms settle at close
+            targets. None (default): ``shield_margin`` at every speed.
         **kwargs: rsl-rl ``PPO`` arguments.
     """
 
@@ -93,10 +102,10 @@ class PPOShieldDistillation(PPO):
     """Tells :class:`trainers.config.TrainConfig` to refuse a config without the safety filter in the loop."""
 
     def __init__(self, actor, critic, storage, distill_coef: float = 1000.0, shield_margin: float | None = None,
-                 **kwargs) -> None:
-        check_distillation(distill_coef, shield_margin)
+                 shield_margin_fast: float | None = None, **kwargs) -> None:
+        check_distillation(distill_coef, shield_margin, shield_margin_fast)
         super().__init__(actor, critic, storage, **kwargs)
-        self.distill_coef, self.shield_margin = distill_coef, shield_margin
+        self.distill_coef, self.shield_margin, self.shield_margin_fast = distill_coef, shield_margin, shield_margin_fast
         self.shield: Shield | None = None
         """Set by :meth:`construct_algorithm` to the env's ``shield``."""
         self._rows: tuple[TensorDict, torch.Tensor] | None = None  # the shielded rows, during an update only
@@ -107,7 +116,7 @@ class PPOShieldDistillation(PPO):
     def check_config(spec: dict) -> None:
         """Checks the distillation settings of an ``algorithm`` config dict (when a train config is validated)."""
         PPO.check_config(spec)
-        check_distillation(spec.get("distill_coef", 1000.0), spec.get("shield_margin"))
+        check_distillation(spec.get("distill_coef", 1000.0), spec.get("shield_margin"), spec.get("shield_margin_fast"))
 
     @staticmethod
     def construct_algorithm(obs: TensorDict, env: VecEnv, cfg: dict, device: str) -> PPOShieldDistillation:
@@ -127,7 +136,8 @@ class PPOShieldDistillation(PPO):
         """rsl-rl's sampled action; beside it, the filter's answer to the actor's mean action."""
         actions = super().act(obs)
         with torch.no_grad():
-            targets, changed = self.shield(self.actor.output_mean.detach(), self.shield_margin)
+            targets, changed = self.shield(self.actor.output_mean.detach(), self.shield_margin,
+                                           self.shield_margin_fast)
         self.transition.shield_targets, self.transition.shielded = targets.to(actions), changed.to(self.device)
         return actions
 
