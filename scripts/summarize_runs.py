@@ -5,6 +5,7 @@
     python scripts/summarize_runs.py --track results/run_records/mappo_track_seed0   # tracking columns
     python scripts/summarize_runs.py --cross results/run_records/shield_cross_seed0  # with episode success
     python scripts/summarize_runs.py --accuracy --eval-file eval_10000_episodes.json results/run_records/new_seed0
+    python scripts/summarize_runs.py --arms results/policies/main_mappo_shield_reach     # one run, per arm
 
 Columns: iterations and env-steps; the policy alone (mean error of both arms and per arm, share within 10 mm, the
 share of episodes with an inter-arm collision and with a self-collision); the same behind the safety filter, and the
@@ -14,7 +15,8 @@ and the same behind the filter. With ``--cross``: the reach columns plus the epi
 and no collision in the episode, the crossing task's target figure), alone and behind the filter. With
 ``--accuracy``: the policy alone only, with the episode count, the median and the share within 1 mm beside the mean,
 and the collisions as episode counts (for large evaluations, where a share of 0.0 % hides one episode in 10,000).
-``--eval-file`` reads another file of the run folder than ``eval.json`` (e.g. a 10,000-episode evaluation).
+With ``--arms`` (one run): the main job's table, one row per figure, both arms and each arm, alone and behind the
+filter. ``--eval-file`` reads another file of the run folder than ``eval.json`` (e.g. a 10,000-episode evaluation).
 """
 
 from __future__ import annotations
@@ -89,6 +91,36 @@ def accuracy_row(name: str, metrics: dict) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+ARMS_ROWS = (("final error mean (mm)", "pos_error_mm_mean", "{:.2f}"),
+             ("final error median (mm)", "pos_error_mm_median", "{:.2f}"),
+             ("final error p95 (mm)", "pos_error_mm_p95", "{:.2f}"),
+             ("success within 1 mm", "success_rate_1mm", "{:.1%}"),
+             ("success within 5 mm", "success_rate_5mm", "{:.1%}"),
+             ("success within 10 mm", "success_rate_10mm", "{:.1%}"),
+             ("self-collision rate (episodes)", "self_collision_rate", "{:.1%}"),
+             ("paper accuracy (cosine)", "paper_accuracy", "{:.4f}"))
+
+
+def arms_table(metrics: dict) -> list[str]:
+    """The lines of one evaluation's per-arm table: a row per figure, the policy alone and behind the filter."""
+    lines = ["| metric | the policy alone: both arms | arm_0 | arm_1 | behind the filter: both | arm_0 | arm_1 |",
+             "|---|---|---|---|---|---|---|"]
+    evaluations = [metrics, metrics.get("with_safety_filter")]
+    for label, key, fmt in ARMS_ROWS:
+        cells = [label]
+        for m in evaluations:
+            cells += [fmt.format(m[key]), *(fmt.format(m["per_arm"][a][key]) for a in ("arm_0", "arm_1"))] if m \
+                else ["", "", ""]
+        lines.append("| " + " | ".join(cells) + " |")
+    alone, filtered = evaluations
+    for label, figure in (("collision rate (episodes with any step below D)", lambda m: f"{m['collision_rate']:.1%}"),
+                          ("minimum clearance (mm)", lambda m: f"{1000 * m['min_clearance_m']:.1f}")):
+        lines.append(f"| {label} | {figure(alone)} |  |  | {figure(filtered) if filtered else ''} |  |  |")
+    if filtered:
+        lines.append(f"| steps the filter changed |  |  |  | {filtered['safety_filter_interventions']:.2%} |  |  |")
+    return lines
+
+
 def row(name: str, metrics: dict) -> str:
     """The markdown row of one run's ``eval.json``."""
     cells = [name, str(metrics.get("iterations", "")), f"{metrics.get('env_steps', 0):,}", *_block(metrics),
@@ -96,6 +128,14 @@ def row(name: str, metrics: dict) -> str:
     filtered = metrics.get("with_safety_filter")
     cells += [*_block(filtered), f"{100 * filtered['safety_filter_interventions']:.2f} %"] if filtered else [""] * 4
     return "| " + " | ".join(cells) + " |"
+
+
+def _read(parser: argparse.ArgumentParser, run: Path, eval_file: str) -> dict:
+    """The evaluation ``eval_file`` of ``run``; a clear error (exit 2) where it is missing."""
+    path = run / eval_file
+    if not path.is_file():
+        parser.error(f"{path}: no {eval_file} (run the evaluation first: marl-arms eval {run} --json {path})")
+    return json.loads(path.read_text())
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -107,8 +147,14 @@ def main(argv: list[str] | None = None) -> None:
     kind.add_argument("--cross", action="store_true", help="with the episode success (task cross)")
     kind.add_argument("--accuracy", action="store_true",
                       help="the policy alone: median, within 1 mm, collisions as episode counts")
+    kind.add_argument("--arms", action="store_true", help="one run's per-arm table (the main job's)")
     p.add_argument("--eval-file", default="eval.json", help="the file of each run folder to read (default eval.json)")
     args = p.parse_args(argv)
+    if args.arms:
+        if len(args.runs) != 1:
+            p.error(f"--arms makes the table of one run, got {len(args.runs)}")
+        print("\n".join(arms_table(_read(p, args.runs[0], args.eval_file))))
+        return
     names = args.names or [r.name for r in args.runs]
     if len(names) != len(args.runs):
         p.error(f"--names needs one name per run: {len(names)} names for {len(args.runs)} runs")
@@ -117,10 +163,7 @@ def main(argv: list[str] | None = None) -> None:
     print(header)
     print("|" + "---|" * header.count(" | ") + "---|")
     for name, run in zip(names, args.runs):
-        path = run / args.eval_file
-        if not path.is_file():
-            p.error(f"{path}: no {args.eval_file} (run the evaluation first: marl-arms eval {run} --json {path})")
-        print(make_row(name, json.loads(path.read_text())))
+        print(make_row(name, _read(p, run, args.eval_file)))
 
 
 if __name__ == "__main__":

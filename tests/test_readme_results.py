@@ -29,8 +29,8 @@ def quoted(pattern: str) -> list[tuple[str, str, object]]:
 
 
 def test_readme_run_tables_match_results():
-    commands = quoted(r"`python scripts/summarize_runs.py ((?:--track |--cross |--accuracy )?(?:--eval-file \S+ )?"
-                      r"(?:results/run_records/\S+\s*)+)`")
+    commands = quoted(r"`python scripts/summarize_runs.py ((?:--track |--cross |--accuracy |--arms )?"
+                      r"(?:--eval-file \S+ )?(?:results/(?:run_records|policies)/\S+\s*)+)`")
     assert commands, "the docs quote no summarize_runs command"
     for name, text, command in commands:
         out = io.StringIO()
@@ -96,3 +96,22 @@ def test_cross_rows_add_the_episode_success_and_leave_it_empty_where_unmeasured(
     cells = summarize_runs.cross_row("r", metrics).split(" | ")
     assert len(cells) == summarize_runs.CROSS_HEADER.count(" | ") + 1
     assert cells[7] == "87.5 %" and cells[11] == "" and cells[12] == "0.10 % |"
+
+
+def test_the_arms_table_is_one_run_per_arm_alone_and_behind_the_filter(tmp_path, capsys):
+    arm = {"pos_error_mm_mean": 3.0, "pos_error_mm_median": 1.0, "pos_error_mm_p95": 9.0, "success_rate_1mm": 0.5,
+           "success_rate_5mm": 0.9, "success_rate_10mm": 0.97, "self_collision_rate": 0.0, "paper_accuracy": 0.99}
+    alone = {**arm, "collision_rate": 0.001, "min_clearance_m": 0.0098, "per_arm": {"arm_0": arm, "arm_1": {
+        **arm, "pos_error_mm_mean": 5.0}}}
+    lines = summarize_runs.arms_table(alone)
+    assert "| final error mean (mm) | 3.00 | 3.00 | 5.00 |  |  |  |" in lines
+    assert "| minimum clearance (mm) | 9.8 |  |  |  |  |  |" in lines and not any("filter changed" in s for s in lines)
+    lines = summarize_runs.arms_table({**alone, "with_safety_filter": {**alone, "safety_filter_interventions": 3e-4}})
+    assert "| success within 10 mm | 97.0% | 97.0% | 97.0% | 97.0% | 97.0% | 97.0% |" in lines
+    assert lines[-1] == "| steps the filter changed |  |  |  | 0.03% |  |  |"
+    try:
+        summarize_runs.main(["--arms", str(tmp_path), str(tmp_path)])
+    except SystemExit as exc:
+        assert exc.code == 2 and "--arms makes the table of one run, got 2" in capsys.readouterr().err
+    else:
+        raise AssertionError("--arms with two runs must be refused")
