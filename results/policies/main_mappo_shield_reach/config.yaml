@@ -9,10 +9,19 @@ compile_env: true
 torch_threads: 0
 close_start_share: 0.3
 close_start_clearance: 0.1
+close_target_share: 0.0
+close_target_clearance: 0.08
 cross_share: 0.0
+replay_share: 0.0
+replay_capacity: 4096
 train_safety_filter: true
 safety_filter_margin: 0.003
 safety_filter_weight: -5.0
+unfiltered_share: 0.0
+residual_base: null
+residual_scale: 0.5
+residual_zero_init: false
+bf16_fallback: true
 eval_episodes: 1000
 eval_seed: 10000
 eval_safety_filter: true
@@ -20,6 +29,7 @@ env:
   task: reach
   target: position
   observe_target_motion: false
+  observe_joint_motion: true
   max_steps: 100
   dt: 0.05
   action_mode: delta
@@ -27,6 +37,7 @@ env:
   max_ee_speed: 0.5
   max_ee_angular_speed: 2.0
   task_damping: 1.0
+  task_limit_gain: 0.0
   collision_threshold: 0.02
   link_radii:
   - 0.04
@@ -85,7 +96,7 @@ runner:
     gamma: 0.99
     lam: 0.95
     value_loss_coef: 1.0
-    entropy_coef: 0.002
+    entropy_coef: 0.005
     learning_rate: 0.001
     max_grad_norm: 1.0
     schedule: adaptive
@@ -93,6 +104,7 @@ runner:
     use_mixed_precision: true
     distill_coef: 1000.0
     shield_margin: 0.01
+    shield_margin_fast: null
   actor:
     class_name: MLPModel
     hidden_dims:
