@@ -105,7 +105,7 @@ runner:
     use_mixed_precision: true
     distill_coef: 1000.0
     shield_margin: 0.01
-    shield_margin_fast: null
+    shield_margin_fast: 0.02
   actor:
     class_name: MLPModel
     hidden_dims:

@@ -98,17 +98,23 @@ def default_and_record(trainer: str, task: str, record: str) -> tuple[dict, dict
     return default, ran
 
 
-def test_the_main_job_trains_the_config_of_its_joint_velocity_rows():
-    """``python scripts/train_marl.py`` runs the config of ``shield_reach_jointvel_seed*`` (joint velocities in the
-    observation) but for budget, seed, threads and precision, and that of ``shield_reach_ent005_seed*`` (entropy
-    bonus 0.005, the rows it is measured against) but for the observation; the other trainers keep the default
-    layout and 0.002 on reach."""
+def test_the_main_job_trains_the_config_of_its_rows():
+    """``python scripts/train_marl.py`` runs the config of ``main_fast02_seed*`` (the README's main table: the margin
+    that grows with speed) but for budget, seed, threads and precision; that of ``main_jv_seed*`` and
+    ``shield_reach_jointvel_seed*`` (joint velocities in the observation, the rows it is measured against) but for
+    the fast margin; and that of ``shield_reach_ent005_seed*`` (entropy bonus 0.005) but for both. The other trainers
+    keep the default layout and 0.002 on reach."""
     for seed in (0, 1):
-        default, ran = default_and_record("mappo_shield", "reach", f"shield_reach_jointvel_seed{seed}")
+        default, ran = default_and_record("mappo_shield", "reach", f"main_fast02_seed{seed}")
+        assert ran == default and ran["runner"]["algorithm"]["shield_margin_fast"] == 0.02
+    for record in ("main_jv_seed0", "main_jv_seed1", "shield_reach_jointvel_seed0", "shield_reach_jointvel_seed1"):
+        default, ran = default_and_record("mappo_shield", "reach", record)
+        default["runner"]["algorithm"]["shield_margin_fast"] = None
         assert ran == default and ran["env"]["observe_joint_motion"] is True
     for seed in (0, 1, 2, 3):
         default, ran = default_and_record("mappo_shield", "reach", f"shield_reach_ent005_seed{seed}")
         default["env"]["observe_joint_motion"] = False
+        default["runner"]["algorithm"]["shield_margin_fast"] = None
         assert ran == default
     assert default_config("mappo", "reach")["env"]["observe_joint_motion"] is False
     assert default_config("mappo_shield", "cross")["env"]["observe_joint_motion"] is False

@@ -41,8 +41,8 @@ def test_targets_are_the_filters_answer_to_the_mean_action():
     with torch.inference_mode():
         alg.act(obs)
         mean = alg.actor(obs)  # the deterministic output: the distribution's mean
-        expected, changed = vec.shield(mean, 0.01)  # the default targets keep 10 mm above D
-    assert alg.shield_margin == 0.01
+        expected, changed = vec.shield(mean, 0.01, 0.02)  # the default targets keep 10 mm above D, 20 at full speed
+    assert (alg.shield_margin, alg.shield_margin_fast) == (0.01, 0.02)
     torch.testing.assert_close(alg.transition.shield_targets, expected)
     torch.testing.assert_close(alg.transition.shielded, changed)
     assert changed.any()  # close starts: the filter changes some rows
@@ -164,3 +164,5 @@ def test_the_mappo_shield_trainer_distils_on_every_task():
         assert config.train_safety_filter and config.runner["algorithm"]["class_name"].endswith("PPOShieldDistillation")
         # 10 mm targets on reach and track; the filter's own 3 mm on cross, where passing needs the closeness
         assert config.runner["algorithm"]["shield_margin"] == (None if task == "cross" else 0.01)
+        # on reach the margin grows to 20 mm at full speed; one margin elsewhere
+        assert config.runner["algorithm"]["shield_margin_fast"] == (0.02 if task == "reach" else None)

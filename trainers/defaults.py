@@ -48,6 +48,14 @@ one while the filter changes ~0.1 % of the mean actions; the targets keep 10 mm 
 so that the policy's imitation error does not use up the clearance: 4-9x fewer collisions of the policy alone on
 10,000 reach episodes than with the filter's own 3 mm (docs/results/shield-distillation.md)."""
 
+SHIELD_MARGIN_FAST = {"reach": 0.02, "cross": None, "track": None}
+"""``shield_margin_fast`` of shield distillation per task: on reach the targets' margin grows from 10 mm at rest to
+20 mm at full speed. At two seeds of the 13-minute main job, on 10,000 episodes each, it lowered the mean error
+(2.62 / 3.09 mm against 2.71 / 3.26), the p95 and the contacts of the policy alone (3 + 1 and 2 + 1 episodes with an
+inter-arm + self contact against 4 + 1 and 7 + 6), docs/results/reach.md "The contacts: a margin that grows with
+speed"; a fixed 20 mm margin took out the grazes too, but cost 1.2–1.6 points of the share within 10 mm. Cross and track
+keep one margin (not measured there)."""
+
 SHIELD_MARGIN = {"reach": 0.01, "cross": None, "track": 0.01}
 """``shield_margin`` of shield distillation per task: 10 mm on reach and track; on cross the filter's own 3 mm (null),
 where passing the other arm needs the closeness: with 10 mm the cross runs lost 2-4 points of episode success at
@@ -174,7 +182,8 @@ def default_runner(trainer: str, task: str = "reach") -> dict[str, Any]:
     if trainer in CONSTRAINED:
         runner["algorithm"].update(LAGRANGIAN)
     if trainer in DISTILLED:
-        runner["algorithm"].update(SHIELD_DISTILLATION, shield_margin=SHIELD_MARGIN[task])
+        runner["algorithm"].update(SHIELD_DISTILLATION, shield_margin=SHIELD_MARGIN[task],
+                                   shield_margin_fast=SHIELD_MARGIN_FAST[task])
     return runner
 
 
