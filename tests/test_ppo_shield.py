@@ -132,6 +132,12 @@ def test_the_algorithm_asks_for_its_fast_margin():
     assert asked == [(0.01, 0.03)]
 
 
+def test_a_fast_margin_with_absolute_actions_is_refused_with_the_config():
+    values = apply_overrides(default_config("mappo_shield"), [*TINY, "env.action_mode=absolute"])
+    with pytest.raises(ValueError, match="shield_margin_fast=0.02 scales the margin"):
+        TrainConfig.from_dict(values)
+
+
 def test_a_fast_margin_needs_speed_actions():
     with pytest.raises(ValueError, match="absolute actions are positions"):
         vec = tiny_runner("env.action_mode=absolute").env

@@ -174,6 +174,11 @@ class TrainConfig:
         if not self.train_safety_filter:
             raise ValueError(f"runner.algorithm.class_name {name} needs the safety filter in the training loop: set "
                              f"train_safety_filter: true (got false)")
+        fast, mode = self.runner["algorithm"].get("shield_margin_fast"), self.env.get("action_mode", "delta")
+        if fast is not None and mode == "absolute":
+            raise ValueError(f"runner.algorithm.shield_margin_fast={fast!r} scales the margin with the speed asked "
+                             "for, and absolute actions are positions: use env.action_mode 'delta' or 'task', or "
+                             "shield_margin_fast: null")
 
 
 def _check_type(key: str, value: Any, default: Any) -> None:
