@@ -104,10 +104,11 @@ def test_the_main_job_trains_the_config_of_its_rows():
     ``shield_reach_jointvel_seed*`` (joint velocities in the observation, the rows it is measured against) but for
     the fast margin; and that of ``shield_reach_ent005_seed*`` (entropy bonus 0.005) but for both. The other trainers
     keep the default layout and 0.002 on reach."""
-    for seed in (0, 1):
+    for seed in (0, 1, 2, 3):
         default, ran = default_and_record("mappo_shield", "reach", f"main_fast02_seed{seed}")
         assert ran == default and ran["runner"]["algorithm"]["shield_margin_fast"] == 0.02
-    for record in ("main_jv_seed0", "main_jv_seed1", "shield_reach_jointvel_seed0", "shield_reach_jointvel_seed1"):
+    jv = [f"main_jv_seed{seed}" for seed in (0, 1, 2, 3)] + ["shield_reach_jointvel_seed0", "shield_reach_jointvel_seed1"]
+    for record in jv:
         default, ran = default_and_record("mappo_shield", "reach", record)
         default["runner"]["algorithm"]["shield_margin_fast"] = None
         assert ran == default and ran["env"]["observe_joint_motion"] is True
