@@ -107,7 +107,7 @@ def test_the_main_job_trains_the_config_of_its_rows():
     for seed in (0, 1, 2, 3):
         default, ran = default_and_record("mappo_shield", "reach", f"main_fast02_seed{seed}")
         assert ran == default and ran["runner"]["algorithm"]["shield_margin_fast"] == 0.02
-    jv = [f"main_jv_seed{seed}" for seed in (0, 1, 2, 3)] + ["shield_reach_jointvel_seed0", "shield_reach_jointvel_seed1"]
+    jv = [f"main_jv_seed{seed}" for seed in (0, 1, 2, 3)] + [f"shield_reach_jointvel_seed{seed}" for seed in (0, 1)]
     for record in jv:
         default, ran = default_and_record("mappo_shield", "reach", record)
         default["runner"]["algorithm"]["shield_margin_fast"] = None
