@@ -1,11 +1,14 @@
-"""Where a controller touches the other arm, or fails an episode: one line per such evaluation episode.
+"""Where a controller touches the other arm or itself, or fails an episode: one line per such evaluation episode.
 
     python scripts/collision_report.py RUN_DIR [--episodes 1000] [--seed 10000] [--safety-filter] [--failures]
 
 Runs the same seeded coal ParallelEnv episodes as ``marl-arms eval`` and prints, for each episode with a step below
 D: the first and last such step, how many steps, the clearance at the start, its minimum and at the end, and both
 arms' final errors; then a summary (collisions in the first 5 steps, median start clearance of colliding episodes
-against all).
+against all). Then the same for the *self* contacts (an arm's upper arm and hand closer than D, the one self pair of
+:mod:`marl_arms.collision`), one line per arm and episode: its self distance at the start, minimum, end and at the
+target's configuration, the arm's final error, the elbow angle and the joints at a limit when it first touched; and
+how many arms (and target configurations) come within ``SELF_NEAR`` of D at all.
 
 With ``--failures``, every *failed* episode instead (an arm ends more than ``success_threshold``, 10 mm, off, or a
 step is below D: the crossing task's episode success, negated): the lagging arm (the one farther off at the end), its
@@ -29,10 +32,12 @@ each arm's targets do in all the episodes.
 from __future__ import annotations
 
 import argparse
+from typing import NamedTuple
 
 import numpy as np
 import torch
 
+from marl_arms.batched_env import BatchedDualArmEnv
 from marl_arms.config import STATIC_TASKS
 from marl_arms.ik import position_jacobian
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
@@ -55,24 +60,55 @@ TARGET_CLEARANCE_BINS_MM = (0, 3, 10, 20, 30, 60)
 """Lower edges of the target-clearance bins of ``--failures``, in mm above D (the last bin is open)."""
 
 
-def clearance_traces(controller, config, episodes: int, seed: int
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Clearance (m; (E, T + 1), step 0 = the start) and both arms' errors (m; (E, T + 1, 2)) of every step, the
-    joint angles at the end (rad; (E, 2, 7)) and the error vectors target - hand at the end (world, m; (E, 2, 3))."""
+class Traces(NamedTuple):
+    """What :func:`clearance_traces` records of every evaluation episode (E episodes of T steps; step 0 = the start).
+
+    Attributes:
+        clearance: Inter-arm clearance (m). Shape: (E, T + 1).
+        errors: Both arms' position errors (m). Shape: (E, T + 1, 2).
+        q: Joint angles (rad). Shape: (E, T + 1, 2, 7).
+        final_error: Target minus hand at the end (world, m). Shape: (E, 2, 3).
+        self_distance: Each arm's self distance, upper arm to hand (m). Shape: (E, T + 1, 2).
+        target_q: The joint angles the targets were drawn from (FK; static tasks) (rad). Shape: (E, 2, 7).
+    """
+
+    clearance: np.ndarray
+    errors: np.ndarray
+    q: np.ndarray
+    final_error: np.ndarray
+    self_distance: np.ndarray
+    target_q: np.ndarray
+
+    @property
+    def final_q(self) -> np.ndarray:
+        """Joint angles at the end (rad). Shape: (E, 2, 7)."""
+        return self.q[:, -1]
+
+
+def clearance_traces(controller, config, episodes: int, seed: int) -> Traces:
+    """Runs ``episodes`` seeded coal ParallelEnv episodes (seeds ``seed``, ``seed + 1``, ...) of ``controller`` and
+    records every step (:class:`Traces`)."""
     envs = [DualArmParallelEnv(config) for _ in range(episodes)]
     for k, env in enumerate(envs):
         env.reset(seed=seed + k)
-    clearance = np.zeros((episodes, config.max_steps + 1))
-    errors = np.zeros((episodes, config.max_steps + 1, 2))
-    clearance[:, 0], errors[:, 0] = [e.sim.clearance for e in envs], [e.sim.pos_error for e in envs]
+    shape = (episodes, config.max_steps + 1)
+    clearance, errors, self_d = np.zeros(shape), np.zeros((*shape, 2)), np.zeros((*shape, 2))
+    q = np.zeros((*shape, 2, 7))
+
+    def record(t: int) -> None:
+        clearance[:, t], errors[:, t] = [e.sim.clearance for e in envs], [e.sim.pos_error for e in envs]
+        self_d[:, t], q[:, t] = [e.sim.self_distance for e in envs], [e.sim.q for e in envs]
+
+    record(0)
     for t in range(config.max_steps):
         obs = np.stack([e.sim.observations() for e in envs])
         actions = np.asarray(controller(obs, np.stack([e.state() for e in envs])), dtype=np.float64)
         for k, env in enumerate(envs):
             env.step({a: actions[k, i] for i, a in enumerate(AGENTS)})
-        clearance[:, t + 1], errors[:, t + 1] = [e.sim.clearance for e in envs], [e.sim.pos_error for e in envs]
+        record(t + 1)
     final_error = np.stack([e.sim.target_pos[e.sim.t] - e.sim.ee_pos for e in envs])
-    return clearance, errors, np.stack([e.sim.q for e in envs]), final_error
+    target_q = np.stack([e.sim.episode.target_q[0] for e in envs])
+    return Traces(clearance, errors, q, final_error, self_d, target_q)
 
 
 def report(clearance: np.ndarray, errors: np.ndarray, threshold: float, seed: int) -> str:
@@ -92,6 +128,60 @@ def report(clearance: np.ndarray, errors: np.ndarray, threshold: float, seed: in
         lines.append(f"median start clearance: {np.median(clearance[hit, 0]) * 1000:.1f} mm (colliding), "
                      f"{np.median(clearance[:, 0]) * 1000:.1f} mm (all)")
     return "\n".join(lines)
+
+
+SELF_NEAR = 0.01
+"""An arm whose self distance comes within this (m) of D counts as near a self contact in the self summary."""
+
+
+def limits_named(q: np.ndarray) -> str:
+    """The joints of one arm within ``LIMIT_MARGIN`` of a limit, 1-based with the side: ``"4+,6-"``; ``"-"`` for
+    none (q: (7,) rad)."""
+    side = at_limit(q)
+    return ",".join(f"{j + 1}{'+' if side[j] > 0 else '-'}" for j in np.flatnonzero(side)) or "-"
+
+
+def self_report(traces: Traces, threshold: float, seed: int, target_self: np.ndarray | None = None) -> str:
+    """The self contacts (an arm's upper arm and hand closer than D) as text: one line per arm and episode with such
+    a step (its steps, its self distance at the start, minimum and end, at the target configuration, the arm's final
+    error, the elbow angle and the joints at a limit at the first such step), then a summary.
+
+    Args:
+        traces: The episodes (:func:`clearance_traces`).
+        threshold: D (m).
+        seed: The first episode's seed.
+        target_self: Each arm's self distance at its target configuration (m), none where unknown. Shape: (E, 2).
+    """
+    s = traces.self_distance
+    below = s < threshold
+    episode, arm = np.nonzero(below.any(1))
+    lines = [f"{'seed':>6} {'arm':>4} {'first':>5} {'last':>5} {'steps':>5} {'start mm':>9} {'min mm':>8} "
+             f"{'end mm':>8} {'target mm':>9} {'error mm':>9} {'elbow °':>8} {'limits':>8}"]
+    for k, a in zip(episode, arm):
+        steps = np.flatnonzero(below[k, :, a])
+        d, q = s[k, :, a] * 1000, traces.q[k, steps[0], a]
+        target = "-" if target_self is None else f"{target_self[k, a] * 1000:.1f}"
+        lines.append(f"{seed + k:>6} {a:>4} {steps[0]:>5} {steps[-1]:>5} {len(steps):>5} {d[0]:>9.1f} {d.min():>8.1f} "
+                     f"{d[-1]:>8.1f} {target:>9} {traces.errors[k, -1, a] * 1000:>9.1f} {np.rad2deg(q[3]):>8.1f} "
+                     f"{limits_named(q):>8}")
+    early = int(below[episode, :6, arm].any(1).sum()) if len(episode) else 0
+    lines.append(f"{len(episode)} self contacts in {len(s)} episodes (arm_0 {int((arm == 0).sum())}, arm_1 "
+                 f"{int((arm == 1).sum())}); {early} of them within the first 5 steps")
+    near = (s.min(1) < threshold + SELF_NEAR).sum(0)
+    lines.append(f"arms whose self distance came within {SELF_NEAR * 1000:g} mm of D: arm_0 {near[0]}, arm_1 {near[1]} "
+                 f"of {len(s)}; median self distance at the start {np.median(s[:, 0]) * 1000:.1f} mm (all arms)")
+    if target_self is not None:
+        lines.append(f"targets whose configuration is within {SELF_NEAR * 1000:g} mm of D (self): arm_0 "
+                     f"{int((target_self[:, 0] < threshold + SELF_NEAR).sum())}, arm_1 "
+                     f"{int((target_self[:, 1] < threshold + SELF_NEAR).sum())}; median "
+                     f"{np.median(target_self) * 1000:.1f} mm (all)")
+    return "\n".join(lines)
+
+
+def target_self_distance(config, target_q: np.ndarray) -> np.ndarray:
+    """Each arm's self distance (m) at the configurations ``target_q`` (rad; (E, 2, 7)) -> (E, 2)."""
+    geometry = BatchedDualArmEnv(config, 1, dtype=torch.float64).geometry
+    return geometry(torch.as_tensor(target_q, dtype=torch.float64))[2].numpy()
 
 
 def at_limit(q: np.ndarray) -> np.ndarray:
@@ -238,7 +328,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.safety_filter:
         controller = FilteredController(controller, loaded.env_config)
     config = loaded.env_config
-    clearance, errors, final_q, final_error = clearance_traces(controller, config, args.episodes, args.seed)
+    traces = clearance_traces(controller, config, args.episodes, args.seed)
+    clearance, errors, final_q, final_error = traces.clearance, traces.errors, traces.final_q, traces.final_error
     if args.failures:
         collided = (clearance < config.collision_threshold).any(1)
         base_poses = config.resolved_base_poses()
@@ -257,6 +348,9 @@ def main(argv: list[str] | None = None) -> int:
         print(late_clearance(clearance, failed, config.collision_threshold, band))
     else:
         print(report(clearance, errors[:, -1], config.collision_threshold, args.seed))
+        target_self = target_self_distance(config, traces.target_q) if config.task in STATIC_TASKS else None
+        print("\nself contacts (upper arm and hand of one arm closer than D):")
+        print(self_report(traces, config.collision_threshold, args.seed, target_self))
     return 0
 
 

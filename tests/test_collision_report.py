@@ -36,14 +36,17 @@ def test_report_lists_colliding_episodes_with_their_steps() -> None:
 def test_traces_of_a_still_and_a_reckless_controller() -> None:
     config = EnvConfig(max_steps=15)
     still = lambda obs, state: np.zeros((len(obs), 2, 7))  # noqa: E731
-    clearance, errors, final_q, final_error = collision_report.clearance_traces(still, config, 10, seed=0)
+    traces = collision_report.clearance_traces(still, config, 10, seed=0)
+    clearance, errors, final_q, final_error = traces.clearance, traces.errors, traces.final_q, traces.final_error
     assert clearance.shape == (10, 16) and np.allclose(clearance, clearance[:, :1])  # nothing moves
     assert final_q.shape == (10, 2, 7) and final_error.shape == (10, 2, 3)
+    assert traces.self_distance.shape == (10, 16, 2) and np.allclose(traces.q, traces.q[:, :1])
+    assert (traces.self_distance > config.collision_threshold).all()  # starts are drawn collision-free
     np.testing.assert_allclose(np.linalg.norm(final_error, axis=-1), errors[:, -1])
     rng = np.random.default_rng(0)
     reckless = lambda obs, state: np.sign(rng.normal(size=(len(obs), 2, 7)))  # noqa: E731
-    clearance, errors, _, _ = collision_report.clearance_traces(reckless, config, 40, seed=0)
-    assert (clearance < config.collision_threshold).any() and errors.shape == (40, 16, 2)
+    traces = collision_report.clearance_traces(reckless, config, 40, seed=0)
+    assert (traces.clearance < config.collision_threshold).any() and traces.errors.shape == (40, 16, 2)
 
 
 def test_report_names_the_lagging_arm_and_tells_stalled_from_closing() -> None:
@@ -69,7 +72,8 @@ def test_report_names_the_lagging_arm_and_tells_stalled_from_closing() -> None:
 def test_a_still_controller_stalls_every_failed_episode() -> None:
     config = EnvConfig(max_steps=10)
     still = lambda obs, state: np.zeros((len(obs), 2, 7))  # noqa: E731
-    clearance, errors, _, _ = collision_report.clearance_traces(still, config, 6, seed=0)
+    traces = collision_report.clearance_traces(still, config, 6, seed=0)
+    clearance, errors = traces.clearance, traces.errors
     collided = (clearance < config.collision_threshold).any(1)
     assert errors.shape == (6, 11, 2) and not collided.any() and np.allclose(errors, errors[:, :1])
     summary = collision_report.failure_report(errors, collided, 0.01, seed=0).splitlines()[-1]
@@ -153,3 +157,53 @@ def test_failures_of_a_run_say_where_the_targets_lie_on_static_tasks(task, tmp_p
     assert "episodes failed" in out and "clearance over the last 30 %" in out
     assert ("failed episodes by target clearance" in out) == (task == "reach")
     assert ("lagging arm's target past the mid-plane" in out) == (task == "reach")
+
+
+def hand_built_traces(self_distance: np.ndarray) -> collision_report.Traces:
+    """Traces of E episodes whose only content is ``self_distance`` (m; (E, T + 1, 2)) and a bent elbow."""
+    episodes, steps = self_distance.shape[:2]
+    q = np.zeros((episodes, steps, 2, 7))
+    q[..., 3] = np.deg2rad(80.0)
+    q[..., 5] = JOINT_UPPER[5]  # joint 6 at its upper limit
+    errors = np.full((episodes, steps, 2), 0.004)
+    return collision_report.Traces(np.full((episodes, steps), 0.2), errors, q, np.zeros((episodes, 2, 3)),
+                                   self_distance, np.zeros((episodes, 2, 7)))
+
+
+def test_self_report_lists_each_touching_arm_with_its_steps_and_joints() -> None:
+    s = np.full((4, 11, 2), 0.2)
+    s[1, 7:10, 1] = 0.015  # seed 21, arm 1: steps 7-9 below D
+    s[2, 0:2, 0] = 0.019  # seed 22, arm 0: the start and step 1
+    s[3, :, 0] = 0.025  # seed 23: near (within 10 mm of D), never below
+    target_self = np.full((4, 2), 0.1)
+    target_self[1, 1] = 0.021
+    text = collision_report.self_report(hand_built_traces(s), threshold=0.02, seed=20,
+                                        target_self=target_self).splitlines()
+    assert len(text) == 1 + 2 + 3
+    assert text[1].split() == ["21", "1", "7", "9", "3", "200.0", "15.0", "200.0", "21.0", "4.0", "80.0", "6+"]
+    assert text[2].split()[:6] == ["22", "0", "0", "1", "2", "19.0"]
+    assert text[3] == "2 self contacts in 4 episodes (arm_0 1, arm_1 1); 1 of them within the first 5 steps"
+    assert text[4].startswith("arms whose self distance came within 10 mm of D: arm_0 2, arm_1 1 of 4")
+    assert text[5].startswith("targets whose configuration is within 10 mm of D (self): arm_0 0, arm_1 1")
+
+
+def test_target_self_distance_is_the_sims_self_distance_at_the_target() -> None:
+    config = EnvConfig(max_steps=5)
+    absolute = EnvConfig(max_steps=5, action_mode="absolute")
+    still = lambda obs, state: np.zeros((len(obs), 2, 7))  # noqa: E731
+    traces = collision_report.clearance_traces(still, config, 4, seed=3)
+    got = collision_report.target_self_distance(config, traces.target_q)
+    half, mid = 0.5 * (JOINT_UPPER - JOINT_LOWER), 0.5 * (JOINT_UPPER + JOINT_LOWER)
+    to_target = lambda obs, state: (traces.target_q - mid) / half  # noqa: E731  (absolute mode: the target itself)
+    reached = collision_report.clearance_traces(to_target, absolute, 4, seed=3)
+    np.testing.assert_allclose(reached.q[:, -1], traces.target_q, atol=1e-9)
+    np.testing.assert_allclose(got, reached.self_distance[:, -1], atol=1e-6)
+    assert got.shape == (4, 2) and (got > config.collision_threshold).all()
+
+
+def test_a_plain_report_of_a_run_has_the_self_contacts(tmp_path, capsys) -> None:
+    run = make_run(tmp_path / "run")
+    assert collision_report.main([str(run), "--episodes", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "episodes collided" in out and "self contacts in 3 episodes" in out
+    assert "targets whose configuration is within 10 mm of D (self)" in out
