@@ -9,7 +9,7 @@ collision_backend: torch
 compile_env: true
 torch_threads: 0
 close_start_share: 0.3
-close_start_clearance: 0.1
+close_start_clearance: 0.04
 close_target_share: 0.0
 close_target_clearance: 0.08
 cross_share: 0.0

@@ -9,7 +9,7 @@ import pytest
 
 from trainers.config import TrainConfig, apply_overrides
 from trainers.defaults import default_config
-from trainers.release import DROPPED, median_row, release, smoke_file, smoke_metrics
+from trainers.release import DROPPED, float_kernel_kind, median_row, release, smoke_file, smoke_metrics
 from trainers.runner import safe_load_checkpoint
 from trainers.train import train
 
@@ -28,6 +28,14 @@ def test_release_packs_a_run_without_optimizer_state(tmp_path: Path) -> None:
     assert not set(DROPPED) & set(safe_load_checkpoint(checkpoint))
     assert json.loads((out / "smoke.json").read_text()) == smoke_metrics(out, config.eval_seed)
     assert smoke_file(out).read_text() == (out / "smoke.json").read_text()
+
+
+@pytest.mark.parametrize(("capability", "vendor", "kind"), [
+    ("AVX512", "GenuineIntel", "AVX512"), ("AVX512", "AuthenticAMD", "AVX2"), ("AVX2", "GenuineIntel", "AVX2"),
+    ("AVX2", "AuthenticAMD", "AVX2"), ("DEFAULT", "", "DEFAULT")])
+def test_float_kernel_kind_counts_a_non_intel_avx512_cpu_as_avx2(capability: str, vendor: str, kind: str) -> None:
+    assert float_kernel_kind(capability, vendor) == kind
+    assert smoke_file("r", kind).name == f"smoke_{kind}.json"
 
 
 def test_median_row_is_the_lower_middle_one() -> None:

@@ -35,7 +35,7 @@ an unused cost critic; 0.05 keeps λ active on reach and cross, docs/results/cro
 
 MAIN_JOB = "mappo_shield"
 """The trainer of the main job (``python scripts/train_marl.py`` with no ``--trainer``): MAPPO with shield
-distillation, whose policy alone touches the other arm in 0.01-0.05 % of 10,000 reach episodes at the three runs of
+distillation, whose policy alone touches the other arm in 0.01-0.02 % of 10,000 reach episodes at the four seeds of
 its default config, against 2.5-3.5 % of 1,000 for MAPPO with the filter in the loop alone (README "The main job")."""
 
 DISTILLED = ("mappo_shield",)
@@ -117,10 +117,30 @@ observation and a coarse pull"); at seeds 2 / 3 3.15 / 2.45 mm against 2.92 / 3.
 four seeds"). The other trainers are unmeasured with it."""
 
 
+CLOSE_START_CLEARANCE = 0.1
+"""The largest inter-arm clearance (m) of a close start (``close_start_clearance``) where no trainer sets its own."""
+
+DISTILLED_CLOSE_START_CLEARANCE = {"reach": 0.04}
+"""``close_start_clearance`` of the shield-distilled trainers per task (m; only reach has close starts). On reach (the
+main job) the 30 % close starts all begin within 20 mm of D instead of 80 mm: on 10,000 episodes each at seeds 0-3
+(an AVX2 CPU with the fp32 update, 382-494 iterations in the 13 minutes), 6 + 3 episodes with an inter-arm + self
+contact of the policy alone in 40,000 against 19 + 4, mean final error 3.45 / 3.18 / 2.85 / 3.09 mm against 2.94 /
+3.51 / 3.87 / 3.87, share within 1 and 10 mm level (docs/results/reach.md "The contacts: starts next to D in
+training"). Within 10 mm of D (0.03) took out more contacts with the other arm at three seeds but cost the fine
+accuracy and 15 % of the iterations. The other trainers keep 0.1: unmeasured there."""
+
+
 def env_options(trainer: str, task: str) -> dict[str, Any]:
     """Env fields that ``trainer`` sets on ``task`` beyond the task's budget and reward (see
     :data:`DISTILLED_OBSERVATION`)."""
     return dict(DISTILLED_OBSERVATION.get(task, {})) if trainer in DISTILLED else {}
+
+
+def close_start_clearance(trainer: str, task: str) -> float:
+    """The largest start clearance of a close start for ``trainer`` on ``task`` (m)."""
+    if trainer in DISTILLED:
+        return DISTILLED_CLOSE_START_CLEARANCE.get(task, CLOSE_START_CLEARANCE)
+    return CLOSE_START_CLEARANCE
 
 
 def entropy_coef(trainer: str, task: str) -> float:
@@ -209,7 +229,7 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "compile_env": True,
         "torch_threads": 0,
         "close_start_share": CLOSE_START_SHARE[task],
-        "close_start_clearance": 0.1,
+        "close_start_clearance": close_start_clearance(trainer, task),
         "close_target_share": 0.0,
         "close_target_clearance": 0.08,
         "cross_share": 0.0,

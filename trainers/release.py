@@ -16,6 +16,7 @@ run folder has none.
 from __future__ import annotations
 
 import json
+import platform
 import shutil
 from pathlib import Path
 
@@ -34,12 +35,39 @@ DROPPED = ("optimizer_state_dict", "cost_optimizer_state_dict")
 """Checkpoint entries a release leaves out (only training needs them)."""
 
 
-def smoke_file(folder: str | Path, capability: str | None = None) -> Path:
-    """Where a release keeps the smoke figures of one CPU kind: ``smoke_<capability>.json`` (``capability``: torch's
-    ``get_cpu_capability()``, e.g. ``AVX2``, ``AVX512``; None: this machine's). The last digits of the figures depend on
-    the CPU's float kernels (AVX2 and AVX-512 differ by ~1e-6 relative, and a closed-loop episode can amplify that),
-    so each kind has its own file; ``smoke.json`` holds the figures of the machine that made the release."""
-    return Path(folder) / f"smoke_{capability or torch.backends.cpu.get_cpu_capability()}.json"
+def cpu_vendor() -> str:
+    """This CPU's vendor as Linux names it (``GenuineIntel``, ``AuthenticAMD``; ``/proc/cpuinfo``), else
+    :func:`platform.processor`'s answer (may be empty)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("vendor_id"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
+def float_kernel_kind(capability: str | None = None, vendor: str | None = None) -> str:
+    """The kind of float kernels that decides a release's smoke figures: torch's ``get_cpu_capability()`` (``AVX2``,
+    ``AVX512``), except that an AVX-512 CPU that is not Intel's counts as ``AVX2``. Measured: an AMD EPYC with AVX-512
+    (2026-12-20) gives the AVX2 machine's (also an AMD EPYC) figures to the last digit and not the Intel AVX-512
+    machine's, most likely because MKL takes its AVX2 kernels on AMD CPUs.
+
+    Args:
+        capability: torch's CPU capability; None: this machine's.
+        vendor: the CPU vendor (:func:`cpu_vendor`); None: this machine's.
+    """
+    capability = capability or torch.backends.cpu.get_cpu_capability()
+    vendor = cpu_vendor() if vendor is None else vendor
+    return "AVX2" if capability.startswith("AVX512") and vendor != "GenuineIntel" else capability
+
+
+def smoke_file(folder: str | Path, kind: str | None = None) -> Path:
+    """Where a release keeps the smoke figures of one CPU kind: ``smoke_<kind>.json`` (``kind``:
+    :func:`float_kernel_kind`, ``AVX2`` or ``AVX512``; None: this machine's). The last digits of the figures depend on
+    the CPU's float kernels (AVX2 and Intel's AVX-512 differ by ~1e-6 relative, and a closed-loop episode can amplify
+    that), so each kind has its own file; ``smoke.json`` holds the figures of the machine that made the release."""
+    return Path(folder) / f"smoke_{kind or float_kernel_kind()}.json"
 
 
 def smoke_metrics(path: str | Path, eval_seed: int) -> dict:

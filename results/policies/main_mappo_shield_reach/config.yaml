@@ -8,7 +8,7 @@ collision_backend: torch
 compile_env: true
 torch_threads: 0
 close_start_share: 0.3
-close_start_clearance: 0.1
+close_start_clearance: 0.04
 close_target_share: 0.0
 close_target_clearance: 0.08
 cross_share: 0.0
@@ -101,7 +101,7 @@ runner:
     max_grad_norm: 1.0
     schedule: adaptive
     desired_kl: 0.01
-    use_mixed_precision: true
+    use_mixed_precision: false
     distill_coef: 1000.0
     shield_margin: 0.01
     shield_margin_fast: 0.02
