@@ -35,8 +35,9 @@ an unused cost critic; 0.05 keeps λ active on reach and cross, docs/results/cro
 
 MAIN_JOB = "mappo_shield"
 """The trainer of the main job (``python scripts/train_marl.py`` with no ``--trainer``): MAPPO with shield
-distillation, whose policy alone touches the other arm in 0.01-0.02 % of 10,000 reach episodes at the four seeds of
-its default config, against 2.5-3.5 % of 1,000 for MAPPO with the filter in the loop alone (README "The main job")."""
+distillation, whose policy alone touches the other arm in 0-0.03 % of 10,000 reach episodes at the four seeds of
+its default config (an AVX-512 CPU with native bf16, 2026-12-20), against 2.5-3.5 % of 1,000 for MAPPO with the
+filter in the loop alone (README "The main job")."""
 
 DISTILLED = ("mappo_shield",)
 """The trainers with shield distillation (:mod:`trainers.ppo_shield`): the safety filter in the loop on every task."""
@@ -127,7 +128,9 @@ main job) the 30 % close starts all begin within 20 mm of D instead of 80 mm: on
 contact of the policy alone in 40,000 against 19 + 4, mean final error 3.45 / 3.18 / 2.85 / 3.09 mm against 2.94 /
 3.51 / 3.87 / 3.87, share within 1 and 10 mm level (docs/results/reach.md "The contacts: starts next to D in
 training"). Within 10 mm of D (0.03) took out more contacts with the other arm at three seeds but cost the fine
-accuracy and 15 % of the iterations. The other trainers keep 0.1: unmeasured there."""
+accuracy and 15 % of the iterations. On an AVX-512 CPU with native bf16 (833-903 iterations) level with 0.1 at
+seeds 0 and 1: 3 + 1 contacts in 20,000 episodes against 4 + 3, mean 2.53 / 3.08 mm against 2.45 / 3.21 (docs/results/
+reach.md "On an AVX-512 machine with native bf16"). The other trainers keep 0.1: unmeasured there."""
 
 
 def env_options(trainer: str, task: str) -> dict[str, Any]:

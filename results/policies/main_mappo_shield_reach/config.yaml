@@ -101,7 +101,7 @@ runner:
     max_grad_norm: 1.0
     schedule: adaptive
     desired_kl: 0.01
-    use_mixed_precision: false
+    use_mixed_precision: true
     distill_coef: 1000.0
     shield_margin: 0.01
     shield_margin_fast: 0.02
