@@ -106,6 +106,9 @@ runner:
     distill_coef: 1000.0
     shield_margin: 0.01
     shield_margin_fast: 0.02
+    stall_error: null
+    stall_progress: 0.001
+    stall_clearance: 0.07
   actor:
     class_name: MLPModel
     hidden_dims:

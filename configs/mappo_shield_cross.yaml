@@ -109,6 +109,9 @@ runner:
     distill_coef: 1000.0
     shield_margin: null
     shield_margin_fast: null
+    stall_error: null
+    stall_progress: 0.001
+    stall_clearance: 0.07
   actor:
     class_name: MLPModel
     hidden_dims:

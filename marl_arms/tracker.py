@@ -96,17 +96,35 @@ def weighted_dls_step(jac: torch.Tensor, step: torch.Tensor, damping: float, wei
     return dls_step(jac * scale[..., None, :], step, damping) * scale
 
 
-def _limit_aware_step(jac: torch.Tensor, step: torch.Tensor, q: torch.Tensor, damping: float,
-                      limit_gain: float) -> torch.Tensor:
+def limit_aware_step(jac: torch.Tensor, step: torch.Tensor, q: torch.Tensor, damping: float,
+                     limit_gain: float, exact_saturation: bool = False) -> torch.Tensor:
     """The weighted DLS joint step for ``step`` (task space; joints heading for a limit weighted by
     :func:`limit_weights`), re-solved once without the joints it would push past their limits: those stop at the
-    limit and the others make up the rest of the task step. Shapes: jac (E, 2, K, 7), step (E, 2, K), q (E, 2, 7) ->
-    (E, 2, 7)."""
-    lo, hi = torch.as_tensor(JOINT_LOWER), torch.as_tensor(JOINT_UPPER)
+    limit and the others make up the rest of the task step.
+
+    Args:
+        jac: Jacobians. Shape: (E, 2, K, 7).
+        step: Task-space steps. Shape: (E, 2, K).
+        q: Joint angles (rad). Shape: (E, 2, 7).
+        damping: λ of the DLS steps.
+        limit_gain: Gain of the joint-limit weights.
+        exact_saturation: Count as saturated only the joints the limits clip. False (the tracker's, kept so that
+            its published figures and the residual policies trained on it stay reproducible) compares
+            ``clamp(q + dq) - q`` with ``dq``, which float rounding makes differ on joints far from any limit too,
+            so the re-solve runs without an arbitrary subset of the joints.
+
+    Returns:
+        Joint steps. Shape: (E, 2, 7).
+    """
+    lo, hi = torch.as_tensor(JOINT_LOWER, dtype=q.dtype), torch.as_tensor(JOINT_UPPER, dtype=q.dtype)
     weights = limit_weights(q, dls_step(jac, step, damping), limit_gain)
     dq = weighted_dls_step(jac, step, damping, weights)
     clipped = (q + dq).clamp(lo, hi) - q
-    saturated = (clipped != dq)[..., None, :]
+    if exact_saturation:
+        saturated = ((q + dq < lo) | (q + dq > hi))[..., None, :]
+        clipped = torch.where(saturated[..., 0, :], clipped, dq)
+    else:
+        saturated = (clipped != dq)[..., None, :]
     rest = step - (jac @ clipped[..., None])[..., 0]
     extra = weighted_dls_step(torch.where(saturated, 0.0, jac), rest, damping, weights)
     return clipped + torch.where(saturated[..., 0, :], 0.0, extra)
@@ -149,7 +167,7 @@ def resolved_rate_tracker(config: EnvConfig, gain: float = 0.5, feedforward: boo
             task_jac, task_step = jac[..., :3, :], torch.as_tensor(motion)
         task_mode = config.action_mode == "task"  # the env's own DLS maps the twist: no limit-aware re-solve
         dq = (dls_step(task_jac, task_step, damping) if task_mode
-              else _limit_aware_step(task_jac, task_step, q, damping, limit_gain))
+              else limit_aware_step(task_jac, task_step, q, damping, limit_gain))
         if not pose:
             turn = (jac[..., 3:, :] @ dq[..., None])[..., 0].numpy()  # the turn that joint step brings
         if task_mode:  # the twist of that joint step (no elbow term)

@@ -85,13 +85,15 @@ def default_and_record(trainer: str, task: str, record: str) -> tuple[dict, dict
     """The default config of ``trainer`` on ``task`` and a run record's config, both without the budget keys and with
     the record's precision set to the default's (a CPU without native bf16 writes ``use_mixed_precision: false``) and
     both env sections filled in by :class:`EnvConfig` (a record from before an opt-in env key ran with its default;
-    so did one from before ``shield_margin_fast``, whose null default is the behaviour before it)."""
+    so did one from before ``shield_margin_fast`` or stall guidance, whose defaults are the behaviour before them)."""
     default = TrainConfig.from_dict(default_config(trainer, task)).to_dict()
     ran = TrainConfig.from_yaml(str(CONFIGS.parent / "results" / "run_records" / record / "config.yaml")).to_dict()
     default["env"], ran["env"] = (EnvConfig.from_dict(c["env"]).to_dict() for c in (default, ran))
     ran["runner"]["algorithm"]["use_mixed_precision"] = default["runner"]["algorithm"]["use_mixed_precision"]
     if "shield_margin_fast" in default["runner"]["algorithm"]:
         ran["runner"]["algorithm"].setdefault("shield_margin_fast", None)
+        for key, off in (("stall_error", None), ("stall_progress", 0.001), ("stall_clearance", 0.07)):
+            ran["runner"]["algorithm"].setdefault(key, off)
     for key in BUDGET:
         ran.pop(key)
         default.pop(key)

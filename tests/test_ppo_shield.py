@@ -172,3 +172,48 @@ def test_the_mappo_shield_trainer_distils_on_every_task():
         assert config.runner["algorithm"]["shield_margin"] == (None if task == "cross" else 0.01)
         # on reach the margin grows to 20 mm at full speed; one margin elsewhere
         assert config.runner["algorithm"]["shield_margin_fast"] == (0.02 if task == "reach" else None)
+
+
+GUIDED = ["runner.algorithm.stall_error=0.01", "runner.algorithm.stall_progress=0.05",
+          "runner.algorithm.stall_clearance=0.0"]
+"""Every arm more than 1 cm off that its step brings less than 5 cm closer counts as stalled (close starts: no
+clearance bound)."""
+
+
+def test_stall_guidance_replaces_the_targets_of_the_guided_rows():
+    runner = tiny_runner(*GUIDED)
+    alg, vec = runner.alg, runner.env
+    obs = vec.get_observations()
+    with torch.inference_mode():
+        alg.act(obs)
+        mean = alg.actor(obs)
+        shielded, changed = vec.shield(mean, 0.01, 0.02)
+        guided_targets, guided = vec.guide(mean, 0.01, 0.05, 0.0, 0.01, 0.02)
+    assert guided.any()
+    torch.testing.assert_close(alg.transition.shield_targets, torch.where(guided[:, None], guided_targets, shielded))
+    assert torch.equal(alg.transition.shielded, changed | guided)
+    assert not torch.allclose(guided_targets[guided], mean[guided])  # the test has teeth: the guide moves them
+
+
+def test_update_reports_the_guided_share():
+    runner = tiny_runner(*GUIDED)
+    rollout(runner)
+    losses = runner.alg.update()
+    assert 0.0 < losses["guided_share"] <= losses["shielded_share"] <= 1.0
+    plain = tiny_runner()
+    rollout(plain)
+    assert "guided_share" not in plain.alg.update()  # off by default: not reported
+
+
+@pytest.mark.parametrize("key, value", [("stall_error", 0.0), ("stall_error", 2.0), ("stall_progress", 0.06),
+                                        ("stall_clearance", -0.1)])
+def test_bad_stall_guidance_settings_are_clear_errors(key: str, value: float):
+    values = apply_overrides(default_config("mappo_shield"), [*TINY, f"runner.algorithm.{key}={value}"])
+    with pytest.raises(ValueError, match=f"runner.algorithm.{key}"):
+        TrainConfig.from_dict(values)
+
+
+def test_stall_guidance_needs_static_targets():
+    with pytest.raises(ValueError, match="static-target task"):
+        tiny_runner("env.task=track", "close_start_share=0.0", "runner.algorithm.stall_error=0.02",
+                    "runner.algorithm.shield_margin_fast=null")

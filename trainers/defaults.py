@@ -43,11 +43,13 @@ DISTILLED = ("mappo_shield",)
 """The trainers with shield distillation (:mod:`trainers.ppo_shield`): the safety filter in the loop on every task."""
 
 SHIELD_DISTILLATION = {"class_name": "trainers.ppo_shield:PPOShieldDistillation", "distill_coef": 1000.0,
-                       "shield_margin": 0.01, "shield_margin_fast": None}
-"""``mappo_shield``'s algorithm settings beside PPO's. At 1000 the term's gradient is of the order of PPO's clipped
-one while the filter changes ~0.1 % of the mean actions; the targets keep 10 mm above D (the in-the-loop filter 3 mm),
-so that the policy's imitation error does not use up the clearance: 4-9x fewer collisions of the policy alone on
-10,000 reach episodes than with the filter's own 3 mm (docs/results/shield-distillation.md)."""
+                       "shield_margin": 0.01, "shield_margin_fast": None, "stall_error": None, "stall_progress": 0.001,
+                       "stall_clearance": 0.07}
+"""``mappo_shield``'s algorithm settings beside PPO's (stall guidance, :mod:`marl_arms.stall_guide`, off). At 1000 the
+term's gradient is of the order of PPO's clipped one while the filter changes ~0.1 % of the mean actions; the targets
+keep 10 mm above D (the in-the-loop filter 3 mm), so that the policy's imitation error does not use up the clearance:
+4-9x fewer collisions of the policy alone on 10,000 reach episodes than with the filter's own 3 mm
+(docs/results/shield-distillation.md)."""
 
 SHIELD_MARGIN_FAST = {"reach": 0.02, "cross": None, "track": None}
 """``shield_margin_fast`` of shield distillation per task: on reach the targets' margin grows from 10 mm at rest to

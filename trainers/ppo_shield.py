@@ -24,6 +24,11 @@ signal (``class_name: trainers.ppo_shield:PPOShieldDistillation``), in the spiri
 
 Rows the filter leaves alone get no distillation loss: there the policy is PPO's alone. The clipped surrogate, GAE,
 mini-batching and the runner stay rsl-rl's.
+
+**Stall guidance** (``stall_error``, off by default; :mod:`marl_arms.stall_guide`): rows where an arm makes no
+progress (under ``stall_progress`` per step) more than ``stall_error`` from its target, away from the other arm, get
+the filter's answer to the classical tracker's step as their target instead (and count as shielded rows), so the
+policy is taught to move on where it would otherwise settle short.
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from marl_arms.safe_motion import check_safety_filter
+from marl_arms.stall_guide import check_guidable, check_stall_guide
 from trainers.checks import check_number
 from trainers.ppo import PPO, IndexSelectRolloutStorage, gather_rows
 
@@ -94,6 +100,11 @@ class PPOShieldDistillation(PPO):
             the margin then grows linearly from ``shield_margin`` at rest (:func:`marl_arms.safe_motion.speed_margin`),
             so the buffer is widest where a step sweeps the links farthest and narrow where the arms settle at close
             targets. None (default): ``shield_margin`` at every speed.
+        stall_error: Stall guidance (module docstring): an arm further than this from its target (m) that stands
+            still gets the tracker's step as its target; None (default): no guidance.
+        stall_progress: "Stands still": its action brings the hand less than this much closer to the target (m per
+            step).
+        stall_clearance: Guidance only where the inter-arm clearance exceeds this (m).
         **kwargs: rsl-rl ``PPO`` arguments.
     """
 
@@ -102,12 +113,18 @@ class PPOShieldDistillation(PPO):
     """Tells :class:`trainers.config.TrainConfig` to refuse a config without the safety filter in the loop."""
 
     def __init__(self, actor, critic, storage, distill_coef: float = 1000.0, shield_margin: float | None = None,
-                 shield_margin_fast: float | None = None, **kwargs) -> None:
+                 shield_margin_fast: float | None = None, stall_error: float | None = None,
+                 stall_progress: float = 0.001, stall_clearance: float = 0.07, **kwargs) -> None:
         check_distillation(distill_coef, shield_margin, shield_margin_fast)
+        check_stall_guide(stall_error, stall_progress, stall_clearance)
         super().__init__(actor, critic, storage, **kwargs)
         self.distill_coef, self.shield_margin, self.shield_margin_fast = distill_coef, shield_margin, shield_margin_fast
+        self.stall_error, self.stall_progress, self.stall_clearance = stall_error, stall_progress, stall_clearance
         self.shield: Shield | None = None
         """Set by :meth:`construct_algorithm` to the env's ``shield``."""
+        self.guide: Callable[..., tuple[torch.Tensor, torch.Tensor]] | None = None
+        """Set by :meth:`construct_algorithm` to the env's ``guide`` when ``stall_error`` is set."""
+        self._guided_rows = 0  # rows guided in the current rollout
         self._rows: tuple[TensorDict, torch.Tensor] | None = None  # the shielded rows, during an update only
         self._distill_losses: list[float] = []
         self.optimizer.register_step_pre_hook(lambda *_: self._add_distillation_gradient())
@@ -117,27 +134,38 @@ class PPOShieldDistillation(PPO):
         """Checks the distillation settings of an ``algorithm`` config dict (when a train config is validated)."""
         PPO.check_config(spec)
         check_distillation(spec.get("distill_coef", 1000.0), spec.get("shield_margin"), spec.get("shield_margin_fast"))
+        check_stall_guide(spec.get("stall_error"), spec.get("stall_progress", 0.001), spec.get("stall_clearance", 0.07))
 
     @staticmethod
     def construct_algorithm(obs: TensorDict, env: VecEnv, cfg: dict, device: str) -> PPOShieldDistillation:
         """rsl-rl's construction, then the env's ``shield`` wired in (it must have the filter in the loop).
 
         Raises:
-            ValueError: when ``env`` has no ``shield`` or no safety filter in the loop.
+            ValueError: when ``env`` has no ``shield`` or no safety filter in the loop, or with ``stall_error`` an env
+                that cannot be guided (:func:`marl_arms.stall_guide.check_guidable`).
         """
         if not hasattr(env, "shield") or getattr(getattr(env, "env", None), "safety_filter_margin", None) is None:
             raise ValueError("trainers.ppo_shield:PPOShieldDistillation needs the safety filter in the training loop "
                              "(train_safety_filter: true)")
+        if cfg.get("algorithm", {}).get("stall_error") is not None:
+            check_guidable(env.env)
         alg = PPO.construct_algorithm(obs, env, cfg, device)
         alg.shield = env.shield
+        if alg.stall_error is not None:
+            alg.guide = env.guide
         return alg
 
     def act(self, obs: TensorDict) -> torch.Tensor:
         """rsl-rl's sampled action; beside it, the filter's answer to the actor's mean action."""
         actions = super().act(obs)
         with torch.no_grad():
-            targets, changed = self.shield(self.actor.output_mean.detach(), self.shield_margin,
-                                           self.shield_margin_fast)
+            mean = self.actor.output_mean.detach()
+            targets, changed = self.shield(mean, self.shield_margin, self.shield_margin_fast)
+            if self.guide is not None:
+                guided_targets, guided = self.guide(mean, self.stall_error, self.stall_progress, self.stall_clearance,
+                                                    self.shield_margin, self.shield_margin_fast)
+                targets, changed = torch.where(guided[:, None], guided_targets, targets), changed | guided
+                self._guided_rows += int(guided.sum())
         self.transition.shield_targets, self.transition.shielded = targets.to(actions), changed.to(self.device)
         return actions
 
@@ -158,7 +186,8 @@ class PPOShieldDistillation(PPO):
         self._distill_losses.append(loss.item())
 
     def update(self) -> dict[str, float]:
-        """rsl-rl's PPO update with the distillation term; adds ``distill`` (its mean) and ``shielded_share``."""
+        """rsl-rl's PPO update with the distillation term; adds ``distill`` (its mean), ``shielded_share`` and, with
+        stall guidance, ``guided_share`` (the rollout's rows whose target is the guide's)."""
         obs, targets = self.storage.shielded_rows()
         self._rows = (obs, targets) if len(targets) else None
         self._distill_losses.clear()
@@ -168,4 +197,7 @@ class PPOShieldDistillation(PPO):
             self._rows = None
         losses["shielded_share"] = float(self.storage.shielded.float().mean())
         losses["distill"] = sum(self._distill_losses) / len(self._distill_losses) if self._distill_losses else 0.0
+        if self.guide is not None:
+            losses["guided_share"] = self._guided_rows / self.storage.shielded.numel()
+            self._guided_rows = 0
         return losses
