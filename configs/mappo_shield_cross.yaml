@@ -112,6 +112,7 @@ runner:
     stall_error: null
     stall_progress: 0.001
     stall_clearance: 0.07
+    guide_coef: 3.0
   actor:
     class_name: MLPModel
     hidden_dims:

@@ -92,7 +92,8 @@ def default_and_record(trainer: str, task: str, record: str) -> tuple[dict, dict
     ran["runner"]["algorithm"]["use_mixed_precision"] = default["runner"]["algorithm"]["use_mixed_precision"]
     if "shield_margin_fast" in default["runner"]["algorithm"]:
         ran["runner"]["algorithm"].setdefault("shield_margin_fast", None)
-        for key, off in (("stall_error", None), ("stall_progress", 0.001), ("stall_clearance", 0.07)):
+        for key, off in (("stall_error", None), ("stall_progress", 0.001), ("stall_clearance", 0.07),
+                         ("guide_coef", 3.0)):
             ran["runner"]["algorithm"].setdefault(key, off)
     for key in BUDGET:
         ran.pop(key)

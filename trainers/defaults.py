@@ -44,7 +44,7 @@ DISTILLED = ("mappo_shield",)
 
 SHIELD_DISTILLATION = {"class_name": "trainers.ppo_shield:PPOShieldDistillation", "distill_coef": 1000.0,
                        "shield_margin": 0.01, "shield_margin_fast": None, "stall_error": None, "stall_progress": 0.001,
-                       "stall_clearance": 0.07}
+                       "stall_clearance": 0.07, "guide_coef": 3.0}
 """``mappo_shield``'s algorithm settings beside PPO's (stall guidance, :mod:`marl_arms.stall_guide`, off). At 1000 the
 term's gradient is of the order of PPO's clipped one while the filter changes ~0.1 % of the mean actions; the targets
 keep 10 mm above D (the in-the-loop filter 3 mm), so that the policy's imitation error does not use up the clearance:

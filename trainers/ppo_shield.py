@@ -27,8 +27,11 @@ mini-batching and the runner stay rsl-rl's.
 
 **Stall guidance** (``stall_error``, off by default; :mod:`marl_arms.stall_guide`): rows where an arm makes no
 progress (under ``stall_progress`` per step) more than ``stall_error`` from its target, away from the other arm, get
-the filter's answer to the classical tracker's step as their target instead (and count as shielded rows), so the
-policy is taught to move on where it would otherwise settle short.
+the filter's answer to the classical tracker's step as their target instead (and count as shielded rows), weighted
+``guide_coef`` instead of ``distill_coef``, so the policy is taught to move on where it would otherwise settle short.
+At ``distill_coef``'s weight the guided rows (1-7 % of a rollout's rows early on, their targets far from the mean)
+swamped PPO's gradient: the policy learnt to head for its target within 10 iterations and then stayed ~200 mm off
+(seed 0, stopped at iteration 149 of a 13-minute run: 115 mm mean final error in training, the default 11 mm).
 """
 
 from __future__ import annotations
@@ -65,26 +68,31 @@ def check_distillation(distill_coef: float, shield_margin: float | None = None,
 
 
 class ShieldRolloutStorage(IndexSelectRolloutStorage):
-    """The rollout plus each row's shield target and whether the filter changed it. Shapes: (T, N, A), (T, N)."""
+    """The rollout plus each row's shield target, whether it has one and its weight in the term. Shapes: (T, N, A),
+    (T, N), (T, N)."""
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.shield_targets = torch.zeros(self.num_transitions_per_env, self.num_envs, *self.actions_shape,
                                           device=self.device)
         self.shielded = torch.zeros(self.num_transitions_per_env, self.num_envs, dtype=torch.bool, device=self.device)
+        self.shield_weights = torch.ones(self.num_transitions_per_env, self.num_envs, device=self.device)
 
     def add_transition(self, transition) -> None:
-        """Stores ``transition.shield_targets`` (N, A) and ``transition.shielded`` (N,) beside rsl-rl's fields."""
+        """Stores ``transition.shield_targets`` (N, A), ``transition.shielded`` (N,) and ``transition.shield_weights``
+        (N,) beside rsl-rl's fields."""
         if self.step < self.num_transitions_per_env:
             self.shield_targets[self.step].copy_(transition.shield_targets)
             self.shielded[self.step].copy_(transition.shielded)
+            self.shield_weights[self.step].copy_(transition.shield_weights)
         super().add_transition(transition)
 
-    def shielded_rows(self) -> tuple[TensorDict, torch.Tensor]:
-        """The observations and targets of the rows the filter changed. Shapes: (R, ...), (R, A)."""
+    def shielded_rows(self) -> tuple[TensorDict, torch.Tensor, torch.Tensor]:
+        """The observations, targets and weights of the rows with a target. Shapes: (R, ...), (R, A), (R,)."""
         idx = torch.nonzero(self.shielded.flatten()).flatten()
         return (gather_rows(self.observations.flatten(0, 1), idx),
-                self.shield_targets.flatten(0, 1).index_select(0, idx))
+                self.shield_targets.flatten(0, 1).index_select(0, idx),
+                self.shield_weights.flatten().index_select(0, idx))
 
 
 class PPOShieldDistillation(PPO):
@@ -105,6 +113,9 @@ class PPOShieldDistillation(PPO):
         stall_progress: "Stands still": its action brings the hand less than this much closer to the target (m per
             step).
         stall_clearance: Guidance only where the inter-arm clearance exceeds this (m).
+        guide_coef: Weight of a guided row in the term, in place of ``distill_coef``. The guide's targets are far from
+            the mean (the tracker's step against a standing arm), the filter's close to it: at ``distill_coef`` the
+            guided rows drown PPO's gradient (tried: the policy settled ~200 mm off, module docstring).
         **kwargs: rsl-rl ``PPO`` arguments.
     """
 
@@ -114,18 +125,21 @@ class PPOShieldDistillation(PPO):
 
     def __init__(self, actor, critic, storage, distill_coef: float = 1000.0, shield_margin: float | None = None,
                  shield_margin_fast: float | None = None, stall_error: float | None = None,
-                 stall_progress: float = 0.001, stall_clearance: float = 0.07, **kwargs) -> None:
+                 stall_progress: float = 0.001, stall_clearance: float = 0.07, guide_coef: float = 3.0,
+                 **kwargs) -> None:
         check_distillation(distill_coef, shield_margin, shield_margin_fast)
         check_stall_guide(stall_error, stall_progress, stall_clearance)
+        check_number("guide_coef", guide_coef)
         super().__init__(actor, critic, storage, **kwargs)
         self.distill_coef, self.shield_margin, self.shield_margin_fast = distill_coef, shield_margin, shield_margin_fast
         self.stall_error, self.stall_progress, self.stall_clearance = stall_error, stall_progress, stall_clearance
+        self.guide_coef = guide_coef
         self.shield: Shield | None = None
         """Set by :meth:`construct_algorithm` to the env's ``shield``."""
         self.guide: Callable[..., tuple[torch.Tensor, torch.Tensor]] | None = None
         """Set by :meth:`construct_algorithm` to the env's ``guide`` when ``stall_error`` is set."""
         self._guided_rows = 0  # rows guided in the current rollout
-        self._rows: tuple[TensorDict, torch.Tensor] | None = None  # the shielded rows, during an update only
+        self._rows: tuple[TensorDict, torch.Tensor, torch.Tensor] | None = None  # shielded rows, during an update
         self._distill_losses: list[float] = []
         self.optimizer.register_step_pre_hook(lambda *_: self._add_distillation_gradient())
 
@@ -135,6 +149,7 @@ class PPOShieldDistillation(PPO):
         PPO.check_config(spec)
         check_distillation(spec.get("distill_coef", 1000.0), spec.get("shield_margin"), spec.get("shield_margin_fast"))
         check_stall_guide(spec.get("stall_error"), spec.get("stall_progress", 0.001), spec.get("stall_clearance", 0.07))
+        check_number("guide_coef", spec.get("guide_coef", 3.0))
 
     @staticmethod
     def construct_algorithm(obs: TensorDict, env: VecEnv, cfg: dict, device: str) -> PPOShieldDistillation:
@@ -161,19 +176,26 @@ class PPOShieldDistillation(PPO):
         with torch.no_grad():
             mean = self.actor.output_mean.detach()
             targets, changed = self.shield(mean, self.shield_margin, self.shield_margin_fast)
+            weights = torch.ones(len(targets), device=self.device)
             if self.guide is not None:
                 guided_targets, guided = self.guide(mean, self.stall_error, self.stall_progress, self.stall_clearance,
                                                     self.shield_margin, self.shield_margin_fast)
                 targets, changed = torch.where(guided[:, None], guided_targets, targets), changed | guided
+                ratio = self.guide_coef / self.distill_coef if self.distill_coef else 0.0
+                weights = torch.where(guided.to(self.device), ratio, weights)
                 self._guided_rows += int(guided.sum())
+            self.transition.shield_weights = weights
         self.transition.shield_targets, self.transition.shielded = targets.to(actions), changed.to(self.device)
         return actions
 
-    def distillation_loss(self, obs: TensorDict, targets: torch.Tensor) -> torch.Tensor:
-        """The term: the shielded rows' squared distance to their targets (mean over joints), summed and divided by
-        the rollout's row count, i.e. the mean over all rows with zeros where the filter did nothing. Scalar."""
+    def distillation_loss(self, obs: TensorDict, targets: torch.Tensor, weights: torch.Tensor | None = None
+                          ) -> torch.Tensor:
+        """The term: the shielded rows' squared distance to their targets (mean over joints; times each row's weight:
+        1, or ``guide_coef / distill_coef`` for a guided row), summed and divided by the rollout's row count, i.e. the
+        mean over all rows with zeros where the filter did nothing. Shapes: targets (R, A), weights (R,); scalar."""
         rows = self.storage.num_envs * self.storage.num_transitions_per_env
-        return (self._raw_actor(obs) - targets).pow(2).mean(-1).sum() / rows
+        per_row = (self._raw_actor(obs) - targets).pow(2).mean(-1)
+        return (per_row if weights is None else per_row * weights).sum() / rows
 
     def _add_distillation_gradient(self) -> None:
         """Before each of PPO's optimiser steps in an update: the term's gradient added to the actor's, clipped."""
@@ -188,8 +210,8 @@ class PPOShieldDistillation(PPO):
     def update(self) -> dict[str, float]:
         """rsl-rl's PPO update with the distillation term; adds ``distill`` (its mean), ``shielded_share`` and, with
         stall guidance, ``guided_share`` (the rollout's rows whose target is the guide's)."""
-        obs, targets = self.storage.shielded_rows()
-        self._rows = (obs, targets) if len(targets) else None
+        obs, targets, weights = self.storage.shielded_rows()
+        self._rows = (obs, targets, weights) if len(targets) else None
         self._distill_losses.clear()
         try:
             losses = super().update()
