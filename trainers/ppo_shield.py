@@ -30,8 +30,9 @@ progress (under ``stall_progress`` per step) more than ``stall_error`` from its 
 the filter's answer to the classical tracker's step as their target instead (and count as shielded rows), weighted
 ``guide_coef`` instead of ``distill_coef``, so the policy is taught to move on where it would otherwise settle short.
 At ``distill_coef``'s weight the guided rows (1-7 % of a rollout's rows early on, their targets far from the mean)
-swamped PPO's gradient: the policy learnt to head for its target within 10 iterations and then stayed ~200 mm off
-(seed 0, stopped at iteration 149 of a 13-minute run: 115 mm mean final error in training, the default 11 mm).
+swamped PPO's gradient: the policy learnt to head for its target within 10 iterations and then stayed 170-220 mm
+off for a hundred (seed 0, stopped at iteration 149 of a 13-minute run: 115 mm mean final error in training, the
+default 8.5-11 mm at that iteration; docs/results/reach.md "Stall guidance").
 """
 
 from __future__ import annotations
@@ -115,7 +116,7 @@ class PPOShieldDistillation(PPO):
         stall_clearance: Guidance only where the inter-arm clearance exceeds this (m).
         guide_coef: Weight of a guided row in the term, in place of ``distill_coef``. The guide's targets are far from
             the mean (the tracker's step against a standing arm), the filter's close to it: at ``distill_coef`` the
-            guided rows drown PPO's gradient (tried: the policy settled ~200 mm off, module docstring).
+            guided rows drown PPO's gradient (tried: the policy settled 170-220 mm off, module docstring).
         **kwargs: rsl-rl ``PPO`` arguments.
     """
 
