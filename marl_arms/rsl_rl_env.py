@@ -116,6 +116,12 @@ class _BatchedVecEnv(VecEnv):
         """Per-env filtered actions (N, 2, 7) and changed flags (N,) onto rows: (rows, A) and (rows,)."""
         raise NotImplementedError
 
+    def _check_row_actions(self, actions: torch.Tensor) -> None:
+        """Raises ``ValueError`` unless ``actions`` has this adapter's row shape (num_envs, num_actions)."""
+        if tuple(actions.shape) != (self.num_envs, self.num_actions):
+            raise ValueError(f"actions must have shape {(self.num_envs, self.num_actions)}, "
+                             f"got shape {tuple(actions.shape)}")
+
     def shield(self, actions: torch.Tensor, margin: float | None = None,
                fast_margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """What the in-the-loop safety filter makes of ``actions`` at the current state; nothing is stepped.
@@ -140,9 +146,7 @@ class _BatchedVecEnv(VecEnv):
         if env.safety_filter_margin is None:
             raise ValueError("shield() needs the safety filter in the loop: build the env with safety_filter_margin "
                              "(train_safety_filter: true)")
-        if tuple(actions.shape) != (self.num_envs, self.num_actions):
-            raise ValueError(f"actions must have shape {(self.num_envs, self.num_actions)}, "
-                             f"got shape {tuple(actions.shape)}")
+        self._check_row_actions(actions)
         for value in (margin, fast_margin):
             if value is not None:
                 check_safety_filter(value)
@@ -173,14 +177,13 @@ class _BatchedVecEnv(VecEnv):
                 (:func:`marl_arms.stall_guide.check_guidable`); the env is left unchanged.
         """
         check_stall_guide(stall_error, stall_progress, stall_clearance)
-        if tuple(actions.shape) != (self.num_envs, self.num_actions):
-            raise ValueError(f"actions must have shape {(self.num_envs, self.num_actions)}, "
-                             f"got shape {tuple(actions.shape)}")
+        self._check_row_actions(actions)
         env_actions = self.env.check_actions(self._to_env(actions))
         targets, guided = guide_actions(self.env, env_actions, stall_error, stall_progress, stall_clearance, margin,
                                         fast_margin)
         rows, _ = self._from_env(targets.to(actions.dtype), guided.any(1))
-        return torch.where(self._guided_rows(guided)[:, None], rows, actions), self._guided_rows(guided)
+        guided_rows = self._guided_rows(guided)
+        return torch.where(guided_rows[:, None], rows, actions), guided_rows
 
     def _step(self, actions: torch.Tensor) -> tuple[BatchedStep, dict]:
         step = self.env.step(actions)
