@@ -718,18 +718,19 @@ class BatchedDualArmEnv:
         matrix = jacobian_map(self.fk.jacobian(q), self._base_rot, self.config, q)
         return joint_step_of(matrix, actions, self._scale)
 
-    def next_q(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def next_q(self, actions: torch.Tensor, env_ids: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Joint angles after validated actions, clipped to the limits, and the number of clipped joints.
 
         Args:
-            actions: Validated actions. Shape: (N, 2, 7).
+            actions: Validated actions. Shape: (N, 2, 7), or (K, 2, 7) with ``env_ids``.
+            env_ids: The envs the actions are for (indices, shape (K,)); None: all N.
 
         Returns:
-            ``(q, clipped)``, joint first: shapes (7, 2, N) and (2, N).
+            ``(q, clipped)``, joint first: shapes (7, 2, N) and (2, N) (K in place of N with ``env_ids``).
         """
         a = actions.permute(2, 1, 0).clamp(-1.0, 1.0).contiguous()
         if self._joint_mode == "delta":
-            raw = self._q + a * self._scale
+            raw = (self._q if env_ids is None else self._q[..., env_ids]) + a * self._scale
         else:
             raw = self._mid + a * self._half
         q = torch.minimum(torch.maximum(raw, self._lo), self._hi)
@@ -761,28 +762,33 @@ class BatchedDualArmEnv:
         reward = share_rewards(reward, self.config.local_ratio)
         return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped, hand_rot, orient
 
-    def filter_actions(self, actions: torch.Tensor, margin: float | torch.Tensor | None = None
-                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def filter_actions(self, actions: torch.Tensor, margin: float | torch.Tensor | None = None,
+                       env_ids: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The in-the-loop safety filter: actions slowed per arm where they would come closer than D + margin.
 
         Reads the current state only (nothing is stepped), so it also answers "what would the filter do with these
         actions" (the shield distillation targets of :meth:`marl_arms.rsl_rl_env.MultiAgentVecEnv.shield`).
 
         Args:
-            actions: Validated actions. Shape: (N, 2, 7).
-            margin: Clearance to keep above D (m), a number or one per env (shape (N,)); None: the env's
-                ``safety_filter_margin``.
+            actions: Validated actions. Shape: (N, 2, 7), or (K, 2, 7) with ``env_ids``.
+            margin: Clearance to keep above D (m), a number or one per row of ``actions`` (shape (N,) or (K,)); None:
+                the env's ``safety_filter_margin``.
+            env_ids: The envs the actions are for (indices, shape (K,)): the filter runs on those envs' states only,
+                with the same answer as in a whole-batch call; None: all N.
 
         Returns:
-            ``(actions (N, 2, 7), slowdown (N, 2), changed (N,))``: rows the filter left alone (``changed`` False)
-            hold the input actions; the slowdown is ``1 - α``, the share of each arm's motion it took away (above 1
-            where the arm backed off; 0 for a slide that keeps the motion's size).
+            ``(actions, slowdown, changed)`` of shapes (N, 2, 7), (N, 2), (N,) (K in place of N with ``env_ids``):
+            rows the filter left alone (``changed`` False) hold the input actions; the slowdown is ``1 - α``, the
+            share of each arm's motion it took away (above 1 where the arm backed off; 0 for a slide that keeps the
+            motion's size).
         """
-        q_next, _ = self.next_q(actions)
-        q, step = self.q, (q_next - self._q).permute(2, 1, 0)
+        rows = slice(None) if env_ids is None else env_ids
+        q_next, _ = self.next_q(actions, env_ids)
+        q, step = self.q[rows], (q_next - self._q[..., rows]).permute(2, 1, 0)
         box = reachable_box(q, self._lo.flatten(), self._hi.flatten(), self._joint_mode, self._scale)
-        q_next, alpha, changed = safe_step(q, step, (self.clearance, self._self_d.T), lambda x: self.geometry(x)[1:],
-                                           self._pairs, box, self.config.collision_threshold,
+        q_next, alpha, changed = safe_step(q, step, (self.clearance[rows], self._self_d.T[rows]),
+                                           lambda x: self.geometry(x)[1:], self._pairs, box,
+                                           self.config.collision_threshold,
                                            self.safety_filter_margin if margin is None else margin)
         if self._joint_mode == "delta":
             new = (q_next - q) / self._scale
@@ -790,8 +796,8 @@ class BatchedDualArmEnv:
             new = (q_next - self._mid.flatten()) / self._half.flatten()
         return torch.where(changed[:, None, None], new.clamp(-1.0, 1.0), actions), 1.0 - alpha, changed
 
-    def shield_actions(self, actions: torch.Tensor, margin: float | None = None,
-                       fast_margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def shield_actions(self, actions: torch.Tensor, margin: float | None = None, fast_margin: float | None = None,
+                       env_ids: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`filter_actions` in the env's own action space; nothing is stepped.
 
         Joint-space actions go to the filter as they are. Task-space actions are mapped to the joint steps they ask
@@ -800,14 +806,16 @@ class BatchedDualArmEnv:
         leaves [-1, 1].
 
         Args:
-            actions: Validated actions. Shape: (N, 2, 7).
+            actions: Validated actions. Shape: (N, 2, 7), or (K, 2, 7) with ``env_ids``.
             margin: Clearance to keep above D (m); None: the env's ``safety_filter_margin``.
             fast_margin: The clearance to keep at full speed (m): the margin then grows from ``margin`` for an env
                 whose arms stand still to ``fast_margin`` for one that asks for full speed on some joint
                 (:func:`marl_arms.safe_motion.speed_margin`); None: ``margin`` at every speed.
+            env_ids: The envs the actions are for (indices, shape (K,)), as in :meth:`filter_actions`; None: all N.
 
         Returns:
-            ``(actions (N, 2, 7), changed (N,))``: rows the filter left alone hold the input actions.
+            ``(actions (N, 2, 7), changed (N,))`` (K rows with ``env_ids``): rows the filter left alone hold the input
+            actions.
         """
         if fast_margin is not None:
             if self.config.action_mode == "absolute":
@@ -815,10 +823,11 @@ class BatchedDualArmEnv:
                                  "positions: use action_mode 'delta' or 'task', or fast_margin=None")
             margin = speed_margin(actions, self.safety_filter_margin if margin is None else margin, fast_margin)
         if not self._task_mode:
-            safe, _, changed = self.filter_actions(actions, margin)
+            safe, _, changed = self.filter_actions(actions, margin, env_ids)
             return safe, changed
-        matrix = jacobian_map(self.fk.jacobian(self.q), self._base_rot, self.config, self.q)
-        safe, _, changed = self.filter_actions(joint_step_of(matrix, actions, self._scale), margin)
+        q = self.q if env_ids is None else self.q[env_ids]
+        matrix = jacobian_map(self.fk.jacobian(q), self._base_rot, self.config, q)
+        safe, _, changed = self.filter_actions(joint_step_of(matrix, actions, self._scale), margin, env_ids)
         back = task_actions(matrix, safe, self._scale)
         back = back / back.abs().amax(-1, keepdim=True).clamp_min(1.0)
         return torch.where(changed[:, None, None], back, actions), changed

@@ -77,14 +77,24 @@ def stalled_arms(error: torch.Tensor, next_error: torch.Tensor, clearance: torch
     return (error > stall_error) & slow & (clearance > stall_clearance)[:, None]
 
 
-def tracker_actions(env: BatchedDualArmEnv) -> torch.Tensor:
+def tracker_actions(env: BatchedDualArmEnv, env_ids: torch.Tensor | None = None) -> torch.Tensor:
     """The tracker's ``delta`` actions towards each arm's static target at the env's current state: the joint-limit
     weighted DLS step for ``gain · (target - hand)`` (:func:`marl_arms.tracker.limit_aware_step`, re-solved without
-    the joints the limits clip), each arm's scaled down as a whole where it leaves [-1, 1]. Shape: (N, 2, 7)."""
-    q = env.q.double()  # the tracker's float64, as in evaluation
-    jac = env.fk.jacobian(env.q)[..., :3, :].double()  # world position Jacobian: (N, 2, 3, 7)
-    error = (env.target_pos[:, 0] - env.ee_pos).double()  # (N, 2, 3)
-    dq = limit_aware_step(jac, TRACKER_GAIN * error, q, TRACKER_DAMPING, TRACKER_LIMIT_GAIN, exact_saturation=True)
+    the joints the limits clip), each arm's scaled down as a whole where it leaves [-1, 1].
+
+    Args:
+        env: The batched env.
+        env_ids: The envs to compute it for (indices, shape (K,)); None: all N.
+
+    Returns:
+        Shape: (N, 2, 7), or (K, 2, 7) with ``env_ids``.
+    """
+    rows = slice(None) if env_ids is None else env_ids
+    q = env.q[rows]
+    jac = env.fk.jacobian(q)[..., :3, :].double()  # world position Jacobian: (K, 2, 3, 7)
+    error = (env.target_pos[rows, 0] - env.ee_pos[rows]).double()  # (K, 2, 3)
+    dq = limit_aware_step(jac, TRACKER_GAIN * error, q.double(), TRACKER_DAMPING, TRACKER_LIMIT_GAIN,
+                          exact_saturation=True)  # the tracker's float64, as in evaluation
     actions = dq / (env.config.max_joint_speed * env.config.dt)
     return (actions / actions.abs().amax(-1, keepdim=True).clamp_min(1.0)).to(env.dtype)
 
@@ -93,6 +103,9 @@ def guide_actions(env: BatchedDualArmEnv, actions: torch.Tensor, stall_error: fl
                   stall_clearance: float, margin: float | None = None, fast_margin: float | None = None
                   ) -> tuple[torch.Tensor, torch.Tensor]:
     """The guidance targets at the env's current state; nothing is stepped.
+
+    The stall test runs on the whole batch (one forward kinematics); the tracker and the filter only on the envs with
+    a stalled arm (under 1 % of a rollout's envs once the policy reaches), with the answers of whole-batch calls.
 
     Args:
         env: The batched env (static targets, ``delta`` actions, the filter in the loop: :func:`check_guidable`).
@@ -111,8 +124,12 @@ def guide_actions(env: BatchedDualArmEnv, actions: torch.Tensor, stall_error: fl
     error = (target - env.ee_pos).norm(dim=-1)
     next_error = (target - env.fk.origins_joint_first(q_next)[-1].permute(2, 1, 0)).norm(dim=-1)
     guided = stalled_arms(error, next_error, env.clearance, stall_error, stall_progress, stall_clearance)
-    if not bool(guided.any()):
+    ids = guided.any(1).nonzero()[:, 0]
+    if not len(ids):
         return actions, guided
-    mixed = torch.where(guided[..., None], tracker_actions(env).to(actions), actions)
-    safe, _ = env.shield_actions(mixed, margin, fast_margin)
-    return torch.where(guided[..., None], safe.to(actions), actions), guided
+    stalled, own = guided[ids, :, None], actions[ids]
+    mixed = torch.where(stalled, tracker_actions(env, ids).to(actions), own)
+    safe, _ = env.shield_actions(mixed, margin, fast_margin, ids)
+    targets = actions.clone()
+    targets[ids] = torch.where(stalled, safe.to(actions), own)
+    return targets, guided

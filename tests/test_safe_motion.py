@@ -133,6 +133,27 @@ def test_training_filter_makes_the_evaluation_filters_choice(action_mode: str) -
     assert slowed >= 5  # the test has teeth: the reckless actions were stopped
 
 
+@pytest.mark.parametrize("action_mode", ["delta", "task"])
+def test_the_filter_on_some_envs_answers_as_on_the_whole_batch(action_mode: str) -> None:
+    """``env_ids``: the filter and the shield on a subset of the envs (stall guidance) give those rows of the
+    whole-batch answer, with a margin per row and a speed-dependent one."""
+    env = BatchedDualArmEnv(EnvConfig(action_mode=action_mode), 12, dtype=torch.float64, seed=3,
+                            close_start_share=1.0, close_start_clearance=0.05, safety_filter_margin=0.003)
+    actions = torch.as_tensor(np.sign(np.random.default_rng(0).normal(size=(12, 2, 7))))
+    ids = torch.tensor([7, 2, 5, 10])
+    margin = torch.linspace(0.002, 0.02, 12, dtype=torch.float64)
+    if action_mode == "delta":
+        whole, slowdown, changed = env.filter_actions(actions, margin)
+        some = env.filter_actions(actions[ids], margin[ids], env_ids=ids)
+        for full, part in zip((whole, slowdown, changed), some):
+            torch.testing.assert_close(part, full[ids])
+        assert changed[ids].any() and not changed[ids].all()  # the test has teeth: some rows are slowed
+    whole, changed = env.shield_actions(actions, 0.003, 0.02)
+    some, some_changed = env.shield_actions(actions[ids], 0.003, 0.02, env_ids=ids)
+    torch.testing.assert_close(some, whole[ids])
+    assert torch.equal(some_changed, changed[ids]) and changed[ids].any()
+
+
 def test_unfiltered_envs_step_as_without_the_filter_the_others_as_with_it() -> None:
     """``unfiltered_share``: the first round(share · N) envs step their own actions (no filter, no penalty), the rest
     exactly as in an env with the filter everywhere."""

@@ -58,17 +58,21 @@ def test_tracker_actions_are_the_guides_step_in_action_units():
     expected = dq / dq.abs().amax(-1, keepdim=True).clamp_min(1.0)
     torch.testing.assert_close(tracker_actions(env), expected)
     assert tracker_actions(env).abs().amax() == 1.0  # the far arms ask for full speed, scaled as a whole
+    ids = torch.tensor([6, 1, 3])
+    torch.testing.assert_close(tracker_actions(env, ids), expected[ids])  # on some envs: those rows
 
 
 def test_a_stalled_arm_gets_the_trackers_step_and_a_moving_one_keeps_its_action():
     env = filtered_env()
     error = (env.target_pos[:, 0] - env.ee_pos).norm(dim=-1)
     actions = torch.zeros(NUM_ENVS, 2, 7, dtype=torch.float64)
-    actions[:, 1] = tracker_actions(env)[:, 1]  # arm 1 heads for its target; arm 0 stands still
+    actions[:, 1] = tracker_actions(env)[:, 1]  # arm 1 heads for its target; arm 0 stands still ...
+    actions[[0, 2], 0] = tracker_actions(env)[[0, 2], 0]  # ... but in envs 0 and 2, where it heads for its target
     targets, guided = guide_actions(env, actions, 0.02, 0.001, 0.0)
     assert guided[:, 1].logical_not().all()
     expect_stalled = (error[:, 0] > 0.02) & (env.clearance > 0.0)
-    assert expect_stalled.any() and torch.equal(guided[:, 0], expect_stalled)
+    expect_stalled[[0, 2]] = False
+    assert expect_stalled.any() and not expect_stalled.all() and torch.equal(guided[:, 0], expect_stalled)
     torch.testing.assert_close(targets[:, 1], actions[:, 1])
     torch.testing.assert_close(targets[~guided], actions[~guided])
     mixed = torch.where(guided[..., None], tracker_actions(env), actions)
