@@ -35,10 +35,8 @@ def segment_distance(p0, p1, q0, q1, iterations: int = 60) -> np.ndarray:
 
 def reference_clearance(frames: np.ndarray) -> tuple[float, np.ndarray]:
     starts, ends = link_segments(frames)
-    pairs = np.array([
-        segment_distance(starts[0, i], ends[0, i], starts[1, j], ends[1, j]) - RADII[i] - RADII[j]
-        for i, j in INTER_PAIRS
-    ])
+    i, j = np.array(INTER_PAIRS).T  # all pairs in one broadcast search
+    pairs = segment_distance(starts[0, i], ends[0, i], starts[1, j], ends[1, j]) - np.take(RADII, i) - np.take(RADII, j)
     return pairs.min(), pairs
 
 

@@ -152,10 +152,11 @@ def test_the_cross_default_trains_the_reward_of_its_readme_rows():
 
 
 def test_the_stall_guidance_rows_ran_the_main_job_with_guidance_on():
-    """``stall_guide_seed*`` (docs/results/reach.md "Stall guidance") ran the default config but for
+    """``stall_guide_seed*`` and ``stall_guide_rows_seed*`` (docs/results/reach.md "Stall guidance": the guide on the
+    whole batch, then on the stalled envs only, the same answers) ran the default config but for
     ``runner.algorithm.stall_error=0.02``."""
-    for seed in (0, 1):
-        default, ran = default_and_record("mappo_shield", "reach", f"stall_guide_seed{seed}")
+    for record in (f"stall_guide{rows}_seed{seed}" for rows in ("", "_rows") for seed in (0, 1)):
+        default, ran = default_and_record("mappo_shield", "reach", record)
         assert default["runner"]["algorithm"]["stall_error"] is None
         default["runner"]["algorithm"]["stall_error"] = 0.02
         assert ran == default

@@ -15,7 +15,8 @@ from trainers.train import train
 def test_mappo_learns_to_reduce_the_position_error(tmp_path, mixed_precision):
     values = apply_overrides(default_config("mappo"), [
         f"runner.algorithm.use_mixed_precision={str(mixed_precision).lower()}", "runner.torch_compile_mode=null",
-        "compile_env=false", "num_envs=256", "iterations=40", "eval_episodes=40", "time_limit_minutes=0",
+        "compile_env=false", "num_envs=256", "iterations=40", "runner.algorithm.num_learning_epochs=2",
+        "eval_episodes=40", "time_limit_minutes=0",
         "env.max_steps=40",
         "runner.num_steps_per_env=16", "runner.actor.hidden_dims=[64, 64]", "runner.critic.hidden_dims=[64, 64]",
     ])

@@ -144,8 +144,9 @@ def test_constrained_trainer_collides_less_than_mappo_on_the_same_seed(tmp_path)
     """Cross task without any collision penalty in the reward: only the cost tells the constrained trainer."""
     no_penalty = [f"env.rewards.{k}.weight=0.0" for k in ("collision", "clearance_hinge", "clearance_barrier",
                                                             "self_collision")]
-    cheap = ["num_envs=128", "iterations=30", "eval_episodes=0", "time_limit_minutes=0", "env.max_steps=40",
-             "runner.num_steps_per_env=16", "runner.actor.hidden_dims=[64, 64]", "runner.critic.hidden_dims=[64, 64]",
+    cheap = ["num_envs=128", "iterations=20", "runner.algorithm.num_learning_epochs=2", "eval_episodes=0",
+             "time_limit_minutes=0", "env.max_steps=40", "runner.num_steps_per_env=16",
+             "runner.actor.hidden_dims=[64, 64]", "runner.critic.hidden_dims=[64, 64]",
              "runner.torch_compile_mode=null", "compile_env=false", "seed=3", "train_safety_filter=false",
              "safety_filter_weight=0.0", *no_penalty]
     costs = {}

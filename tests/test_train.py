@@ -20,8 +20,11 @@ from trainers.runner import SafeOnPolicyRunner, latest_checkpoint, safe_load_che
 from trainers.train import build_runner, native_bf16, resolve_precision, train
 
 ROOT = Path(__file__).resolve().parent.parent
-TINY = ["--num-envs", "16", "--set", "runner.num_steps_per_env=8", "--set", "runner.actor.hidden_dims=[32, 32]",
-        "--set", "runner.critic.hidden_dims=[32, 32]", "--set", "env.max_steps=20", "--set", "eval_episodes=4"]
+COMPILED_TINY = ["--num-envs", "16", "--set", "runner.num_steps_per_env=8",
+                 "--set", "runner.actor.hidden_dims=[32, 32]", "--set", "runner.critic.hidden_dims=[32, 32]",
+                 "--set", "env.max_steps=20", "--set", "eval_episodes=4"]
+TINY = [*COMPILED_TINY, "--set", "compile_env=false", "--set", "runner.torch_compile_mode=null"]
+"""A tiny run, nothing compiled (compiling takes longer than the run); the main job's smoke run keeps the compile."""
 
 
 def run_script(*args: str, env: dict | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -33,7 +36,8 @@ def run_script(*args: str, env: dict | None = None, timeout: float = 300) -> sub
 
 @pytest.mark.parametrize("trainer", ["mappo", "ippo", "joint", "mappo_shield"])
 def test_trainer_smoke_run(trainer, tmp_path):
-    result = run_script("--trainer", trainer, "--iterations", "2", "--run-dir", str(tmp_path), *TINY)
+    tiny = COMPILED_TINY if trainer == "mappo_shield" else TINY  # the main job's trainer, as it runs: compiled
+    result = run_script("--trainer", trainer, "--iterations", "2", "--run-dir", str(tmp_path), *tiny)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "[marl_arms] it 2/2" in result.stdout and "env-steps/s" in result.stdout
     assert (tmp_path / "config.yaml").is_file() and latest_checkpoint(tmp_path) is not None

@@ -16,8 +16,9 @@ policy alone and behind the safety filter. The output folder (``results/compare/
   against env-steps and wall time, one line per trainer with its 95 % CI band (the analogues of the paper's Figs. 6
   and 7), the error on a log scale (geometric mean over seeds).
 
-``quick`` mode (for tests) uses 2 seeds, 16 envs, 2 iterations, 20-step episodes and 4 evaluation episodes; the
-full mode is ≥ 5 seeds of the default budget (see the README for its run time).
+``quick`` mode (for tests) uses 2 seeds, 16 envs, 2 iterations, 20-step episodes and 4 evaluation episodes,
+without ``torch.compile`` (compiling would take longer than the runs); the full mode is ≥ 5 seeds of the
+default budget (see the README for its run time).
 """
 
 from __future__ import annotations
@@ -105,9 +106,10 @@ class CompareSettings:
 
     @classmethod
     def quick(cls, **kwargs) -> CompareSettings:
-        """A tiny budget for tests: 2 seeds, 16 envs, 2 iterations, 20-step episodes, 4 evaluation episodes."""
-        base = dict(seeds=2, num_envs=16, iterations=2, eval_episodes=4, overrides=["env.max_steps=20"],
-                    trainers=("mappo", "ippo", "joint"))
+        """A tiny budget for tests: 2 seeds, 16 envs, 2 iterations, 20-step episodes, 4 evaluation episodes, nothing
+        compiled."""
+        base = dict(seeds=2, num_envs=16, iterations=2, eval_episodes=4, trainers=("mappo", "ippo", "joint"),
+                    overrides=["env.max_steps=20", "compile_env=false", "runner.torch_compile_mode=null"])
         base.update({k: v for k, v in kwargs.items() if v is not None})
         return cls(**base)
 
