@@ -103,15 +103,15 @@ def default_and_record(trainer: str, task: str, record: str) -> tuple[dict, dict
 
 def test_the_main_job_trains_the_config_of_its_rows():
     """``python scripts/train_marl.py`` runs the config of ``main_amd512_seed*`` (the README's main table: close starts
-    within 20 mm of D), ``shield_reach_fast02_neard04_seed*`` and ``main_zen3_seed*`` but for budget, seed, threads
-    and precision; that of ``main_fast02_seed*``, ``main_fast02_avx2_seed*`` and ``main_fast02_amd512_seed*`` (the
-    margin that grows with speed, the rows it is measured against) but for the close starts; that of
-    ``main_jv_seed*`` and ``shield_reach_jointvel_seed*`` (joint velocities in the observation, the rows it is
-    measured against) but for the fast margin; and that of ``shield_reach_ent005_seed*`` (entropy bonus 0.005) but
+    within 20 mm of D), ``shield_reach_fast02_neard04_seed*`` and ``main_zen3_seed*`` (with its rerun) but for budget,
+    seed, threads and precision; that of ``main_fast02_seed*``, ``main_fast02_avx2_seed*`` and
+    ``main_fast02_amd512_seed*`` (the margin that grows with speed, the rows it is measured against) but for the close
+    starts; that of ``main_jv_seed*`` and ``shield_reach_jointvel_seed*`` (joint velocities in the observation, the rows
+    it is measured against) but for the fast margin; and that of ``shield_reach_ent005_seed*`` (entropy bonus 0.005) but
     for both. The other trainers keep the default layout and 0.002 on reach."""
     near = [f"main_amd512_seed{seed}" for seed in (0, 1, 2, 3)] + [
         f"shield_reach_fast02_neard04_seed{seed}" for seed in (0, 1, 2, 3)] + [
-        f"main_zen3_seed{seed}" for seed in (0, 1, 4)]
+        f"main_zen3_seed{seed}" for seed in (0, 1, 4)] + ["main_zen3_seed0_rerun"]
     for record in near:
         default, ran = default_and_record("mappo_shield", "reach", record)
         assert ran == default and ran["close_start_clearance"] == 0.04
