@@ -151,6 +151,16 @@ def test_the_cross_default_trains_the_reward_of_its_readme_rows():
     assert EnvConfig(task="cross").rewards["clearance_hinge"]["margin"] == 0.05  # the env's own default stays
 
 
+def test_the_three_epoch_rows_ran_the_main_job_with_three_epochs():
+    """``main_zen3_ep3_seed*`` (docs/results/learning-throughput.md "Fewer epochs on a slow CPU") ran the default
+    config but for ``runner.algorithm.num_learning_epochs=3``."""
+    for seed in (0, 1, 4):
+        default, ran = default_and_record("mappo_shield", "reach", f"main_zen3_ep3_seed{seed}")
+        assert default["runner"]["algorithm"]["num_learning_epochs"] == 5
+        default["runner"]["algorithm"]["num_learning_epochs"] = 3
+        assert ran == default
+
+
 def test_the_stall_guidance_rows_ran_the_main_job_with_guidance_on():
     """``stall_guide_seed*`` and ``stall_guide_rows_seed*`` (docs/results/reach.md "Stall guidance": the guide on the
     whole batch, then on the stalled envs only, the same answers) ran the default config but for

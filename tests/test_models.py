@@ -37,6 +37,7 @@ def test_trains_with_the_runner(tmp_path):
     cfg["num_steps_per_env"] = 4
     cfg["actor"].update(class_name="trainers.models:PerAgentMLPModel", hidden_dims=[16, 16])
     cfg["critic"]["hidden_dims"] = [16, 16]
+    cfg["torch_compile_mode"] = None  # compiling would take longer than the two tiny iterations
     runner = SafeOnPolicyRunner(env, cfg, log_dir=str(tmp_path))
     before = [p.clone() for p in runner.alg.get_policy().mlp.mlps[1].parameters()]
     runner.learn(2)
