@@ -762,6 +762,20 @@ class BatchedDualArmEnv:
         reward = share_rewards(reward, self.config.local_ratio)
         return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped, hand_rot, orient
 
+    def _check_env_ids(self, actions: torch.Tensor, env_ids: torch.Tensor | None) -> None:
+        """Raises ``ValueError`` unless ``env_ids`` is None or a 1-D integer tensor of env indices in [0, N), one per
+        row of ``actions``."""
+        if env_ids is None:
+            return
+        if env_ids.dim() != 1 or env_ids.dtype.is_floating_point or env_ids.dtype == torch.bool:
+            raise ValueError(f"env_ids must be a 1-D integer tensor of env indices, got dtype {env_ids.dtype} and "
+                             f"shape {tuple(env_ids.shape)}")
+        if len(env_ids) != len(actions):
+            raise ValueError(f"need one row of actions per env id: got {len(actions)} rows for {len(env_ids)} env ids")
+        if len(env_ids) and not (0 <= int(env_ids.min()) and int(env_ids.max()) < self.num_envs):
+            raise ValueError(f"env_ids must lie in [0, {self.num_envs}), got {int(env_ids.min())} to "
+                             f"{int(env_ids.max())}")
+
     def filter_actions(self, actions: torch.Tensor, margin: float | torch.Tensor | None = None,
                        env_ids: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The in-the-loop safety filter: actions slowed per arm where they would come closer than D + margin.
@@ -781,7 +795,11 @@ class BatchedDualArmEnv:
             rows the filter left alone (``changed`` False) hold the input actions; the slowdown is ``1 - α``, the
             share of each arm's motion it took away (above 1 where the arm backed off; 0 for a slide that keeps the
             motion's size).
+
+        Raises:
+            ValueError: for ``env_ids`` that are not one index in [0, N) per row of ``actions``.
         """
+        self._check_env_ids(actions, env_ids)
         rows = slice(None) if env_ids is None else env_ids
         q_next, _ = self.next_q(actions, env_ids)
         q, step = self.q[rows], (q_next - self._q[..., rows]).permute(2, 1, 0)
@@ -816,7 +834,11 @@ class BatchedDualArmEnv:
         Returns:
             ``(actions (N, 2, 7), changed (N,))`` (K rows with ``env_ids``): rows the filter left alone hold the input
             actions.
+
+        Raises:
+            ValueError: for ``env_ids`` that are not one index in [0, N) per row of ``actions``.
         """
+        self._check_env_ids(actions, env_ids)
         if fast_margin is not None:
             if self.config.action_mode == "absolute":
                 raise ValueError("fast_margin scales the margin with the speed asked for, and absolute actions are "

@@ -154,6 +154,21 @@ def test_the_filter_on_some_envs_answers_as_on_the_whole_batch(action_mode: str)
     assert torch.equal(some_changed, changed[ids]) and changed[ids].any()
 
 
+@pytest.mark.parametrize("env_ids, match", [
+    (torch.tensor([0, 1]), "one row of actions per env id: got 3 rows for 2 env ids"),
+    (torch.tensor([0, 1, 4]), r"env_ids must lie in \[0, 4\), got 0 to 4"),
+    (torch.tensor([0.0, 1.0, 2.0]), "1-D integer tensor"),
+    (torch.tensor([[0, 1, 2]]), "1-D integer tensor"),
+])
+def test_bad_env_ids_are_clear_errors(env_ids: torch.Tensor, match: str) -> None:
+    env = BatchedDualArmEnv(None, 4, dtype=torch.float64, seed=3, safety_filter_margin=0.003)
+    q = env.q.clone()
+    for call in (env.filter_actions, env.shield_actions):
+        with pytest.raises(ValueError, match=match):
+            call(torch.zeros(3, 2, 7, dtype=torch.float64), None, env_ids=env_ids)
+    assert torch.equal(env.q, q)
+
+
 def test_unfiltered_envs_step_as_without_the_filter_the_others_as_with_it() -> None:
     """``unfiltered_share``: the first round(share · N) envs step their own actions (no filter, no penalty), the rest
     exactly as in an env with the filter everywhere."""
