@@ -838,7 +838,6 @@ class BatchedDualArmEnv:
         Raises:
             ValueError: for ``env_ids`` that are not one index in [0, N) per row of ``actions``.
         """
-        self._check_env_ids(actions, env_ids)
         if fast_margin is not None:
             if self.config.action_mode == "absolute":
                 raise ValueError("fast_margin scales the margin with the speed asked for, and absolute actions are "
@@ -846,7 +845,8 @@ class BatchedDualArmEnv:
             margin = speed_margin(actions, self.safety_filter_margin if margin is None else margin, fast_margin)
         if not self._task_mode:
             safe, _, changed = self.filter_actions(actions, margin, env_ids)
-            return safe, changed
+            return safe, changed  # filter_actions checked env_ids
+        self._check_env_ids(actions, env_ids)
         q = self.q if env_ids is None else self.q[env_ids]
         matrix = jacobian_map(self.fk.jacobian(q), self._base_rot, self.config, q)
         safe, _, changed = self.filter_actions(joint_step_of(matrix, actions, self._scale), margin, env_ids)
