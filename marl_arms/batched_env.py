@@ -260,7 +260,8 @@ class BatchedStep:
         info: ``pos_error`` (N, 2), ``clearance`` (N,), ``cost`` (N,) (the shared safety cost of
             :mod:`marl_arms.costs`), ``collision`` (N,), ``self_distance`` (N, 2),
             ``joints_clipped`` (N, 2), ``reward_terms`` (name -> (N, 2) weighted), ``state`` (N, 37); when an env
-            finished, also ``final_observation`` (N, 2, 38) and ``final_state`` (N, 37) from before the reset; with
+            finished, also ``final_observation`` (N, 2, 38), ``final_state`` (N, 37), ``final_q`` (N, 2, 7) and
+            ``final_ee_pos`` (N, 2, 3) from before the reset; with
             the safety filter in the loop, ``safety_filter_slowdown`` (N, 2), the share of motion it took away.
     """
 
@@ -894,6 +895,7 @@ class BatchedDualArmEnv:
                                                                           self.config.collision_threshold).any(1))
         if len(done_ids):
             info["final_observation"], info["final_state"] = self._observe_fn()
+            info["final_q"], info["final_ee_pos"] = self.q.clone(), self.ee_pos.clone()
             # the reset writes rows in place: keep the step's tensors in ``info`` intact
             self._ee, self.clearance, self._self_d, self._sep = (
                 v.clone() for v in (self._ee, self.clearance, self._self_d, self._sep))

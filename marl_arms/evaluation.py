@@ -44,7 +44,8 @@ class EpisodeRecord:
     squared_orient_sum: np.ndarray
 
 
-def _new_record(n: int) -> EpisodeRecord:
+def new_record(n: int) -> EpisodeRecord:
+    """An empty record of ``n`` episodes (zeros; no step reached 5 mm yet, no clearance seen yet)."""
     zeros = np.zeros((n, 2))
     return EpisodeRecord(zeros.copy(), zeros.copy(), zeros.copy(), np.full((n, 2), np.nan), zeros.copy(),
                          np.zeros(n, bool), np.full(n, np.inf), np.zeros((n, 2), bool), zeros.copy(), zeros.copy(),
@@ -66,7 +67,7 @@ def run_episodes(controller: Controller, config: EnvConfig, episodes: int, seed:
         envs = [DualArmParallelEnv(config) for _ in range(n)]
         for k, e in enumerate(envs):
             e.reset(seed=seed + start + k)
-        rec = _new_record(n)
+        rec = new_record(n)
         rec.last_q = np.stack([e.sim.q for e in envs])
         _record_distances(rec, envs)
         if on_frame is not None and start == 0:
@@ -79,7 +80,7 @@ def run_episodes(controller: Controller, config: EnvConfig, episodes: int, seed:
             if on_frame is not None and start == 0:
                 on_frame(envs, t + 1)
         records.append(rec)
-    return _concat(records)
+    return concat_records(records)
 
 
 def _record_distances(rec: EpisodeRecord, envs: list[DualArmParallelEnv]) -> None:
@@ -112,7 +113,8 @@ def _record_step(rec: EpisodeRecord, envs: list[DualArmParallelEnv], infos: list
     _record_distances(rec, envs)
 
 
-def _concat(records: list[EpisodeRecord]) -> EpisodeRecord:
+def concat_records(records: list[EpisodeRecord]) -> EpisodeRecord:
+    """The records of several batches of episodes as one, in order."""
     names = list(EpisodeRecord.__dataclass_fields__)
     return EpisodeRecord(**{f: np.concatenate([getattr(r, f) for r in records]) for f in names})
 
@@ -208,4 +210,8 @@ def format_table(metrics: dict) -> str:
     if "safety_filter_interventions" in metrics:
         lines.append(f"{'safety filter: steps changed':<30}{metrics['safety_filter_interventions']:>12.2%}")
     lines.append(f"{'episodes':<30}{metrics['episodes']:>12d}")
+    for what in ("collision", "self_collision", "contact"):  # the batched evaluation's counts and their bounds
+        if f"{what}_rate_upper" in metrics:
+            lines.append(f"{what.replace('_', '-')} episodes: {metrics[f'{what}_episodes']} (rate at most "
+                         f"{metrics[f'{what}_rate_upper']:.4%} at {metrics['bound_level']:.0%} confidence)")
     return "\n".join(lines)

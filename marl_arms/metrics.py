@@ -76,6 +76,43 @@ def bootstrap_mean_ci(values: np.ndarray, level: float = 0.95, resamples: int = 
     return float(np.percentile(means, tail)), float(np.percentile(means, 100.0 - tail))
 
 
+def binomial_upper_bound(events: int, trials: int, level: float = 0.95) -> float:
+    """One-sided exact (Clopper-Pearson) upper confidence bound of a rate seen ``events`` times in ``trials``.
+
+    A rare event's count is mostly noise: 0 contacts in 10,000 episodes still allows a rate of 0.03 % (the bound of
+    issue 13's zero-contact target), and a policy that touches in 1 episode of 10,000 on average shows 0 in 37 % of
+    such evaluations. The bound is the rate ``p`` at which ``events`` or fewer happen with probability ``1 - level``.
+
+    Args:
+        events: How often the event happened (an integer in [0, trials]).
+        trials: How often it could have (an integer >= 1).
+        level: Confidence, in (0, 1).
+
+    Returns:
+        The upper bound, in [0, 1] (1 when ``events == trials``).
+    """
+    for name, value in (("events", events), ("trials", trials)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+    if trials < 1 or not 0 <= events <= trials:
+        raise ValueError(f"need 0 <= events <= trials and trials >= 1, got events={events}, trials={trials}")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    if events == trials:
+        return 1.0
+
+    def cdf(p: float) -> float:  # P(X <= events) for X ~ Binomial(trials, p), summed in logs
+        log_p, log_q = math.log(p), math.log1p(-p)
+        return sum(math.exp(math.lgamma(trials + 1) - math.lgamma(i + 1) - math.lgamma(trials - i + 1)
+                            + i * log_p + (trials - i) * log_q) for i in range(events + 1))
+
+    low, high = events / trials, 1.0
+    for _ in range(100):  # the CDF falls with p: bisect for cdf(p) = 1 - level
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if mid > 0.0 and cdf(mid) > 1.0 - level else (low, mid)
+    return high
+
+
 def jsonable(value: object) -> object:
     """``value`` with NaN/inf replaced by None and numpy scalars by Python numbers (strict JSON)."""
     if isinstance(value, dict):

@@ -17,6 +17,8 @@ make the policy better: where no candidate gets past the other arm, the arms sto
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import torch
 
@@ -131,14 +133,15 @@ class FilteredController:
 
 
 def evaluate_with_filter(controller: Controller, config: EnvConfig, episodes: int = 1000, seed: int = 10_000,
-                         margin: float = DEFAULT_MARGIN) -> dict:
-    """:func:`marl_arms.evaluation.evaluate` of ``controller`` behind a :class:`SafetyFilter`.
+                         margin: float = DEFAULT_MARGIN, evaluator: Callable[..., dict] = evaluate) -> dict:
+    """:func:`marl_arms.evaluation.evaluate` (or another ``evaluator`` of the same signature, e.g.
+    :func:`marl_arms.batched_evaluation.evaluate_batched`) of ``controller`` behind a :class:`SafetyFilter`.
 
     Returns:
         The evaluation metrics plus ``safety_filter_interventions`` (share of env-steps changed) and
         ``safety_filter_margin_m``.
     """
     filtered = FilteredController(controller, config, margin)
-    metrics = evaluate(filtered, config, episodes, seed)
+    metrics = evaluator(filtered, config, episodes, seed)
     metrics.update(safety_filter_interventions=filtered.intervention_rate, safety_filter_margin_m=float(margin))
     return metrics

@@ -6,6 +6,7 @@
     python scripts/summarize_runs.py --cross results/run_records/shield_cross_seed0  # with episode success
     python scripts/summarize_runs.py --accuracy --eval-file eval_10000_episodes.json results/run_records/new_seed0
     python scripts/summarize_runs.py --arms results/policies/main_mappo_shield_reach     # one run, per arm
+    python scripts/summarize_runs.py --contacts --eval-file eval_batched_100000_episodes.json RUN...  # contact rates
 
 Columns: iterations and env-steps; the policy alone (mean error of both arms and per arm, share within 10 mm, the
 share of episodes with an inter-arm collision and with a self-collision); the same behind the safety filter, and the
@@ -16,7 +17,10 @@ and no collision in the episode, the crossing task's target figure), alone and b
 ``--accuracy``: the policy alone only, with the episode count, the median and the share within 1 mm beside the mean,
 and the collisions as episode counts (for large evaluations, where a share of 0.0 % hides one episode in 10,000).
 With ``--arms`` (one run): the main job's table, one row per figure, both arms and each arm, alone and behind the
-filter. ``--eval-file`` reads another file of the run folder than ``eval.json`` (e.g. a 10,000-episode evaluation).
+filter. With ``--contacts`` (a batched evaluation, ``marl-arms eval RUN --batched``): the contact counts, the rate of
+episodes with any contact per 10,000 and its 95 % upper bound, and the chance that 10,000 episodes at that rate show
+none (issue 13's zero-contact target). ``--eval-file`` reads another file of the run folder than ``eval.json``
+(e.g. a 10,000-episode evaluation).
 """
 
 from __future__ import annotations
@@ -91,6 +95,22 @@ def accuracy_row(name: str, metrics: dict) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+CONTACTS_HEADER = ("| run | episodes | mean (arm_0 / arm_1) mm | with the other arm | with itself | any contact | "
+                   "per 10,000 | 95 % upper bound per 10,000 | none in 10,000 at that rate |")
+
+
+def contacts_row(name: str, metrics: dict) -> str:
+    """The markdown row of one batched evaluation's contact figures (needs its ``*_episodes`` counts)."""
+    if "contact_episodes" not in metrics:
+        raise ValueError(f"{name}: no contact counts in this evaluation (make it with marl-arms eval RUN --batched)")
+    episodes, contacts = metrics["episodes"], metrics["contact_episodes"]
+    rate = contacts / episodes
+    cells = [name, f"{episodes:,}", _block(metrics)[0], str(metrics["collision_episodes"]),
+             str(metrics["self_collision_episodes"]), str(contacts), f"{10_000 * rate:.1f}",
+             f"{10_000 * metrics['contact_rate_upper']:.1f}", f"{100 * (1.0 - rate) ** 10_000:.1f} %"]
+    return "| " + " | ".join(cells) + " |"
+
+
 ARMS_ROWS = (("final error mean (mm)", "pos_error_mm_mean", "{:.2f}"),
              ("final error median (mm)", "pos_error_mm_median", "{:.2f}"),
              ("final error p95 (mm)", "pos_error_mm_p95", "{:.2f}"),
@@ -148,6 +168,8 @@ def main(argv: list[str] | None = None) -> None:
     kind.add_argument("--accuracy", action="store_true",
                       help="the policy alone: median, within 1 mm, collisions as episode counts")
     kind.add_argument("--arms", action="store_true", help="one run's per-arm table (the main job's)")
+    kind.add_argument("--contacts", action="store_true",
+                      help="contact counts, rates and their upper bounds (a batched evaluation's file)")
     p.add_argument("--eval-file", default="eval.json", help="the file of each run folder to read (default eval.json)")
     args = p.parse_args(argv)
     if args.arms:
@@ -159,11 +181,17 @@ def main(argv: list[str] | None = None) -> None:
     if len(names) != len(args.runs):
         p.error(f"--names needs one name per run: {len(names)} names for {len(args.runs)} runs")
     header, make_row = ((TRACK_HEADER, track_row) if args.track else (CROSS_HEADER, cross_row) if args.cross
-                        else (ACCURACY_HEADER, accuracy_row) if args.accuracy else (HEADER, row))
+                        else (ACCURACY_HEADER, accuracy_row) if args.accuracy
+                        else (CONTACTS_HEADER, contacts_row) if args.contacts else (HEADER, row))
+    rows = []
+    for name, run in zip(names, args.runs):
+        try:
+            rows.append(make_row(name, _read(p, run, args.eval_file)))
+        except ValueError as exc:
+            p.error(f"{run / args.eval_file}: {exc}")
     print(header)
     print("|" + "---|" * header.count(" | ") + "---|")
-    for name, run in zip(names, args.runs):
-        print(make_row(name, _read(p, run, args.eval_file)))
+    print("\n".join(rows))
 
 
 if __name__ == "__main__":

@@ -163,6 +163,21 @@ def test_safety_filter_flag_removes_the_ik_references_collisions(tmp_path: Path)
     assert status == 2 and "margin must be a number in [0, 0.1] m, got -1.0" in err
 
 
+def test_batched_flag_counts_contacts_with_their_bounds(tmp_path: Path) -> None:
+    out_json = tmp_path / "batched.json"
+    status, out, _ = run_cli("eval", "--kind", "ik_plain", "--episodes", "20", "--max-steps", "20", "--batched",
+                             "--json", str(out_json))
+    assert status == 0 and "20 episodes of the batched env" in out and "collision episodes: " in out
+    metrics = json.loads(out_json.read_text())
+    assert metrics["backend"] == "batched" and metrics["episodes"] == 20 and metrics["collision_episodes"] > 0
+    assert metrics["collision_rate"] < metrics["collision_rate_upper"] < 1.0
+    status, out, _ = run_cli("eval", "--kind", "ik_plain", "--episodes", "10", "--max-steps", "20", "--batched",
+                             "--safety-filter")
+    assert status == 0 and "collision episodes: 0 " in out and "safety filter: steps changed" in out
+    status, _, err = run_cli("eval", "--kind", "ik", "--episodes", "0", "--batched")
+    assert status == 2 and "--episodes must be >= 1, got 0" in err
+
+
 def test_one_shot_delta_steps_respect_speed() -> None:
     from marl_arms.config import EnvConfig
     from marl_arms.controllers import actions_towards

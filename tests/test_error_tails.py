@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from marl_arms.evaluation import _new_record
+from marl_arms.evaluation import new_record
 from marl_arms.metrics import bootstrap_mean_ci
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -39,7 +39,7 @@ def test_bootstrap_rejects_bad_input(values, level, message) -> None:
 
 def hand_record() -> object:
     """Ten episodes: eight at 1 mm, one deadlock (300 / 100 mm, pressed together, high cost), one far collision."""
-    rec = _new_record(10)
+    rec = new_record(10)
     rec.final_error[:] = 0.001
     rec.final_error[3] = (0.3, 0.1)
     rec.final_error[7] = (0.002, 0.06)

@@ -29,7 +29,7 @@ def quoted(pattern: str) -> list[tuple[str, str, object]]:
 
 
 def test_readme_run_tables_match_results():
-    commands = quoted(r"`python scripts/summarize_runs.py ((?:--track |--cross |--accuracy |--arms )?"
+    commands = quoted(r"`python scripts/summarize_runs.py ((?:--track |--cross |--accuracy |--arms |--contacts )?"
                       r"(?:--eval-file \S+ )?(?:results/(?:run_records|policies)/\S+\s*)+)`")
     assert commands, "the docs quote no summarize_runs command"
     for name, text, command in commands:
@@ -115,3 +115,19 @@ def test_the_arms_table_is_one_run_per_arm_alone_and_behind_the_filter(tmp_path,
         assert exc.code == 2 and "--arms makes the table of one run, got 2" in capsys.readouterr().err
     else:
         raise AssertionError("--arms with two runs must be refused")
+
+
+def test_contact_rows_give_the_rate_its_bound_and_the_chance_of_none_in_10000(tmp_path, capsys):
+    metrics = {"episodes": 100_000, "pos_error_mm_mean": 3.0, "collision_rate": 0.0002, "success_rate_10mm": 0.98,
+               "per_arm": {"arm_0": {"pos_error_mm_mean": 3.8}, "arm_1": {"pos_error_mm_mean": 2.2}},
+               "collision_episodes": 20, "self_collision_episodes": 12, "contact_episodes": 30,
+               "contact_rate_upper": 4.06e-4}
+    assert summarize_runs.contacts_row("r", metrics) == (
+        "| r | 100,000 | 3.00 (3.80 / 2.20) | 20 | 12 | 30 | 3.0 | 4.1 | 5.0 % |")  # 0.9997 ** 10,000 = 0.0498
+    (tmp_path / "eval.json").write_text('{"episodes": 10}')
+    try:
+        summarize_runs.main(["--contacts", str(tmp_path)])
+    except SystemExit as exc:
+        assert exc.code == 2 and "no contact counts in this evaluation" in capsys.readouterr().err
+    else:
+        raise AssertionError("a coal evaluation has no contact counts: --contacts must refuse it")

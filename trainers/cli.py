@@ -2,7 +2,8 @@
 
     marl-arms eval RUN_DIR_OR_CHECKPOINT [--episodes 1000] [--task reach|track] [--seed S] [--json out.json]
         [--render out.gif --render-episodes 3] [--device cpu] [--onnx policy.onnx] [--kind ...]
-        [--safety-filter [--safety-margin 0.003]] [--max-steps N]
+        [--safety-filter [--safety-margin 0.003]] [--max-steps N] [--batched]
+    marl-arms eval RUN --batched --episodes 100000   # the batched env: ~20x faster, contact rates with bounds
     marl-arms eval --kind ik [--task ...]          # the IK reference (ik_plain: without the clearance repair)
     marl-arms eval --kind tracker --task track [--action-mode task]   # the classical tracker
     marl-arms eval model.pt                        # an fk_supervised model file is detected by its format tag
@@ -61,6 +62,10 @@ def _eval_parser(sub: argparse._SubParsersAction) -> None:
                    help="action mode of a classical reference's env (default delta); a trained run keeps its own")
     p.add_argument("--target", choices=TARGETS,
                    help="target of a classical reference's env (default position); a trained run keeps its own")
+    p.add_argument("--batched", action="store_true",
+                   help="run the episodes on the batched env (the same env stepped as tensors, ~20x faster; its own "
+                        "draws from the reset distribution, not the coal episodes of --seed) and print the contact "
+                        "counts with their 95%% upper bounds: for rare contacts, e.g. --episodes 100000")
     p.add_argument("--max-steps", type=int,
                    help="episode horizon of the evaluation (default: the env's own); a policy that observes its time "
                         "left sees it over this horizon")
@@ -131,10 +136,13 @@ def run_eval(args: argparse.Namespace) -> int:
     """``marl-arms eval``."""
     torch.set_num_threads(max(1, args.threads))
     loaded = with_horizon(resolve_controller(args), args.max_steps)
-    metrics = evaluate_loaded(loaded, args.episodes, args.seed, args.safety_margin if args.safety_filter else None)
+    metrics = evaluate_loaded(loaded, args.episodes, args.seed, args.safety_margin if args.safety_filter else None,
+                              args.batched)
     behind = " behind the safety filter" if args.safety_filter else ""
-    print(f"{loaded.name} ({loaded.source or 'reference'}){behind} on {metrics['task']}, seeds {args.seed}.."
-          f"{args.seed + args.episodes - 1}, coal ParallelEnv")
+    where = (f"{args.episodes:,} episodes of the batched env (float64, torch capsule distances), batch seeds from "
+             f"{args.seed}" if args.batched else
+             f"seeds {args.seed}..{args.seed + args.episodes - 1}, coal ParallelEnv")
+    print(f"{loaded.name} ({loaded.source or 'reference'}){behind} on {metrics['task']}, {where}")
     print(format_table(metrics))
     if args.json:
         atomic_write_text(json.dumps(jsonable(metrics), indent=2, allow_nan=False), args.json)

@@ -1,0 +1,135 @@
+"""Evaluation of a controller on the batched env: the coal evaluation's metrics on 10-100x more episodes per minute.
+
+The coal ParallelEnv (:mod:`marl_arms.evaluation`) is the referee: every result table is its. But a contact rate of
+1e-4 per episode is a count of about one in its 10,000 episodes, mostly noise, and the referee needs ~25 s per
+1,000 episodes on this project's CPU. :class:`~marl_arms.batched_env.BatchedDualArmEnv` is the same environment
+(transitions proved equal to the ParallelEnv's, float64 to 1e-9) stepped as tensors, so the same controller can be
+run on 100,000 or 1,000,000 episodes in minutes, and a rare event's rate measured with an interval that says
+something (:func:`marl_arms.metrics.binomial_upper_bound`).
+
+The episodes are the batched env's own draws from ρ0 (the distribution of the ParallelEnv's, not its episodes: batch
+``k`` of ``batch_size`` envs is drawn from the env's generator seeded ``seed + k``), so the figures agree with the
+referee's in distribution, not episode by episode; started from the ParallelEnv's episodes
+(:meth:`~marl_arms.batched_env.BatchedDualArmEnv.reset_to`), :func:`record_episodes` gives the referee's records
+(``tests/test_batched_evaluation.py``). Every metric is :func:`marl_arms.evaluation.summarise`'s, from the same
+:class:`~marl_arms.evaluation.EpisodeRecord`, plus the contact counts and their upper bounds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from marl_arms.batched_env import BatchedDualArmEnv
+from marl_arms.config import EnvConfig
+from marl_arms.evaluation import Controller, EpisodeRecord, concat_records, new_record, summarise
+from marl_arms.metrics import binomial_upper_bound, paper_accuracy
+
+
+def _numpy(x: torch.Tensor) -> np.ndarray:
+    return x.detach().to("cpu", torch.float64).numpy()
+
+
+def _record_distances(rec: EpisodeRecord, clearance: torch.Tensor, self_distance: torch.Tensor, d: float) -> None:
+    """Folds one step's inter-arm clearance (N,) and self distances (N, 2) into the record."""
+    clearance = _numpy(clearance)
+    rec.min_clearance = np.minimum(rec.min_clearance, clearance)
+    rec.collided |= clearance < d
+    rec.self_collided |= _numpy(self_distance) < d
+
+
+def _record_step(rec: EpisodeRecord, info: dict, q: torch.Tensor, ee: torch.Tensor, target: torch.Tensor,
+                 origins: np.ndarray, t: int, d: float) -> None:
+    """Folds step ``t``'s ``info`` and the joints (N, 2, 7), hands and targets (N, 2, 3) after it into the record,
+    as :mod:`marl_arms.evaluation` does for the ParallelEnv."""
+    err = _numpy(info["pos_error"])
+    rec.final_error = err
+    rec.squared_error_sum += err**2
+    rec.max_error = np.maximum(rec.max_error, err)
+    rec.cost += _numpy(info["cost"])
+    if "orient_error" in info:
+        rec.final_orient = _numpy(info["orient_error"])
+        rec.squared_orient_sum += rec.final_orient**2
+    reached = np.isnan(rec.steps_to_5mm) & (err < 0.005)
+    rec.steps_to_5mm[reached] = t
+    rec.accuracy = paper_accuracy(_numpy(ee), _numpy(target), origins)
+    rec.clips += _numpy(info["joints_clipped"])
+    q = _numpy(q)
+    rec.motion += np.abs(q - rec.last_q).sum(-1)
+    rec.last_q = q
+    _record_distances(rec, info["clearance"], info["self_distance"], d)
+
+
+def record_episodes(controller: Controller, env: BatchedDualArmEnv) -> EpisodeRecord:
+    """Runs the episodes ``env`` has just started (all envs at step 0) to their end under ``controller``.
+
+    Args:
+        controller: ``controller(obs (N, 2, 38), state (N, 37)) -> actions (N, 2, 7)`` (numpy).
+        env: A batched env without the in-loop filter, freshly reset (or started with ``reset_to``).
+
+    Returns:
+        The per-episode records of its N episodes (the env has reset them all again at the end).
+    """
+    if env.safety_filter_margin is not None:
+        raise ValueError("record_episodes needs an env without the in-loop safety filter (safety_filter_margin "
+                         "None): put the filter in the controller instead (marl_arms.safety.FilteredController)")
+    if bool((env.t != 0).any()):
+        raise ValueError("record_episodes needs every env at step 0: reset the env (or reset_to episodes) first")
+    d, steps = env.config.collision_threshold, env.max_steps
+    origins = env.base_poses[None, :, :3, 3]
+    rows = torch.arange(env.num_envs, device=env.device)
+    rec = new_record(env.num_envs)
+    rec.last_q = _numpy(env.q)
+    _record_distances(rec, env.clearance, env.self_distance, d)
+    for t in range(1, steps + 1):
+        target = env.target_pos[rows, min(t, env.target_pos.shape[1] - 1)].clone()  # before a reset replaces it
+        obs, state = env.observe()
+        actions = np.asarray(controller(_numpy(obs), _numpy(state)), dtype=np.float64)
+        info = env.step(torch.as_tensor(actions, dtype=env.dtype, device=env.device)).info
+        q, ee = (info["final_q"], info["final_ee_pos"]) if t == steps else (env.q, env.ee_pos)
+        _record_step(rec, info, q, ee, target, origins, t, d)
+    return rec
+
+
+def evaluate_batched(controller: Controller, config: EnvConfig, episodes: int = 100_000, seed: int = 10_000,
+                     batch_size: int = 10_000, dtype: torch.dtype = torch.float64, level: float = 0.95) -> dict:
+    """Evaluates ``controller`` on ``episodes`` ρ0 episodes of the batched env (torch backend, CPU).
+
+    Args:
+        controller: As for :func:`marl_arms.evaluation.evaluate`; behind the safety filter, wrap it in a
+            :class:`marl_arms.safety.FilteredController`.
+        config: The env config.
+        episodes: Number of episodes (>= 1).
+        seed: Seed of the first batch's draw (batch ``k`` draws from ``seed + k``).
+        batch_size: Episodes run at once (>= 1; memory grows with it, ~10,000 is fast on a CPU).
+        dtype: ``torch.float64`` (default: the referee's precision) or ``torch.float32``.
+        level: Confidence of the contact rates' upper bounds.
+
+    Returns:
+        :func:`marl_arms.evaluation.summarise`'s metrics plus the episode counts ``collision_episodes`` (with the
+        other arm), ``self_collision_episodes`` and ``contact_episodes`` (either: issue 13's figure), each with its
+        rate's one-sided Clopper-Pearson upper bound at ``level`` (``collision_rate_upper``, ...), ``bound_level``
+        and ``backend: "batched"``.
+
+    Raises:
+        ValueError: naming a bad ``episodes``, ``batch_size`` or ``level``.
+    """
+    for name, value in (("episodes", episodes), ("batch_size", batch_size)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    records = []
+    for k, start in enumerate(range(0, episodes, batch_size)):
+        env = BatchedDualArmEnv(config, min(batch_size, episodes - start), dtype=dtype, seed=seed + k)
+        records.append(record_episodes(controller, env))
+    rec = concat_records(records)
+    metrics = summarise(rec, config)
+    counts = {"collision": rec.collided, "self_collision": rec.self_collided.any(-1),
+              "contact": rec.collided | rec.self_collided.any(-1)}
+    for what, happened in counts.items():
+        events = int(happened.sum())
+        metrics[f"{what}_episodes"] = events
+        metrics[f"{what}_rate_upper"] = binomial_upper_bound(events, episodes, level)
+    metrics.update(bound_level=level, backend="batched")
+    return metrics
