@@ -9,10 +9,12 @@ something (:func:`marl_arms.metrics.binomial_upper_bound`).
 
 The episodes are the batched env's own draws from ρ0 (the distribution of the ParallelEnv's, not its episodes: batch
 ``k`` of ``batch_size`` envs is drawn from the env's generator seeded ``seed + k``), so the figures agree with the
-referee's in distribution, not episode by episode; started from the ParallelEnv's episodes
-(:meth:`~marl_arms.batched_env.BatchedDualArmEnv.reset_to`), :func:`record_episodes` gives the referee's records
-(``tests/test_batched_evaluation.py``). Every metric is :func:`marl_arms.evaluation.summarise`'s, from the same
-:class:`~marl_arms.evaluation.EpisodeRecord`, plus the contact counts and their upper bounds.
+referee's in distribution, not episode by episode. With ``referee_episodes`` the batched env plays the referee's own
+episodes instead (the ParallelEnv's draws at seeds ``seed, seed + 1, ...``, started with
+:meth:`~marl_arms.batched_env.BatchedDualArmEnv.reset_to`) and gives its records, to float rounding
+(``tests/test_batched_evaluation.py``), in a fraction of its time. Every metric is
+:func:`marl_arms.evaluation.summarise`'s, from the same :class:`~marl_arms.evaluation.EpisodeRecord`, plus the
+contact counts and their upper bounds.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from marl_arms.batched_env import BatchedDualArmEnv
 from marl_arms.config import EnvConfig
 from marl_arms.evaluation import Controller, EpisodeRecord, concat_records, new_record, summarise
 from marl_arms.metrics import binomial_upper_bound, paper_accuracy
+from marl_arms.parallel_env import DualArmParallelEnv
+from marl_arms.simulator import Episode
 
 
 def _numpy(x: torch.Tensor) -> np.ndarray:
@@ -91,8 +95,15 @@ def record_episodes(controller: Controller, env: BatchedDualArmEnv) -> EpisodeRe
     return rec
 
 
+def referee_episodes_at(config: EnvConfig, seeds: range) -> list[Episode]:
+    """The episodes the coal evaluation plays at ``seeds`` (its ParallelEnv's draw after ``reset(seed=s)``)."""
+    sim = DualArmParallelEnv(config).sim
+    return [sim.sample_episode(np.random.default_rng(s)) for s in seeds]
+
+
 def evaluate_batched(controller: Controller, config: EnvConfig, episodes: int = 100_000, seed: int = 10_000,
-                     batch_size: int = 10_000, dtype: torch.dtype = torch.float64, level: float = 0.95) -> dict:
+                     batch_size: int = 10_000, dtype: torch.dtype = torch.float64, level: float = 0.95,
+                     referee_episodes: bool = False) -> dict:
     """Evaluates ``controller`` on ``episodes`` ρ0 episodes of the batched env (torch backend, CPU).
 
     Args:
@@ -104,6 +115,8 @@ def evaluate_batched(controller: Controller, config: EnvConfig, episodes: int = 
         batch_size: Episodes run at once (>= 1; memory grows with it, ~10,000 is fast on a CPU).
         dtype: ``torch.float64`` (default: the referee's precision) or ``torch.float32``.
         level: Confidence of the contact rates' upper bounds.
+        referee_episodes: Play the coal evaluation's episodes of seeds ``seed .. seed + episodes - 1`` (the same
+            figures as :func:`marl_arms.evaluation.evaluate`, to float rounding) instead of the batched env's draws.
 
     Returns:
         :func:`marl_arms.evaluation.summarise`'s metrics plus the episode counts ``collision_episodes`` (with the
@@ -121,7 +134,10 @@ def evaluate_batched(controller: Controller, config: EnvConfig, episodes: int = 
         raise ValueError(f"level must be in (0, 1), got {level!r}")
     records = []
     for k, start in enumerate(range(0, episodes, batch_size)):
-        env = BatchedDualArmEnv(config, min(batch_size, episodes - start), dtype=dtype, seed=seed + k)
+        n = min(batch_size, episodes - start)
+        env = BatchedDualArmEnv(config, n, dtype=dtype, seed=seed + k)
+        if referee_episodes:
+            env.reset_to(referee_episodes_at(config, range(seed + start, seed + start + n)))
         records.append(record_episodes(controller, env))
     rec = concat_records(records)
     metrics = summarise(rec, config)

@@ -1,6 +1,7 @@
 """Where a controller touches the other arm or itself, or fails an episode: one line per such evaluation episode.
 
     python scripts/collision_report.py RUN_DIR [--episodes 1000] [--seed 10000] [--safety-filter] [--failures]
+        [--batched]
 
 Runs the same seeded coal ParallelEnv episodes as ``marl-arms eval`` and prints, for each episode with a step below
 D: the first and last such step, how many steps, the clearance at the start, its minimum and at the end, and both
@@ -8,7 +9,9 @@ arms' final errors; then a summary (collisions in the first 5 steps, median star
 against all). Then the same for the *self* contacts (an arm's upper arm and hand closer than D, the one self pair of
 :mod:`marl_arms.collision`), one line per arm and episode: its self distance at the start, minimum, end and at the
 target's configuration, the arm's final error, the elbow angle and the joints at a limit when it first touched; and
-how many arms (and target configurations) come within ``SELF_NEAR`` of D at all.
+how many arms (and target configurations) come within ``SELF_NEAR`` of D at all. ``--batched`` plays the same
+episodes on the batched env (:func:`marl_arms.batched_evaluation.referee_episodes_at`), which gives the same report
+to float rounding in a fraction of the time: enough for the rare contacts of 100,000 episodes.
 
 With ``--failures``, every *failed* episode instead (an arm ends more than ``success_threshold``, 10 mm, off, or a
 step is below D: the crossing task's episode success, negated): the lagging arm (the one farther off at the end), its
@@ -38,6 +41,7 @@ import numpy as np
 import torch
 
 from marl_arms.batched_env import BatchedDualArmEnv
+from marl_arms.batched_evaluation import referee_episodes_at
 from marl_arms.config import STATIC_TASKS
 from marl_arms.ik import position_jacobian
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
@@ -109,6 +113,33 @@ def clearance_traces(controller, config, episodes: int, seed: int) -> Traces:
     final_error = np.stack([e.sim.target_pos[e.sim.t] - e.sim.ee_pos for e in envs])
     target_q = np.stack([e.sim.episode.target_q[0] for e in envs])
     return Traces(clearance, errors, q, final_error, self_d, target_q)
+
+
+def batched_traces(controller, config, episodes: int, seed: int, batch_size: int = 10_000) -> Traces:
+    """:func:`clearance_traces` of the same seeded episodes played on the batched env (float64), ``batch_size`` at a
+    time: the same traces to float rounding, fast enough for 100,000 episodes (``--batched``)."""
+    parts = []
+    for start in range(0, episodes, batch_size):
+        seeds = range(seed + start, seed + min(start + batch_size, episodes))
+        played = referee_episodes_at(config, seeds)
+        env = BatchedDualArmEnv(config, len(seeds), dtype=torch.float64)
+        env.reset_to(played)
+        rows = torch.arange(env.num_envs)
+        target = env.target_pos[rows, 0]
+        clearance, errors, self_d, q = ([env.clearance.numpy().copy()], [(target - env.ee_pos).norm(dim=-1).numpy()],
+                                        [env.self_distance.numpy().copy()], [env.q.numpy().copy()])
+        for t in range(1, config.max_steps + 1):
+            target = env.target_pos[rows, min(t, env.target_pos.shape[1] - 1)].clone()
+            obs, state = env.observe()
+            info = env.step(torch.as_tensor(np.asarray(controller(obs.numpy(), state.numpy()), dtype=np.float64))).info
+            clearance.append(info["clearance"].numpy().copy())
+            errors.append(info["pos_error"].numpy().copy())
+            self_d.append(info["self_distance"].numpy().copy())
+            q.append((info["final_q"] if t == config.max_steps else env.q).numpy().copy())
+        final_error = (target - info["final_ee_pos"]).numpy()
+        parts.append(Traces(np.stack(clearance, 1), np.stack(errors, 1), np.stack(q, 1), final_error,
+                            np.stack(self_d, 1), np.stack([e.target_q[0] for e in played])))
+    return Traces(*(np.concatenate(field) for field in zip(*parts)))
 
 
 def report(clearance: np.ndarray, errors: np.ndarray, threshold: float, seed: int) -> str:
@@ -320,6 +351,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=10_000)
     p.add_argument("--safety-filter", action="store_true", help="behind the safety filter (marl_arms.safety)")
     p.add_argument("--failures", action="store_true", help="every failed episode (an arm > 10 mm off or a collision)")
+    p.add_argument("--batched", action="store_true",
+                   help="play the same episodes on the batched env (float64): the same report, fast enough for "
+                        "--episodes 100000")
     args = p.parse_args(argv)
     if args.episodes < 1:
         p.error(f"--episodes must be >= 1, got {args.episodes}")
@@ -328,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.safety_filter:
         controller = FilteredController(controller, loaded.env_config)
     config = loaded.env_config
-    traces = clearance_traces(controller, config, args.episodes, args.seed)
+    traces = (batched_traces if args.batched else clearance_traces)(controller, config, args.episodes, args.seed)
     clearance, errors, final_q, final_error = traces.clearance, traces.errors, traces.final_q, traces.final_error
     if args.failures:
         collided = (clearance < config.collision_threshold).any(1)

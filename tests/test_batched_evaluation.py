@@ -3,24 +3,22 @@
 from __future__ import annotations
 
 import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 from marl_arms.batched_env import BatchedDualArmEnv
-from marl_arms.batched_evaluation import evaluate_batched, record_episodes
+from marl_arms.batched_evaluation import evaluate_batched, record_episodes, referee_episodes_at
 from marl_arms.config import EnvConfig
 from marl_arms.controllers import reference_controller
-from marl_arms.evaluation import run_episodes, summarise
+from marl_arms.evaluation import evaluate, run_episodes, summarise
 from marl_arms.metrics import binomial_upper_bound
 from marl_arms.parallel_env import DualArmParallelEnv
 from marl_arms.safety import FilteredController, evaluate_with_filter
-
-
-def parallel_env_episodes(config: EnvConfig, episodes: int, seed: int) -> list:
-    """The episodes the ParallelEnv plays at seeds ``seed, seed + 1, ...``."""
-    return [DualArmParallelEnv(config).sim.sample_episode(np.random.default_rng(seed + k)) for k in range(episodes)]
+from marl_arms.simulator import Episode
 
 
 @pytest.mark.parametrize(("task", "target"), [("reach", "position"), ("track", "position"), ("reach", "pose")])
@@ -31,7 +29,7 @@ def test_records_equal_the_coal_evaluations_on_the_same_episodes(task: str, targ
     n = 8 if task == "track" else 24
     reference = run_episodes(make(), config, n, seed=500)
     env = BatchedDualArmEnv(config, n, dtype=torch.float64)
-    env.reset_to(parallel_env_episodes(config, n, 500))
+    env.reset_to(referee_episodes_at(config, range(500, 500 + n)))
     record = record_episodes(make(), env)
     for field in dataclasses.fields(record):
         np.testing.assert_allclose(getattr(record, field.name), getattr(reference, field.name), rtol=1e-9,
@@ -56,6 +54,30 @@ def test_evaluate_batched_counts_contacts_and_bounds_them() -> None:
     assert again == metrics  # seeded: batch k draws from seed + k
     other = evaluate_batched(reference_controller("ik_plain").controller, config, episodes=30, seed=4, batch_size=12)
     assert other["pos_error_mm_mean"] != metrics["pos_error_mm_mean"]
+
+
+def test_referee_episodes_are_the_coal_evaluations() -> None:
+    config = EnvConfig(max_steps=25)
+    episodes = referee_episodes_at(config, range(40, 43))
+    for k, episode in enumerate(episodes):
+        env = DualArmParallelEnv(config)
+        env.reset(seed=40 + k)
+        assert isinstance(episode, Episode) and np.array_equal(env.sim.q, episode.q0)
+    # per row and stateless (the IK's random restarts depend on how the episodes are batched): each arm's joints
+    # driven towards the other arm's, which brings the arms together
+    def controller(obs: np.ndarray, state: np.ndarray) -> np.ndarray:
+        q = state[:, :14].reshape(-1, 2, 7)
+        return np.clip(3.0 * (q[:, ::-1] - q), -1.0, 1.0)
+
+    coal = evaluate(controller, config, 20, seed=40)
+    batched = evaluate_batched(controller, config, 20, seed=40, batch_size=8, referee_episodes=True)
+    assert coal["collision_rate"] > 0.0 and batched["collision_episodes"] == round(20 * coal["collision_rate"])
+    for key, value in coal.items():
+        if isinstance(value, float):
+            assert batched[key] == pytest.approx(value, rel=1e-9, abs=1e-12, nan_ok=True), key
+    for arm in ("arm_0", "arm_1"):
+        for key, value in coal["per_arm"][arm].items():
+            assert batched["per_arm"][arm][key] == pytest.approx(value, rel=1e-9, abs=1e-12, nan_ok=True), (arm, key)
 
 
 def test_evaluate_batched_behind_the_filter_removes_the_contacts() -> None:
@@ -101,3 +123,27 @@ def test_binomial_upper_bound_is_clopper_pearsons() -> None:
 def test_binomial_upper_bound_refuses_bad_input(args: tuple, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         binomial_upper_bound(*args)
+
+
+def test_the_committed_referee_episode_evaluations_equal_the_coal_ones() -> None:
+    """Records holding both: every figure of ``marl-arms eval RUN --batched --referee-episodes --episodes 10000`` is
+    that of the coal evaluation of the same 10,000 episodes (``eval_10000_episodes.json``)."""
+    root = Path(__file__).resolve().parents[1] / "results" / "run_records"
+    pairs = [(r / "eval_10000_episodes.json", r / "eval_referee_10000_episodes.json") for r in sorted(root.iterdir())
+             if (r / "eval_referee_10000_episodes.json").is_file() and (r / "eval_10000_episodes.json").is_file()]
+    assert len(pairs) >= 2
+
+    def figures(metrics: dict, prefix: str = "") -> dict[str, float]:
+        flat = {}
+        for key, value in metrics.items():
+            if isinstance(value, dict):
+                flat.update(figures(value, f"{prefix}{key}."))
+            elif isinstance(value, (int, float)) and not isinstance(value, bool) and key not in ("eval_seconds",):
+                flat[prefix + key] = value
+        return flat
+
+    for coal_file, batched_file in pairs:
+        coal, batched = figures(json.loads(coal_file.read_text())), figures(json.loads(batched_file.read_text()))
+        assert set(coal) <= set(batched), coal_file.parent.name
+        for key, value in coal.items():
+            assert batched[key] == pytest.approx(value, rel=1e-9, abs=1e-12), (coal_file.parent.name, key)

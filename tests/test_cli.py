@@ -176,6 +176,16 @@ def test_batched_flag_counts_contacts_with_their_bounds(tmp_path: Path) -> None:
     assert status == 0 and "collision episodes: 0 " in out and "safety filter: steps changed" in out
     status, _, err = run_cli("eval", "--kind", "ik", "--episodes", "0", "--batched")
     assert status == 2 and "--episodes must be >= 1, got 0" in err
+    coal, batched = tmp_path / "coal.json", tmp_path / "referee.json"
+    assert run_cli("eval", "--kind", "ik_plain", "--episodes", "6", "--max-steps", "20", "--json", str(coal))[0] == 0
+    status, out, _ = run_cli("eval", "--kind", "ik_plain", "--episodes", "6", "--max-steps", "20", "--batched",
+                             "--referee-episodes", "--json", str(batched))
+    assert status == 0 and "the coal evaluation's episodes (seeds 10000..10005) on the batched env" in out
+    coal, batched = json.loads(coal.read_text()), json.loads(batched.read_text())
+    assert batched["pos_error_mm_mean"] == pytest.approx(coal["pos_error_mm_mean"], rel=1e-9)
+    assert batched["collision_rate"] == coal["collision_rate"]
+    status, _, err = run_cli("eval", "--kind", "ik", "--episodes", "2", "--referee-episodes")
+    assert status == 2 and "add --batched" in err
 
 
 def test_one_shot_delta_steps_respect_speed() -> None:

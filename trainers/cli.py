@@ -2,8 +2,9 @@
 
     marl-arms eval RUN_DIR_OR_CHECKPOINT [--episodes 1000] [--task reach|track] [--seed S] [--json out.json]
         [--render out.gif --render-episodes 3] [--device cpu] [--onnx policy.onnx] [--kind ...]
-        [--safety-filter [--safety-margin 0.003]] [--max-steps N] [--batched]
-    marl-arms eval RUN --batched --episodes 100000   # the batched env: ~20x faster, contact rates with bounds
+        [--safety-filter [--safety-margin 0.003]] [--max-steps N] [--batched [--referee-episodes]]
+    marl-arms eval RUN --batched --episodes 100000   # the batched env: ~14x faster, contact rates with bounds
+    marl-arms eval RUN --batched --referee-episodes  # the coal evaluation's episodes, stepped on the batched env
     marl-arms eval --kind ik [--task ...]          # the IK reference (ik_plain: without the clearance repair)
     marl-arms eval --kind tracker --task track [--action-mode task]   # the classical tracker
     marl-arms eval model.pt                        # an fk_supervised model file is detected by its format tag
@@ -63,9 +64,12 @@ def _eval_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--target", choices=TARGETS,
                    help="target of a classical reference's env (default position); a trained run keeps its own")
     p.add_argument("--batched", action="store_true",
-                   help="run the episodes on the batched env (the same env stepped as tensors, ~20x faster; its own "
+                   help="run the episodes on the batched env (the same env stepped as tensors, ~14x faster; its own "
                         "draws from the reset distribution, not the coal episodes of --seed) and print the contact "
                         "counts with their 95%% upper bounds: for rare contacts, e.g. --episodes 100000")
+    p.add_argument("--referee-episodes", action="store_true",
+                   help="with --batched: play the coal evaluation's episodes of --seed.. (its figures, to float "
+                        "rounding, in a fraction of its time) instead of the batched env's own draws")
     p.add_argument("--max-steps", type=int,
                    help="episode horizon of the evaluation (default: the env's own); a policy that observes its time "
                         "left sees it over this horizon")
@@ -137,11 +141,13 @@ def run_eval(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
     loaded = with_horizon(resolve_controller(args), args.max_steps)
     metrics = evaluate_loaded(loaded, args.episodes, args.seed, args.safety_margin if args.safety_filter else None,
-                              args.batched)
+                              args.batched, args.referee_episodes)
     behind = " behind the safety filter" if args.safety_filter else ""
-    where = (f"{args.episodes:,} episodes of the batched env (float64, torch capsule distances), batch seeds from "
-             f"{args.seed}" if args.batched else
-             f"seeds {args.seed}..{args.seed + args.episodes - 1}, coal ParallelEnv")
+    seeds = f"seeds {args.seed}..{args.seed + args.episodes - 1}"
+    where = (f"the coal evaluation's episodes ({seeds}) on the batched env (float64, torch capsule distances)"
+             if args.referee_episodes else
+             f"{args.episodes:,} episodes of the batched env (float64, torch capsule distances), batch seeds from "
+             f"{args.seed}" if args.batched else f"{seeds}, coal ParallelEnv")
     print(f"{loaded.name} ({loaded.source or 'reference'}){behind} on {metrics['task']}, {where}")
     print(format_table(metrics))
     if args.json:
