@@ -50,14 +50,14 @@ def test_traces_of_a_still_and_a_reckless_controller() -> None:
 
 
 def test_batched_traces_are_the_coal_traces_of_the_same_episodes() -> None:
-    config = EnvConfig(max_steps=15)
+    config = EnvConfig(max_steps=25)
 
     def towards_the_other_arm(obs: np.ndarray, state: np.ndarray) -> np.ndarray:  # per row: brings the arms together
         q = state[:, :14].reshape(-1, 2, 7)
         return np.clip(3.0 * (q[:, ::-1] - q), -1.0, 1.0)
 
-    coal = collision_report.clearance_traces(towards_the_other_arm, config, 12, seed=7)
-    batched = collision_report.batched_traces(towards_the_other_arm, config, 12, seed=7, batch_size=5)
+    coal = collision_report.clearance_traces(towards_the_other_arm, config, 20, seed=40)
+    batched = collision_report.batched_traces(towards_the_other_arm, config, 20, seed=40, batch_size=8)
     assert (coal.clearance < config.collision_threshold).any()
     for name, a, b in zip(coal._fields, coal, batched):
         np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-12, err_msg=name)
