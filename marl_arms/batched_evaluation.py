@@ -19,6 +19,8 @@ contact counts and their upper bounds.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import torch
 
@@ -64,33 +66,42 @@ def _record_step(rec: EpisodeRecord, info: dict, q: torch.Tensor, ee: torch.Tens
     _record_distances(rec, info["clearance"], info["self_distance"], d)
 
 
-def record_episodes(controller: Controller, env: BatchedDualArmEnv) -> EpisodeRecord:
-    """Runs the episodes ``env`` has just started (all envs at step 0) to their end under ``controller``.
+def play(controller: Controller, env: BatchedDualArmEnv) -> Iterator[tuple[int, dict, torch.Tensor, torch.Tensor,
+                                                                         torch.Tensor]]:
+    """Steps the episodes ``env`` has just started (all envs at step 0) to their end under ``controller``.
 
     Args:
         controller: ``controller(obs (N, 2, 38), state (N, 37)) -> actions (N, 2, 7)`` (numpy).
         env: A batched env without the in-loop filter, freshly reset (or started with ``reset_to``).
 
-    Returns:
-        The per-episode records of its N episodes (the env has reset them all again at the end).
+    Yields:
+        ``(t, info, q, ee, target)`` after each step ``t = 1 .. max_steps``: the step's ``info``, the joints (N, 2, 7),
+        hands and targets (N, 2, 3) after it (at the last step from before the env resets its episodes).
     """
     if env.safety_filter_margin is not None:
-        raise ValueError("record_episodes needs an env without the in-loop safety filter (safety_filter_margin "
+        raise ValueError("the batched evaluation needs an env without the in-loop safety filter (safety_filter_margin "
                          "None): put the filter in the controller instead (marl_arms.safety.FilteredController)")
     if bool((env.t != 0).any()):
-        raise ValueError("record_episodes needs every env at step 0: reset the env (or reset_to episodes) first")
-    d, steps = env.config.collision_threshold, env.max_steps
-    origins = env.base_poses[None, :, :3, 3]
+        raise ValueError("the batched evaluation needs every env at step 0: reset the env (or reset_to episodes) first")
     rows = torch.arange(env.num_envs, device=env.device)
-    rec = new_record(env.num_envs)
-    rec.last_q = _numpy(env.q)
-    _record_distances(rec, env.clearance, env.self_distance, d)
-    for t in range(1, steps + 1):
+    for t in range(1, env.max_steps + 1):
         target = env.target_pos[rows, min(t, env.target_pos.shape[1] - 1)].clone()  # before a reset replaces it
         obs, state = env.observe()
         actions = np.asarray(controller(_numpy(obs), _numpy(state)), dtype=np.float64)
         info = env.step(torch.as_tensor(actions, dtype=env.dtype, device=env.device)).info
-        q, ee = (info["final_q"], info["final_ee_pos"]) if t == steps else (env.q, env.ee_pos)
+        last = t == env.max_steps
+        yield t, info, info["final_q"] if last else env.q, info["final_ee_pos"] if last else env.ee_pos, target
+
+
+def record_episodes(controller: Controller, env: BatchedDualArmEnv) -> EpisodeRecord:
+    """The per-episode records of the N episodes ``env`` has just started, run to their end under ``controller``
+    (:func:`play`; the env has reset them all again at the end)."""
+    d = env.config.collision_threshold
+    origins = env.base_poses[None, :, :3, 3]
+    rec = new_record(env.num_envs)
+    rec.last_q = _numpy(env.q)
+    _record_distances(rec, env.clearance, env.self_distance, d)
+    for t, info, q, ee, target in play(controller, env):
         _record_step(rec, info, q, ee, target, origins, t, d)
     return rec
 

@@ -41,7 +41,7 @@ import numpy as np
 import torch
 
 from marl_arms.batched_env import BatchedDualArmEnv
-from marl_arms.batched_evaluation import referee_episodes_at
+from marl_arms.batched_evaluation import play, referee_episodes_at
 from marl_arms.config import STATIC_TASKS
 from marl_arms.ik import position_jacobian
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
@@ -124,19 +124,15 @@ def batched_traces(controller, config, episodes: int, seed: int, batch_size: int
         played = referee_episodes_at(config, seeds)
         env = BatchedDualArmEnv(config, len(seeds), dtype=torch.float64)
         env.reset_to(played)
-        rows = torch.arange(env.num_envs)
-        target = env.target_pos[rows, 0]
+        target = env.target_pos[torch.arange(env.num_envs), 0]
         clearance, errors, self_d, q = ([env.clearance.numpy().copy()], [(target - env.ee_pos).norm(dim=-1).numpy()],
                                         [env.self_distance.numpy().copy()], [env.q.numpy().copy()])
-        for t in range(1, config.max_steps + 1):
-            target = env.target_pos[rows, min(t, env.target_pos.shape[1] - 1)].clone()
-            obs, state = env.observe()
-            info = env.step(torch.as_tensor(np.asarray(controller(obs.numpy(), state.numpy()), dtype=np.float64))).info
+        for _, info, q_t, ee_t, target_t in play(controller, env):
             clearance.append(info["clearance"].numpy().copy())
             errors.append(info["pos_error"].numpy().copy())
             self_d.append(info["self_distance"].numpy().copy())
-            q.append((info["final_q"] if t == config.max_steps else env.q).numpy().copy())
-        final_error = (target - info["final_ee_pos"]).numpy()
+            q.append(q_t.numpy().copy())
+            final_error = (target_t - ee_t).numpy()  # the last step's is the episode's
         parts.append(Traces(np.stack(clearance, 1), np.stack(errors, 1), np.stack(q, 1), final_error,
                             np.stack(self_d, 1), np.stack([e.target_q[0] for e in played])))
     return Traces(*(np.concatenate(field) for field in zip(*parts)))
