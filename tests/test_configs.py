@@ -174,12 +174,15 @@ def test_the_stall_guidance_rows_ran_the_main_job_with_guidance_on():
 
 def test_the_contact_lever_rows_ran_the_main_job_with_their_changes():
     """``shield_fast03_seed*`` (the distillation targets 30 mm above D at full speed), ``shield_distill3k_seed*``
-    (the distillation term three times as heavy) and ``shield_fast03_distill3k_seed*`` (both; docs/results/reach.md
-    "The contacts on 100,000 episodes") ran the default config but for those keys."""
+    (the distillation term three times as heavy), ``shield_fast03_distill3k_seed*`` (both) and
+    ``shield_fast03_distill3k_ep3_seed*`` (both, with 3 PPO epochs; docs/results/reach.md "The contacts on 100,000
+    episodes") ran the default config but for those keys."""
     fast, heavy = {"shield_margin_fast": (0.02, 0.03)}, {"distill_coef": (1000.0, 3000.0)}
-    for record, changes in (("shield_fast03", fast), ("shield_distill3k", heavy),
-                            ("shield_fast03_distill3k", {**fast, **heavy})):
-        for seed in (0, 1):
+    epochs = {"num_learning_epochs": (5, 3)}
+    for record, changes, seeds in (("shield_fast03", fast, (0, 1)), ("shield_distill3k", heavy, (0, 1)),
+                                   ("shield_fast03_distill3k", {**fast, **heavy}, (0, 1, 4)),
+                                   ("shield_fast03_distill3k_ep3", {**fast, **heavy, **epochs}, (0, 1, 4))):
+        for seed in seeds:
             default, ran = default_and_record("mappo_shield", "reach", f"{record}_seed{seed}")
             for key, (before, value) in changes.items():
                 assert default["runner"]["algorithm"][key] == before

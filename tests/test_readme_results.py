@@ -1,6 +1,6 @@
 """The run tables of the README and ``docs/results/*.md`` are what ``scripts/summarize_runs.py``,
-``scripts/error_tails.py --markdown`` and ``scripts/stall_rescue.py --markdown`` write from ``results/``: each file
-holds the output of every command it quotes."""
+``scripts/check_targets.py``, ``scripts/error_tails.py --markdown`` and ``scripts/stall_rescue.py --markdown`` write
+from ``results/``: each file holds the output of every command it quotes."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 sys.path.insert(0, str(ROOT / "scripts"))
 
+import check_targets  # noqa: E402
 import error_tails  # noqa: E402
 import stall_rescue  # noqa: E402
 import summarize_runs  # noqa: E402
@@ -38,6 +39,18 @@ def test_readme_run_tables_match_results():
             summarize_runs.main([p if not p.startswith("results/") else str(ROOT / p) for p in command.split()])
         for line in out.getvalue().splitlines():
             assert line in text, f"{name} differs from `summarize_runs.py {command}`: missing {line!r}"
+
+
+def test_readme_target_tables_match_results():
+    commands = quoted(r"`python scripts/check_targets.py ((?:--task \S+ )?(?:--eval-file \S+ )*"
+                      r"(?:results/(?:run_records|policies)/\S+\s*)+)`")
+    assert commands, "the docs quote no check_targets command"
+    for name, text, command in commands:
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            check_targets.main([p if not p.startswith("results/") else str(ROOT / p) for p in command.split()])
+        for line in out.getvalue().splitlines():
+            assert line in text, f"{name} differs from `check_targets.py {command}`: missing {line!r}"
 
 
 def test_readme_error_tail_tables_match_results():
