@@ -29,28 +29,29 @@ def quoted(pattern: str) -> list[tuple[str, str, object]]:
     return found
 
 
-def test_readme_run_tables_match_results():
-    commands = quoted(r"`python scripts/summarize_runs.py ((?:--track |--cross |--accuracy |--arms |--contacts )?"
-                      r"(?:--eval-file \S+ )?(?:results/(?:run_records|policies)/\S+\s*)+)`")
-    assert commands, "the docs quote no summarize_runs command"
+RUN_FOLDERS = r"(?:results/(?:run_records|policies)/\S+\s*)+"
+
+
+def assert_quoted_outputs(script: str, options: str, main) -> None:
+    """Every `python scripts/<script> <options> results/...` quoted in the docs: what ``main`` prints from those
+    arguments (the ``results/`` paths made absolute) is in the file that quotes it, line by line."""
+    commands = quoted(rf"`python scripts/{re.escape(script)} ({options}{RUN_FOLDERS})`")
+    assert commands, f"the docs quote no {script} command"
     for name, text, command in commands:
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
-            summarize_runs.main([p if not p.startswith("results/") else str(ROOT / p) for p in command.split()])
+            main([p if not p.startswith("results/") else str(ROOT / p) for p in command.split()])
         for line in out.getvalue().splitlines():
-            assert line in text, f"{name} differs from `summarize_runs.py {command}`: missing {line!r}"
+            assert line in text, f"{name} differs from `{script} {command}`: missing {line!r}"
+
+
+def test_readme_run_tables_match_results():
+    assert_quoted_outputs("summarize_runs.py", r"(?:--track |--cross |--accuracy |--arms |--contacts )?"
+                          r"(?:--eval-file \S+ )?", summarize_runs.main)
 
 
 def test_readme_target_tables_match_results():
-    commands = quoted(r"`python scripts/check_targets.py ((?:--task \S+ )?(?:--eval-file \S+ )*"
-                      r"(?:results/(?:run_records|policies)/\S+\s*)+)`")
-    assert commands, "the docs quote no check_targets command"
-    for name, text, command in commands:
-        out = io.StringIO()
-        with contextlib.redirect_stdout(out):
-            check_targets.main([p if not p.startswith("results/") else str(ROOT / p) for p in command.split()])
-        for line in out.getvalue().splitlines():
-            assert line in text, f"{name} differs from `check_targets.py {command}`: missing {line!r}"
+    assert_quoted_outputs("check_targets.py", r"(?:--task \S+ )?(?:--eval-file \S+ )*", check_targets.main)
 
 
 def test_readme_error_tail_tables_match_results():
