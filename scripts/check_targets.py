@@ -24,10 +24,11 @@ alone and none behind the filter; ≤ 0.1 % of the steps changed.
 from __future__ import annotations
 
 import argparse
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+
+from summarize_runs import read_eval  # the sibling script (scripts/ is on the path when a script runs)
 
 from marl_arms.metrics import binomial_upper_bound
 
@@ -136,12 +137,9 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     for run in args.runs:
         for file in args.eval_files or ["eval.json"]:
-            path = run / file
-            if not path.is_file():
-                p.error(f"{path}: no {file} (run the evaluation first: marl-arms eval {run} --json {path})")
-            metrics = json.loads(path.read_text())
+            metrics = read_eval(p, run, file)
             if metrics.get("task", "reach") != args.task:
-                p.error(f"{path}: an evaluation of task {metrics.get('task')!r}, not --task {args.task}")
+                p.error(f"{run / file}: an evaluation of task {metrics.get('task')!r}, not --task {args.task}")
             rows.append(target_row(run.name, file, metrics))
     line = header(args.task)
     print(line)

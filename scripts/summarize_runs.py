@@ -150,7 +150,7 @@ def row(name: str, metrics: dict) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
-def _read(parser: argparse.ArgumentParser, run: Path, eval_file: str) -> dict:
+def read_eval(parser: argparse.ArgumentParser, run: Path, eval_file: str) -> dict:
     """The evaluation ``eval_file`` of ``run``; a clear error (exit 2) where it is missing."""
     path = run / eval_file
     if not path.is_file():
@@ -175,7 +175,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.arms:
         if len(args.runs) != 1:
             p.error(f"--arms makes the table of one run, got {len(args.runs)}")
-        print("\n".join(arms_table(_read(p, args.runs[0], args.eval_file))))
+        print("\n".join(arms_table(read_eval(p, args.runs[0], args.eval_file))))
         return
     names = args.names or [r.name for r in args.runs]
     if len(names) != len(args.runs):
@@ -186,7 +186,7 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     for name, run in zip(names, args.runs):
         try:
-            rows.append(make_row(name, _read(p, run, args.eval_file)))
+            rows.append(make_row(name, read_eval(p, run, args.eval_file)))
         except ValueError as exc:
             p.error(f"{run / args.eval_file}: {exc}")
     print(header)
