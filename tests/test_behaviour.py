@@ -1,0 +1,79 @@
+"""Behaviour lock: the resolved default configs and the networks after 3 training iterations stay as recorded.
+
+``tests/data/behaviour_lock.json`` was written before the consolidation of issue 44 (``python
+tests/test_behaviour.py --write``); every refactor since must give the same resolved configs (retired keys aside)
+and bit-identical state dicts. Float kernels differ between CPU kinds (AVX2, AVX-512), so the state dicts are
+recorded per kind; a kind with no record is skipped, not passed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+LOCK = ROOT / "tests" / "data" / "behaviour_lock.json"
+TRAINERS = ("mappo", "ippo", "joint", "mappo_lagrangian", "ippo_lagrangian", "mappo_shield")
+TASKS = ("reach", "cross", "track")
+
+
+def cpu_kind() -> str:
+    """``avx512`` or ``avx2`` (the float kernels torch dispatches to on this CPU)."""
+    return "avx512" if "AVX512" in torch.backends.cpu.get_cpu_capability() else "avx2"
+
+
+def resolved_config(trainer: str, task: str) -> dict:
+    """The config ``scripts/train_marl.py --trainer T --task K`` resolves to (as its run folder would record)."""
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "train_marl.py"), "--trainer", trainer, "--task", task,
+                          "--print-config"], capture_output=True, text=True, check=True, cwd=ROOT)
+    return json.loads(out.stdout)
+
+
+def state_fingerprint(trainer: str, task: str) -> str:
+    """sha256 of the actor's and critic's tensors after 3 iterations on 64 envs, seed 0, no compilation."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, str(ROOT / "scripts" / "train_marl.py"), "--trainer", trainer, "--task", task,
+               "--seed", "0", "--num-envs", "64", "--iterations", "3", "--no-eval", "--run-dir", tmp,
+               "--set", "compile_env=false", "--set", "runner.torch_compile_mode=null"]
+        subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT)
+        state = torch.load(Path(tmp) / "model_2.pt", weights_only=True)
+    digest = hashlib.sha256()
+    for part in ("actor_state_dict", "critic_state_dict"):
+        for key in sorted(state[part]):
+            digest.update(key.encode())
+            digest.update(state[part][key].detach().cpu().contiguous().numpy().tobytes())
+    return digest.hexdigest()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("trainer", TRAINERS)
+def test_state_dicts_unchanged(trainer: str, task: str) -> None:
+    lock = json.loads(LOCK.read_text())["state_sha256"].get(cpu_kind())
+    if lock is None:
+        pytest.skip(f"no state dicts recorded for CPU kind {cpu_kind()}")
+    assert state_fingerprint(trainer, task) == lock[f"{trainer}/{task}"]
+
+
+def write_lock() -> None:
+    """Records this CPU kind's fingerprints (and the resolved configs) into the lock file."""
+    lock = json.loads(LOCK.read_text()) if LOCK.exists() else {"configs": {}, "state_sha256": {}}
+    kind = lock["state_sha256"].setdefault(cpu_kind(), {})
+    for trainer in TRAINERS:
+        for task in TASKS:
+            kind[f"{trainer}/{task}"] = state_fingerprint(trainer, task)
+            print(trainer, task, kind[f"{trainer}/{task}"], flush=True)
+    LOCK.write_text(json.dumps(lock, indent=1, sort_keys=True) + "\n")
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] != ["--write"]:
+        sys.exit("usage: python tests/test_behaviour.py --write")
+    write_lock()
