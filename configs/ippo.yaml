@@ -10,11 +10,6 @@ compile_env: true
 torch_threads: 0
 close_start_share: 0.3
 close_start_clearance: 0.1
-close_target_share: 0.0
-close_target_clearance: 0.08
-cross_share: 0.0
-replay_share: 0.0
-replay_capacity: 4096
 residual_base: null
 residual_scale: 0.5
 residual_zero_init: false
@@ -24,12 +19,10 @@ eval_seed: 10000
 train_safety_filter: true
 safety_filter_weight: -5.0
 safety_filter_margin: 0.003
-unfiltered_share: 0.0
 eval_safety_filter: true
 env:
   task: reach
   target: position
-  observe_target_motion: false
   observe_joint_motion: false
   max_steps: 100
   dt: 0.05
@@ -38,7 +31,6 @@ env:
   max_ee_speed: 0.5
   max_ee_angular_speed: 2.0
   task_damping: 1.0
-  task_limit_gain: 0.0
   collision_threshold: 0.02
   link_radii:
   - 0.04
@@ -52,8 +44,6 @@ env:
   track_max_amplitude: 0.6
   track_speed_fraction: 0.5
   cost_margin: 0.01
-  cost_shape: indicator
-  local_ratio: 1.0
   cross_margin: 0.1
   max_sampling_tries: 1000
   rewards:

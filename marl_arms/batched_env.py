@@ -31,8 +31,7 @@ import torch
 
 from marl_arms.collision import AXIS_CONTACT, SELF_PAIRS, CoalCollisionChecker, capsule_poses
 from marl_arms.config import STATIC_TASKS, EnvConfig
-from marl_arms.costs import safety_cost
-from marl_arms.episode_replay import FailureReplay, check_replay
+from marl_arms.costs import near_collision
 from marl_arms.kinematics import (
     DH_A,
     DH_ALPHA,
@@ -44,7 +43,7 @@ from marl_arms.kinematics import (
     forward_kinematics,
 )
 from marl_arms.orientation import rotation_error
-from marl_arms.rewards import RewardTerms, StepQuantities, share_rewards
+from marl_arms.rewards import RewardTerms, StepQuantities
 from marl_arms.safe_motion import (
     DEFAULT_LEVELS,
     check_safety_filter,
@@ -60,7 +59,6 @@ from marl_arms.simulator import (
     ERROR_SLOT,
     FINE_ORIENT_RADIUS,
     JOINT_MOTION_SLOTS,
-    MOTION_SLOTS,
     POSE_SLOTS,
     STATE_DIM,
     Episode,
@@ -112,36 +110,22 @@ def _check_share(name: str, share: float) -> None:
         raise ValueError(f"{name} must be a number in [0, 1], got {share!r}")
 
 
-def check_close_starts(config: EnvConfig, share: float, clearance: float, what: str = "start") -> None:
-    """Raises ``ValueError`` naming a bad close-start (``what="start"``) or close-target (``what="target"``)
-    curriculum setting (see :class:`BatchedDualArmEnv`)."""
-    _check_share(f"close_{what}_share", share)
+def check_close_starts(config: EnvConfig, share: float, clearance: float) -> None:
+    """Raises ``ValueError`` naming a bad close-start curriculum setting (see :class:`BatchedDualArmEnv`)."""
+    _check_share("close_start_share", share)
     if share and config.task != "reach":
-        why = {"start": "track episodes start on their trajectory, cross episodes on the own side",
-               "target": "track targets follow a trajectory, cross targets lie on the other side"}[what]
-        raise ValueError(f"close_{what}_share applies to the reach task only ({why}), got {share!r} with "
-                         f"task={config.task!r}; set close_{what}_share=0")
+        raise ValueError(f"close_start_share applies to the reach task only (track episodes start on their "
+                         f"trajectory, cross episodes on the own side), got {share!r} with task={config.task!r}; "
+                         "set close_start_share=0")
     d = config.collision_threshold
     if isinstance(clearance, bool) or not isinstance(clearance, (int, float)) or (share and not clearance > d):
-        raise ValueError(f"close_{what}_clearance must be a number > collision_threshold={d} m, got {clearance!r}")
+        raise ValueError(f"close_start_clearance must be a number > collision_threshold={d} m, got {clearance!r}")
 
 
-def check_cross_share(config: EnvConfig, share: float) -> None:
-    """Raises ``ValueError`` naming a bad crossing-episode curriculum setting (see :class:`BatchedDualArmEnv`)."""
-    _check_share("cross_share", share)
-    if share and config.task != "reach":
-        raise ValueError(f"cross_share mixes crossing episodes into the reach task only, got {share!r} with "
-                         f"task={config.task!r}; set cross_share=0 (or task=cross for crossing episodes only)")
-
-
-def check_training_filter(margin: float | None, weight: float, unfiltered_share: float = 0.0) -> None:
+def check_training_filter(margin: float | None, weight: float) -> None:
     """Raises ``ValueError`` naming a bad in-the-loop safety filter setting (see :class:`BatchedDualArmEnv`)."""
     if margin is not None:
         check_safety_filter(margin)
-    _check_share("unfiltered_share", unfiltered_share)
-    if unfiltered_share and margin is None:
-        raise ValueError(f"unfiltered_share={unfiltered_share!r} is a share of the envs with the filter in the loop, "
-                         "and there is none: set safety_filter_margin (e.g. 0.003) or unfiltered_share to 0")
     if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not math.isfinite(weight):
         raise ValueError(f"safety_filter_weight must be a finite number, got {weight!r}")
     if weight and margin is None:
@@ -288,21 +272,6 @@ class BatchedDualArmEnv:
             arms close, i.e. inter-arm clearance at most ``close_start_clearance`` (still collision-free). The rest
             start as in the ParallelEnv's ρ0. 0 (default) keeps ρ0 exactly; evaluation always uses ρ0.
         close_start_clearance: Largest start clearance of a close start (m); must exceed the threshold D.
-        close_target_share: Training curriculum (``reach`` only): the share of episodes whose targets are drawn with
-            the arms close *at their targets*, i.e. the inter-arm clearance of the two target configurations at most
-            ``close_target_clearance`` (still collision-free). About one reach episode in eight has its targets that
-            close, and those fail several times as often as the others; drawn independently of ``close_start_share``.
-            0 (default) keeps ρ0 exactly; evaluation always uses ρ0.
-        close_target_clearance: Largest clearance of a close pair of target configurations (m); must exceed D.
-        cross_share: Training curriculum (``reach`` only): the share of episodes drawn as ``cross`` episodes (each
-            target past the mid-plane, each start on the own side; they never start close). In plain ``reach``
-            the arms rarely need to pass each other, so the episodes where they must (the far-off tail of the
-            final error: both arms pressed together, held apart by the filter or colliding) are rare in training
-            too. 0 (default) keeps ρ0 exactly; evaluation always uses ρ0.
-        replay_share: Training curriculum (``reach``, ``cross``): failure replay (:mod:`marl_arms.episode_replay`),
-            the largest share of new episodes started again from a buffer of failed ones. 0 (default) keeps ρ0
-            exactly; evaluation always uses ρ0.
-        replay_capacity: Most failed episodes the replay buffer keeps (the oldest make way).
         safety_filter_margin: Puts the safety filter in the loop (shielded training): each step's actions pass
             :func:`marl_arms.safe_motion.safe_step` first, the same choice as :class:`marl_arms.safety.SafetyFilter`
             makes at evaluation, so no step goes below D (m kept above D; None, the default, steps the actions as
@@ -310,34 +279,19 @@ class BatchedDualArmEnv:
         safety_filter_weight: Reward per step and agent times the share of motion the filter took away, averaged over
             both arms (a shared term like the collision penalty; the sign lives in the weight, e.g. -2). Reported in
             ``info["reward_terms"]["safety_filter"]``.
-        unfiltered_share: With the filter in the loop, the share of the envs (the first ``round(share · N)``) that
-            step their actions as given, with no filter penalty: the policy meets its own contacts there, which the
-            filter keeps out of every other env. :meth:`filter_actions` still answers for them (the targets of shield
-            distillation). 0 (default): the filter acts in every env.
     """
 
     def __init__(self, config: EnvConfig | dict | None, num_envs: int, device: str | torch.device = "cpu",
                  dtype: torch.dtype = torch.float32, collision_backend: str = "torch", seed: int = 0,
                  compile: bool = False, close_start_share: float = 0.0, close_start_clearance: float = 0.1,
-                 safety_filter_margin: float | None = None, safety_filter_weight: float = 0.0,
-                 cross_share: float = 0.0, replay_share: float = 0.0, replay_capacity: int = 4096,
-                 close_target_share: float = 0.0, close_target_clearance: float = 0.08,
-                 unfiltered_share: float = 0.0) -> None:
+                 safety_filter_margin: float | None = None, safety_filter_weight: float = 0.0) -> None:
         self.config = config if isinstance(config, EnvConfig) else EnvConfig.from_dict(config)
         check_close_starts(self.config, close_start_share, close_start_clearance)
-        check_close_starts(self.config, close_target_share, close_target_clearance, what="target")
-        check_cross_share(self.config, cross_share)
-        check_replay(self.config.task, replay_share, replay_capacity)
-        self.replay_share = float(replay_share)
-        self.cross_share = float(cross_share)
-        check_training_filter(safety_filter_margin, safety_filter_weight, unfiltered_share)
+        check_training_filter(safety_filter_margin, safety_filter_weight)
         self.safety_filter_margin = None if safety_filter_margin is None else float(safety_filter_margin)
         self.safety_filter_weight = float(safety_filter_weight)
-        self.unfiltered_share = float(unfiltered_share)
         self._pairs = speed_pairs(DEFAULT_LEVELS)
         self.close_start_share, self.close_start_clearance = float(close_start_share), float(close_start_clearance)
-        self.close_target_share = float(close_target_share)
-        self.close_target_clearance = float(close_target_clearance)
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if dtype not in (torch.float32, torch.float64):
@@ -346,12 +300,8 @@ class BatchedDualArmEnv:
             raise ValueError(f"collision_backend must be one of {list(COLLISION_BACKENDS)}, got {collision_backend!r}")
         self.num_envs, self.device, self.dtype = num_envs, torch.device(device), dtype
         self.collision_backend = collision_backend
-        self._unfiltered = torch.arange(num_envs, device=self.device) < round(self.unfiltered_share * num_envs)
-        """Envs that step without the in-loop filter (``unfiltered_share``). Shape: (N,), bool."""
         self.max_steps = self.config.max_steps
         self._setup_constants()
-        self.replay = FailureReplay(replay_capacity, dtype, self.device) if self.replay_share else None
-        """The failed episodes waiting to be replayed (None without failure replay)."""
         self._generator = torch.Generator(device=self.device)
         self.reset(seed)
         use_compile = compile and collision_backend == "torch"
@@ -398,17 +348,6 @@ class BatchedDualArmEnv:
         self._target_rot = torch.zeros(self._num_targets, n, 2, 3, 3, **kw) if self._pose else None
         self._hand_rot = torch.zeros(n, 2, 3, 3, **kw) if self._pose else None
         self._base_rot = torch.as_tensor(self.base_poses[:, :3, :3], **kw)  # (2, 3, 3)
-        # failure replay (only with it on): each episode's start and target joints, and whether it touched anything
-        replay = self.replay_share > 0
-        self._episode_q0 = torch.zeros(n, 2, NUM_JOINTS, **kw) if replay else None
-        self._episode_target_q = torch.zeros(n, 1, 2, NUM_JOINTS, **kw) if replay else None
-        self._touched = torch.zeros(n, dtype=torch.bool, device=self.device) if replay else None
-
-    @property
-    def unfiltered(self) -> torch.Tensor:
-        """Envs that step without the in-loop filter (the first ``round(unfiltered_share · N)``; all False when
-        ``unfiltered_share`` is 0). Shape: (N,), bool."""
-        return self._unfiltered
 
     @property
     def q(self) -> torch.Tensor:
@@ -496,33 +435,14 @@ class BatchedDualArmEnv:
 
     def reset_envs(self, env_ids: torch.Tensor) -> None:
         """Samples new collision-free episodes for the envs ``env_ids`` (shape (k,), long)."""
-        env_ids = self._replay_failures(env_ids)
         if len(env_ids) == 0:
             return
         c = self.config
         if c.task not in STATIC_TASKS:
             target_q, targets = self._sample_free(len(env_ids), self._draw_trajectories)
             self._start(env_ids, target_q[:, 0], targets, target_q)
-        elif c.task == "cross":
-            self._reset_static(env_ids, sided=True)
-        elif self.cross_share == 0.0:
-            self._reset_static(env_ids, sided=False)
         else:
-            crossing = self._rand(len(env_ids)) < self.cross_share
-            self._reset_static(env_ids[~crossing], sided=False)
-            self._reset_static(env_ids[crossing], sided=True)
-
-    def _replay_failures(self, env_ids: torch.Tensor) -> torch.Tensor:
-        """Starts up to ``replay_share`` of the envs ``env_ids`` from the failure buffer; returns the rest."""
-        if self.replay is None or len(env_ids) == 0 or len(self.replay) == 0:
-            return env_ids
-        chosen = self._rand(len(env_ids)) < self.replay_share
-        q0, target_q = self.replay.take(int(chosen.sum()), self._generator)
-        if len(q0) == 0:
-            return env_ids
-        replayed = env_ids[chosen][: len(q0)]
-        self._start_joints(replayed, q0, target_q)
-        return env_ids[~torch.isin(env_ids, replayed)]
+            self._reset_static(env_ids, sided=c.task == "cross")
 
     def _reset_static(self, env_ids: torch.Tensor, sided: bool) -> None:
         """New ``reach`` episodes (``sided``: ``cross`` episodes) for the envs ``env_ids`` (shape (k,), long)."""
@@ -531,12 +451,11 @@ class BatchedDualArmEnv:
             return
         if sided:
             draw_target, draw_start = (lambda m: self._draw_sided(m, True)), (lambda m: self._draw_sided(m, False))
-            target_bounds = bounds = None
+            bounds = None
         else:
             draw_target = draw_start = lambda m: uniform_configs(self._rand(m, 1, 2, NUM_JOINTS))  # noqa: E731
-            target_bounds = self._clearance_bounds(k, self.close_target_share, self.close_target_clearance)
             bounds = self._clearance_bounds(k, self.close_start_share, self.close_start_clearance)
-        target_q, targets = self._sample_free(k, draw_target, target_bounds)
+        target_q, targets = self._sample_free(k, draw_target)
         q0, _ = self._sample_free(k, draw_start, bounds)
         self._start(env_ids, q0[:, 0], targets, target_q)
 
@@ -670,11 +589,6 @@ class BatchedDualArmEnv:
             rot = self.fk.hand_rotation(target_q[:, : self._num_targets].reshape(-1, 2, NUM_JOINTS))
             self._target_rot[:, env_ids] = rot.reshape(k, steps, 2, 3, 3).transpose(0, 1)
             self._hand_rot[env_ids] = self.fk.hand_rotation(q0)
-        if self.replay is not None:
-            self._episode_q0, self._episode_target_q, self._touched = (
-                _writable(v) for v in (self._episode_q0, self._episode_target_q, self._touched))
-            self._episode_q0[env_ids], self._episode_target_q[env_ids] = q0, target_q[:, :1]
-            self._touched[env_ids] = False
         q0 = q0.permute(2, 1, 0)
         self._q, self.t, self._ee, self.clearance, self._self_d, self._sep = (
             _writable(v) for v in (self._q, self.t, self._ee, self.clearance, self._self_d, self._sep))
@@ -716,22 +630,21 @@ class BatchedDualArmEnv:
 
     def _task_actions(self, q: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """The ``delta`` actions of task-space ``actions`` at ``q`` (compiled when asked). Shapes: (N, 2, 7)."""
-        matrix = jacobian_map(self.fk.jacobian(q), self._base_rot, self.config, q)
+        matrix = jacobian_map(self.fk.jacobian(q), self._base_rot, self.config)
         return joint_step_of(matrix, actions, self._scale)
 
-    def next_q(self, actions: torch.Tensor, env_ids: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def next_q(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Joint angles after validated actions, clipped to the limits, and the number of clipped joints.
 
         Args:
-            actions: Validated actions. Shape: (N, 2, 7), or (K, 2, 7) with ``env_ids``.
-            env_ids: The envs the actions are for (indices, shape (K,)); None: all N.
+            actions: Validated actions. Shape: (N, 2, 7).
 
         Returns:
-            ``(q, clipped)``, joint first: shapes (7, 2, N) and (2, N) (K in place of N with ``env_ids``).
+            ``(q, clipped)``, joint first: shapes (7, 2, N) and (2, N).
         """
         a = actions.permute(2, 1, 0).clamp(-1.0, 1.0).contiguous()
         if self._joint_mode == "delta":
-            raw = (self._q if env_ids is None else self._q[..., env_ids]) + a * self._scale
+            raw = self._q + a * self._scale
         else:
             raw = self._mid + a * self._half
         q = torch.minimum(torch.maximum(raw, self._lo), self._hi)
@@ -760,52 +673,30 @@ class BatchedDualArmEnv:
             orient = (error * error).sum(-1).sqrt()  # (N, 2)
             quantities.orient_error = orient
         reward, terms = self.rewards(quantities)
-        reward = share_rewards(reward, self.config.local_ratio)
         return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped, hand_rot, orient
 
-    def _check_env_ids(self, actions: torch.Tensor, env_ids: torch.Tensor | None) -> None:
-        """Raises ``ValueError`` unless ``env_ids`` is None or a 1-D integer tensor of env indices in [0, N), one per
-        row of ``actions``."""
-        if env_ids is None:
-            return
-        if env_ids.dim() != 1 or env_ids.dtype.is_floating_point or env_ids.dtype == torch.bool:
-            raise ValueError(f"env_ids must be a 1-D integer tensor of env indices, got dtype {env_ids.dtype} and "
-                             f"shape {tuple(env_ids.shape)}")
-        if len(env_ids) != len(actions):
-            raise ValueError(f"need one row of actions per env id: got {len(actions)} rows for {len(env_ids)} env ids")
-        if len(env_ids) and not (0 <= int(env_ids.min()) and int(env_ids.max()) < self.num_envs):
-            raise ValueError(f"env_ids must lie in [0, {self.num_envs}), got {int(env_ids.min())} to "
-                             f"{int(env_ids.max())}")
-
-    def filter_actions(self, actions: torch.Tensor, margin: float | torch.Tensor | None = None,
-                       env_ids: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def filter_actions(self, actions: torch.Tensor, margin: float | torch.Tensor | None = None
+                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The in-the-loop safety filter: actions slowed per arm where they would come closer than D + margin.
 
         Reads the current state only (nothing is stepped), so it also answers "what would the filter do with these
         actions" (the shield distillation targets of :meth:`marl_arms.rsl_rl_env.MultiAgentVecEnv.shield`).
 
         Args:
-            actions: Validated actions. Shape: (N, 2, 7), or (K, 2, 7) with ``env_ids``.
-            margin: Clearance to keep above D (m), a number or one per row of ``actions`` (shape (N,) or (K,)); None:
-                the env's ``safety_filter_margin``.
-            env_ids: The envs the actions are for (indices, shape (K,)): the filter runs on those envs' states only,
-                with the same answer as in a whole-batch call; None: all N.
+            actions: Validated actions. Shape: (N, 2, 7).
+            margin: Clearance to keep above D (m), a number or one per env (shape (N,)); None: the env's
+                ``safety_filter_margin``.
 
         Returns:
-            ``(actions, slowdown, changed)`` of shapes (N, 2, 7), (N, 2), (N,) (K in place of N with ``env_ids``):
+            ``(actions, slowdown, changed)`` of shapes (N, 2, 7), (N, 2), (N,):
             rows the filter left alone (``changed`` False) hold the input actions; the slowdown is ``1 - α``, the
             share of each arm's motion it took away (above 1 where the arm backed off; 0 for a slide that keeps the
             motion's size).
-
-        Raises:
-            ValueError: for ``env_ids`` that are not one index in [0, N) per row of ``actions``.
         """
-        self._check_env_ids(actions, env_ids)
-        rows = slice(None) if env_ids is None else env_ids
-        q_next, _ = self.next_q(actions, env_ids)
-        q, step = self.q[rows], (q_next - self._q[..., rows]).permute(2, 1, 0)
+        q_next, _ = self.next_q(actions)
+        q, step = self.q, (q_next - self._q).permute(2, 1, 0)
         box = reachable_box(q, self._lo.flatten(), self._hi.flatten(), self._joint_mode, self._scale)
-        q_next, alpha, changed = safe_step(q, step, (self.clearance[rows], self._self_d.T[rows]),
+        q_next, alpha, changed = safe_step(q, step, (self.clearance, self._self_d.T),
                                            lambda x: self.geometry(x)[1:], self._pairs, box,
                                            self.config.collision_threshold,
                                            self.safety_filter_margin if margin is None else margin)
@@ -815,8 +706,8 @@ class BatchedDualArmEnv:
             new = (q_next - self._mid.flatten()) / self._half.flatten()
         return torch.where(changed[:, None, None], new.clamp(-1.0, 1.0), actions), 1.0 - alpha, changed
 
-    def shield_actions(self, actions: torch.Tensor, margin: float | None = None, fast_margin: float | None = None,
-                       env_ids: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def shield_actions(self, actions: torch.Tensor, margin: float | None = None, fast_margin: float | None = None
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`filter_actions` in the env's own action space; nothing is stepped.
 
         Joint-space actions go to the filter as they are. Task-space actions are mapped to the joint steps they ask
@@ -825,19 +716,14 @@ class BatchedDualArmEnv:
         leaves [-1, 1].
 
         Args:
-            actions: Validated actions. Shape: (N, 2, 7), or (K, 2, 7) with ``env_ids``.
+            actions: Validated actions. Shape: (N, 2, 7).
             margin: Clearance to keep above D (m); None: the env's ``safety_filter_margin``.
             fast_margin: The clearance to keep at full speed (m): the margin then grows from ``margin`` for an env
                 whose arms stand still to ``fast_margin`` for one that asks for full speed on some joint
                 (:func:`marl_arms.safe_motion.speed_margin`); None: ``margin`` at every speed.
-            env_ids: The envs the actions are for (indices, shape (K,)), as in :meth:`filter_actions`; None: all N.
 
         Returns:
-            ``(actions (N, 2, 7), changed (N,))`` (K rows with ``env_ids``): rows the filter left alone hold the input
-            actions.
-
-        Raises:
-            ValueError: for ``env_ids`` that are not one index in [0, N) per row of ``actions``.
+            ``(actions (N, 2, 7), changed (N,))``: rows the filter left alone hold the input actions.
         """
         if fast_margin is not None:
             if self.config.action_mode == "absolute":
@@ -845,24 +731,14 @@ class BatchedDualArmEnv:
                                  "positions: use action_mode 'delta' or 'task', or fast_margin=None")
             margin = speed_margin(actions, self.safety_filter_margin if margin is None else margin, fast_margin)
         if not self._task_mode:
-            safe, _, changed = self.filter_actions(actions, margin, env_ids)
-            return safe, changed  # filter_actions checked env_ids
-        self._check_env_ids(actions, env_ids)
-        q = self.q if env_ids is None else self.q[env_ids]
-        matrix = jacobian_map(self.fk.jacobian(q), self._base_rot, self.config, q)
-        safe, _, changed = self.filter_actions(joint_step_of(matrix, actions, self._scale), margin, env_ids)
+            safe, _, changed = self.filter_actions(actions, margin)
+            return safe, changed
+        q = self.q
+        matrix = jacobian_map(self.fk.jacobian(q), self._base_rot, self.config)
+        safe, _, changed = self.filter_actions(joint_step_of(matrix, actions, self._scale), margin)
         back = task_actions(matrix, safe, self._scale)
         back = back / back.abs().amax(-1, keepdim=True).clamp_min(1.0)
         return torch.where(changed[:, None, None], back, actions), changed
-
-    def _filter_in_loop(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """:meth:`filter_actions` in every env but the ``unfiltered_share`` ones, which keep their actions and no
-        slowdown. Shapes: actions (N, 2, 7) in and out, slowdown (N, 2)."""
-        filtered, slowdown, _ = self.filter_actions(actions)
-        if not self.unfiltered_share:
-            return filtered, slowdown
-        keep = self._unfiltered[:, None, None]
-        return torch.where(keep, actions, filtered), slowdown.masked_fill(keep[..., 0], 0.0)
 
     def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
         """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""
@@ -871,7 +747,7 @@ class BatchedDualArmEnv:
             actions = self._task_fn(self.q, actions)
         slowdown = None
         if self.safety_filter_margin is not None:
-            actions, slowdown = self._filter_in_loop(actions)
+            actions, slowdown, _ = self.filter_actions(actions)
         previous_q = self._q
         (self._q, self.t, self._ee, self.clearance, self._self_d, self._sep, pos_error, reward, terms, clipped,
          hand_rot, orient) = self._transition_fn(actions)
@@ -879,8 +755,8 @@ class BatchedDualArmEnv:
             self._joint_velocity = (self._q - previous_q) / self.config.dt
         truncated = self.t >= self.max_steps
         info = {"pos_error": pos_error, "clearance": self.clearance,
-                "cost": safety_cost(self.config.cost_shape, self.clearance, self._self_d.T,
-                                    self.config.collision_threshold, self.config.cost_margin),
+                "cost": near_collision(self.clearance, self._self_d.T, self.config.collision_threshold,
+                                       self.config.cost_margin),
                 "collision": self.clearance < self.config.collision_threshold, "self_distance": self._self_d.T,
                 "joints_clipped": clipped.T, "reward_terms": dict(zip(self.rewards.names, terms))}
         if self._pose:
@@ -890,9 +766,6 @@ class BatchedDualArmEnv:
             reward = reward + penalty
             info["reward_terms"]["safety_filter"], info["safety_filter_slowdown"] = penalty, slowdown
         done_ids = torch.nonzero(truncated).flatten()
-        if self.replay is not None:
-            self._keep_failures(done_ids, pos_error, info["collision"] | (info["self_distance"] <
-                                                                          self.config.collision_threshold).any(1))
         if len(done_ids):
             info["final_observation"], info["final_state"] = self._observe_fn()
             info["final_q"], info["final_ee_pos"] = self.q.clone(), self.ee_pos.clone()
@@ -902,19 +775,8 @@ class BatchedDualArmEnv:
             if self._pose:
                 self._hand_rot = self._hand_rot.clone()
             self.reset_envs(done_ids)
-        if self.replay is not None:
-            info["replay_buffer"] = len(self.replay)
         obs, info["state"] = self._observe_fn()
         return BatchedStep(obs, reward, torch.zeros_like(truncated), truncated, info)
-
-    def _keep_failures(self, done_ids: torch.Tensor, pos_error: torch.Tensor, touched: torch.Tensor) -> None:
-        """Failure replay: records this step's contacts (``touched``, (N,)) and stores the episodes ending now
-        (``done_ids``) that failed: an arm more than ``success_threshold`` off (``pos_error``, (N, 2)) or any
-        contact."""
-        self._touched = _writable(self._touched)
-        self._touched |= touched
-        failed = done_ids[self._touched[done_ids] | (pos_error[done_ids] > self.config.success_threshold).any(1)]
-        self.replay.push(self._episode_q0[failed], self._episode_target_q[failed])
 
     # ------------------------------------------------------------------ views
     def _target(self, t: torch.Tensor) -> torch.Tensor:
@@ -932,8 +794,7 @@ class BatchedDualArmEnv:
 
     def _state_feature_first(self) -> torch.Tensor:
         """The global state with the feature axis first. Shape: (S, N), S = :func:`~marl_arms.simulator.state_dim`:
-        37, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``, plus 6 with
-        ``observe_target_motion``."""
+        37, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``."""
         n = self.num_envs
         target = self._target(self.t + 1)
         rows = lambda v: v.permute(1, 0, 2).reshape(-1, n)  # noqa: E731 - (k, 2, N) -> (2k, N), arm-major
@@ -944,8 +805,6 @@ class BatchedDualArmEnv:
             parts.append(rotation_error(self._rotation_target(self.t + 1), self._hand_rot).reshape(n, 6).T)
         if self._joint_velocity is not None:  # both arms' joint velocities over the last step, arm-major: (14, N)
             parts.append(rows(self._joint_velocity))
-        if self.config.observe_target_motion:  # both arms' target motion over the next step, arm-major: (6, N)
-            parts.append(rows(self._target(self.t + 2) - target))
         return torch.cat(parts, 0)
 
     def state(self) -> torch.Tensor:
@@ -954,7 +813,7 @@ class BatchedDualArmEnv:
 
     def observe(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(observations (N, 2, 38), state (N, 37))`` (the longer layouts of ``target: pose`` and
-        ``observe_joint_motion`` and ``observe_target_motion``: see the env card); observations: an affine map of the
+        ``observe_joint_motion``: see the env card); observations: an affine map of the
         state, the fine error, the near-contact clearance, (pose) the own rotation error and (joint motion) the own,
         then the other arm's joint velocities."""
         s = self._state_feature_first()
@@ -968,8 +827,6 @@ class BatchedDualArmEnv:
             start = joint_motion_slots(self.config)[1]
             velocity = s[start:start + JOINT_MOTION_SLOTS].T.reshape(self.num_envs, 2, NUM_JOINTS)
             parts.append(torch.cat([velocity, velocity.flip(1)], -1))
-        if self.config.observe_target_motion:  # own target motion in the own base frame
-            parts.append(self._to_base(s[-2 * MOTION_SLOTS:]))
         return torch.cat(parts, -1), s.T
 
     def _to_base(self, world: torch.Tensor) -> torch.Tensor:

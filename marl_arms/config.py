@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from marl_arms.costs import COST_SHAPES
 from marl_arms.layout import torso_base_poses
+from marl_arms.retired import drop_retired_env
 from marl_arms.rewards import validate_reward_terms
 
 TASKS = ("reach", "cross", "track")
@@ -57,10 +57,6 @@ class EnvConfig:
     target: str = "position"
     """``position``: each arm's target is a point (the paper's reward); ``pose``: a full end-effector pose ⟨p, φ⟩,
     scored by the position error and the geodesic angle to the target rotation (see the env card)."""
-    observe_target_motion: bool = False
-    """Feed-forward input: append each arm's target motion over the next step, ``l(t+2) - l(t+1)`` (m), to the
-    observation (own, own base frame: 3 slots) and the state (both arms, world: 6 slots). Zero on static tasks;
-    ``False`` keeps the paper's ``s_t = <q_t, l_{t+1}>`` and the default layout."""
     observe_joint_motion: bool = False
     """Append both arms' joint velocities over the last step, ``(q_t - q_{t-1}) / dt`` (rad/s; 0 at the start of an
     episode), to the observation (own, then the other arm's: 14 slots) and the state (arm 0, arm 1: 14 slots), as
@@ -81,9 +77,6 @@ class EnvConfig:
     """``task`` actions: end-effector angular speed at a = 1 (rad/s)."""
     task_damping: float = 1.0
     """``task`` actions: damping λ of the least-squares map, in units of the scaled twist (dimensionless)."""
-    task_limit_gain: float = 0.0
-    """``task`` actions: joint-limit weights in the least-squares map (:func:`marl_arms.task_space.limit_scale`); 0
-    (default): the plain map."""
     collision_threshold: float = 0.02
     """The paper's D: a collision is a link-surface distance below it (m)."""
     link_radii: tuple[float, float, float] = (0.04, 0.035, 0.03)
@@ -104,13 +97,6 @@ class EnvConfig:
     """Peak joint speed of a trajectory as a share of ``max_joint_speed``."""
     cost_margin: float = 0.01
     """Safety cost (:mod:`marl_arms.costs`): a step costs when a distance is below D + this margin (m)."""
-    cost_shape: str = "indicator"
-    """Safety cost: ``indicator`` (1 below D + ``cost_margin``) or ``hinge`` (rising linearly from 0 at D +
-    ``cost_margin`` to 1 at D; needs ``cost_margin`` > 0), see :mod:`marl_arms.costs`."""
-    local_ratio: float = 1.0
-    """Reward sharing (PettingZoo MPE's ``local_ratio``): each agent's reward is ``local_ratio * r_i + (1 -
-    local_ratio) * (r_0 + r_1) / 2``. 1 (default): its own terms plus the shared collision terms; 0: both agents get
-    the team's mean reward, so an arm that has reached gains from making way for the other."""
     cross_margin: float = 0.1
     """Task ``cross``: how far past the shoulders' mid-plane each target lies, and each start on the own side (m)."""
     max_sampling_tries: int = 1000
@@ -125,8 +111,9 @@ class EnvConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> EnvConfig:
-        """Builds a validated config; unknown keys are errors."""
-        values = dict(values or {})
+        """Builds a validated config; unknown keys are errors, retired keys (:mod:`marl_arms.retired`) are accepted
+        at their off-value only."""
+        values = drop_retired_env(dict(values or {}))
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
@@ -146,7 +133,6 @@ class EnvConfig:
         _choice("task", self.task, TASKS)
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("target", self.target, TARGETS)
-        self.observe_target_motion = _flag("observe_target_motion", self.observe_target_motion)
         self.observe_joint_motion = _flag("observe_joint_motion", self.observe_joint_motion)
         _integer("max_steps", self.max_steps, 1)
         _integer("max_sampling_tries", self.max_sampling_tries, 1)
@@ -157,14 +143,7 @@ class EnvConfig:
         _number("shoulder_yaw_deg", self.shoulder_yaw_deg)
         _number("shoulder_height", self.shoulder_height)
         _number("cross_margin", self.cross_margin, low=0.0)
-        _number("task_limit_gain", self.task_limit_gain, low=0.0)
-        _number("local_ratio", self.local_ratio, low=0.0)
-        if self.local_ratio > 1.0:
-            raise ValueError(f"local_ratio must be in [0, 1], got {self.local_ratio!r}")
         _number("cost_margin", self.cost_margin, low=0.0)
-        _choice("cost_shape", self.cost_shape, COST_SHAPES)
-        if self.cost_shape == "hinge" and self.cost_margin <= 0:
-            raise ValueError(f"cost_shape 'hinge' needs cost_margin > 0, got {self.cost_margin!r}")
         _number("track_max_amplitude", self.track_max_amplitude, low=0.0, strict=True)
         if self.track_max_amplitude > 1.0:
             raise ValueError(f"track_max_amplitude must be in (0, 1], got {self.track_max_amplitude!r}")

@@ -18,11 +18,9 @@ from marl_arms.rewards import RewardTerms
 
 KERNEL_IDS = {"position_error_l2": 0, "position_error_tanh": 1, "motion_l1": 2, "collision": 3,
               "clearance_hinge": 4, "self_collision": 5, "clearance_barrier": 6, "orientation_error": 7,
-              "orientation_error_tanh": 8, "joint_pos_limits": 9,
-              "partner_position_error_l2": 10, "partner_position_error_tanh": 11}
+              "orientation_error_tanh": 8, "joint_pos_limits": 9}
 PARAM_NAMES = {"position_error_tanh": "std", "clearance_hinge": "margin", "clearance_barrier": "rate",
-               "orientation_error_tanh": "std", "joint_pos_limits": "margin",
-               "partner_position_error_tanh": "std"}
+               "orientation_error_tanh": "std", "joint_pos_limits": "margin"}
 
 
 @numba.njit(cache=True)
@@ -55,10 +53,6 @@ def _reward_kernel(ids, weights, params, pos_error, dq, clearance, prev_clearanc
                     below = lower[j] + params[k] - q[arm, j]
                     above = q[arm, j] - (upper[j] - params[k])
                     v += (below if below > 0.0 else 0.0) + (above if above > 0.0 else 0.0)
-            elif term == 10:
-                v = pos_error[1 - arm]
-            elif term == 11:
-                v = 1.0 - math.tanh(pos_error[1 - arm] / params[k])
             elif term == 6:
                 violation = (1.0 - params[k]) * (prev_clearance - threshold) - (clearance - threshold)
                 v = violation if violation > 0.0 else 0.0

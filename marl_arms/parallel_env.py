@@ -4,10 +4,8 @@
 Import             ``from marl_arms import parallel_env, env, raw_env``
 Agents             ``arm_0`` (right shoulder), ``arm_1`` (left shoulder)
 Action (each)      ``Box(-1, 1, (7,), float32)``
-Observation        ``Box((38,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``,
-                   +3 with ``observe_target_motion=True``
-State              ``Box((37,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``,
-                   +6 with ``observe_target_motion=True``
+Observation        ``Box((38,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``
+State              ``Box((37,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``
 =================  ==========================================================================================
 
 Two arms with Table 1's kinematics sit on a torso whose shoulders are 0.30 m apart and turned 70° inward, so their
@@ -25,7 +23,7 @@ NaN/inf, a wrong shape or a non-float dtype raise ``ValueError`` and leave the e
 frame, as the end effector's linear velocity ``a[0:3] · max_ee_speed`` (0.5 m/s: 25 mm per step), its angular
 velocity ``a[3:6] · max_ee_angular_speed`` (2 rad/s) and the elbow's self-motion ``a[6]`` (joint 3's step projected
 into the Jacobian's null space, ``· max_joint_speed · dt``). Damped least squares on the analytic Jacobian
-(``task_damping``; joint-limit weighted with ``task_limit_gain > 0``) turns it into a joint step; where a joint would
+(``task_damping``) turns it into a joint step; where a joint would
 exceed ``max_joint_speed`` the whole step is scaled down (direction kept); then the joint limits clip as in ``delta``
 mode. With position targets the angular part is free for the policy to use (the hand's orientation is not scored).
 
@@ -70,30 +68,20 @@ next 14  (``observe_joint_motion``) own      rad/s  ±max_joint_speed
          joints' velocities over the last          (``absolute``:
          step ``(q_t - q_{t-1}) / dt``, then       ±range / dt)
          the other arm's (0 after a reset)
-last 3   (``observe_target_motion``) own     m      [-2, 2]
-         target's motion over the next
-         step ``l_i(t+2) - l_i(t+1)``, own
-         base frame (a feed-forward input;
-         0 on static tasks)
 =======  ==================================  =====  ===================
 
 **State** (``state()``, for a centralised critic): ``q_0, q_1`` (0-13), targets of arm 0 and 1 (14-19), end
 effectors (20-25), errors target - end effector (26-31), clearance (32), share of the episode left (33), the
 separation direction from arm 0 to arm 1 (34-36; the axis of the closest capsule pair, coal's ``normal``); with
 ``target="pose"`` the rotation errors of arm 0 and arm 1 in the world frame (37-42); with
-``observe_joint_motion=True`` the joint velocities of arm 0 and arm 1 over the last step (the next 14, rad/s); with
-``observe_target_motion=True`` the target motion ``l(t+2) - l(t+1)`` of arm 0 and arm 1 (world, the last 6).
+``observe_joint_motion=True`` the joint velocities of arm 0 and arm 1 over the last step (the next 14, rad/s).
 
 **Reward of agent i**: the weighted terms of ``config.rewards`` (:mod:`marl_arms.rewards`): its own position error
 (``position_error_l2``, ``position_error_tanh``), its own motion cost ``sum |Δq|`` (``motion_l1``), the *shared*
 collision penalty (``collision``, ``clearance_hinge`` near D, ``clearance_barrier`` for closing in on the other arm
 fast: both agents get the same value) and its own self-collision. Not in the defaults: ``joint_pos_limits`` (rad
-inside ``margin`` of the joint limits, Isaac Lab's term of that name) and the team terms
-``partner_position_error_l2`` / ``partner_position_error_tanh`` (the *other* arm's position error, so that an arm at
-its target has a reason to make way; the own terms keep their weight).
-With ``local_ratio < 1`` (PettingZoo MPE's reward sharing) the agent's reward is ``local_ratio · r_i +
-(1 − local_ratio) · (r_0 + r_1) / 2``; at 0 both arms get the team's mean. ``infos[agent]["reward/<term>"]`` holds
-each weighted term of the agent's own, before the sharing (:func:`reward_terms` collects them).
+inside ``margin`` of the joint limits, Isaac Lab's term of that name). ``infos[agent]["reward/<term>"]`` holds each
+weighted term of the agent's own (:func:`reward_terms` collects them).
 
 **Episode.** Targets and starts are collision-free (inter-arm and self), drawn as in the paper's step 2
 (:mod:`marl_arms.tasks`). No termination; truncation after ``max_steps``.
@@ -107,7 +95,7 @@ motion from start to target collides in 46.8 % of 1,000 such episodes (``reach``
 **infos[agent]**: ``q`` (rad), ``ee_pos``, ``target_pos`` (world, m), ``target_euler`` (Z-Y-X, rad), ``pos_error``
 (m), ``clearance`` (m), ``collision`` (clearance < D), ``self_distance`` (m), ``self_collision``,
 ``joints_clipped``, ``success`` (pos_error < success_threshold), ``step``, ``cost`` (the shared safety cost of
-:mod:`marl_arms.costs`: by default 1 when a distance is below D + ``cost_margin``), and ``reward/<term>`` per
+:mod:`marl_arms.costs`: 1 when a distance is below D + ``cost_margin``), and ``reward/<term>`` per
 reward term (flat: every info value is a number or an array, as TorchRL's ``PettingZooWrapper`` needs); with
 ``target="pose"`` also ``target_rot`` (world rotation matrix) and ``orient_error`` (geodesic angle, rad).
 
@@ -119,7 +107,10 @@ safety cost); v0.2 — flat ``reward/<term>`` infos instead of the nested ``rewa
 (``max_ee_speed``, ``max_ee_angular_speed``, ``task_damping``) and ``target="pose"`` (default layouts unchanged);
 v0.3 — ``observe_target_motion`` (opt-in feed-forward slots; default layouts unchanged) and ``cost_shape``;
 v0.4 — ``task_limit_gain`` and the team reward terms ``partner_position_error_*`` (opt-in; defaults unchanged);
-v0.5 — ``observe_joint_motion`` (opt-in joint-velocity slots; default layouts unchanged).
+v0.5 — ``observe_joint_motion`` (opt-in joint-velocity slots; default layouts unchanged);
+v1 (``dual_arm_v1``) — the options measured and not adopted retired: ``observe_target_motion``, ``task_limit_gain``,
+``cost_shape``, ``local_ratio`` and the ``partner_position_error_*`` terms (a config may still name them at their
+off-value, :mod:`marl_arms.retired`); every default observation, state, reward and transition unchanged.
 """
 
 from __future__ import annotations
@@ -133,7 +124,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from marl_arms.config import EnvConfig
-from marl_arms.costs import safety_cost
+from marl_arms.costs import near_collision
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
 from marl_arms.simulator import (
     JOINT_MOTION_SLOTS,
@@ -177,7 +168,7 @@ def _observation_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
         low[OBS_DIM:OBS_DIM + 3], high[OBS_DIM:OBS_DIM + 3] = -math.pi, math.pi  # rotation error
         low[OBS_DIM + 3:OBS_DIM + POSE_SLOTS], high[OBS_DIM + 3:OBS_DIM + POSE_SLOTS] = -1.0, 1.0
     _bound_joint_motion(config, joint_motion_slots(config)[0], low, high)
-    return low, high  # the target motion (observe_target_motion, last slots) stays within POS_BOUND
+    return low, high
 
 
 def _state_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -240,7 +231,7 @@ def validate_actions(actions: Any, agents: list[str]) -> np.ndarray:
 class DualArmParallelEnv(ParallelEnv):
     """The dual-arm environment (see the module docstring for the full card)."""
 
-    metadata = {"name": "dual_arm_v0", "render_modes": ["human", "rgb_array"], "render_fps": 20,
+    metadata = {"name": "dual_arm_v1", "render_modes": ["human", "rgb_array"], "render_fps": 20,
                 "is_parallelizable": True}
 
     def __init__(self, config: EnvConfig | dict | None = None, render_mode: str | None = None, **overrides: Any):
@@ -325,8 +316,7 @@ class DualArmParallelEnv(ParallelEnv):
         names = sim.rewards.names
         per_agent = terms.T.tolist() if terms is not None else [[0.0] * len(names)] * 2
         success = self.config.success_threshold
-        cost = float(safety_cost(self.config.cost_shape, np.float64(clearance), sim.self_distance, d,
-                                 self.config.cost_margin))
+        cost = float(near_collision(np.float64(clearance), sim.self_distance, d, self.config.cost_margin))
         return {
             agent: {
                 "q": q[i], "ee_pos": ee[i], "target_pos": target[i], "target_euler": euler[i],

@@ -58,19 +58,6 @@ def position_error_tanh(s: StepQuantities, std: float) -> Array:
     return 1.0 - namespace(s.pos_error).tanh(s.pos_error / std)
 
 
-def partner_position_error_l2(s: StepQuantities) -> Array:
-    """The *other* arm's end-effector distance to its target (m): a team term that gives an arm which has reached
-    its own target a reason to make way for the other. Unlike ``local_ratio``, it leaves the agent's own terms at
-    full weight. (On ``cross``, weight -1, one seed: as good as none; the failures there are stalls of the policy,
-    see the README.) Shape: (..., 2)."""
-    return s.pos_error[..., [1, 0]]
-
-
-def partner_position_error_tanh(s: StepQuantities, std: float) -> Array:
-    """``1 - tanh(error / std)`` of the *other* arm's error (see :func:`partner_position_error_l2`). Shape: (..., 2)."""
-    return position_error_tanh(s, std)[..., [1, 0]]
-
-
 def motion_l1(s: StepQuantities) -> Array:
     """The paper's motion cost: ``sum_i |Δq_i|`` of the own arm (rad). Shape: (..., 2)."""
     return abs(s.dq).sum(-1)
@@ -131,28 +118,10 @@ def self_collision(s: StepQuantities) -> Array:
 
 TERMS: dict[str, Callable[..., Array]] = {
     f.__name__: f
-    for f in (position_error_l2, position_error_tanh, partner_position_error_l2, partner_position_error_tanh,
-              motion_l1, collision, clearance_hinge, clearance_barrier, self_collision, orientation_error,
-              orientation_error_tanh, joint_pos_limits)
+    for f in (position_error_l2, position_error_tanh, motion_l1, collision, clearance_hinge, clearance_barrier,
+              self_collision, orientation_error, orientation_error_tanh, joint_pos_limits)
 }
 """Every reward function by name."""
-
-
-def share_rewards(reward: Array, local_ratio: float) -> Array:
-    """Mixes each agent's reward with the team's mean (PettingZoo MPE's ``local_ratio``).
-
-    Args:
-        reward: Per-agent rewards. Shape: (..., 2).
-        local_ratio: Weight of the own reward in [0, 1]; the team's mean gets ``1 - local_ratio``.
-
-    Returns:
-        ``local_ratio * r_i + (1 - local_ratio) * (r_0 + r_1) / 2``. Shape: (..., 2). Terms both agents share
-        (the collision penalty) are unchanged by it.
-    """
-    if local_ratio == 1.0:
-        return reward
-    team = (reward[..., 0:1] + reward[..., 1:2]) * 0.5
-    return local_ratio * reward + (1.0 - local_ratio) * team
 
 
 def validate_reward_terms(terms: Any) -> None:

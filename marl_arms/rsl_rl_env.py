@@ -40,7 +40,6 @@ from marl_arms.evaluation import Controller
 from marl_arms.kinematics import NUM_JOINTS
 from marl_arms.residual import check_residual
 from marl_arms.safe_motion import check_safety_filter
-from marl_arms.stall_guide import check_stall_guide, guide_actions
 
 NUM_AGENTS = 2
 CRITIC_MODES = ("global", "local")
@@ -77,8 +76,6 @@ def step_log(env: BatchedDualArmEnv, step: BatchedStep) -> dict[str, torch.Tenso
     log = {f"Reward/{name}": value.mean() for name, value in info["reward_terms"].items()}
     log["Metrics/pos_error_mm"] = 1000.0 * info["pos_error"].mean()
     log["Metrics/collision_rate"] = info["collision"].to(env.dtype).mean()
-    if env.unfiltered_share:  # the envs without the in-loop filter: the only ones that can go below D
-        log["Metrics/collision_rate_unfiltered"] = info["collision"][env.unfiltered].to(env.dtype).mean()
     log["Metrics/cost"] = info["cost"].mean()
     log["Metrics/clearance_mean_m"] = info["clearance"].mean()
     if "safety_filter_slowdown" in info:  # share of env-steps the in-the-loop safety filter changed
@@ -153,38 +150,6 @@ class _BatchedVecEnv(VecEnv):
         safe, changed = env.shield_actions(env.check_actions(self._to_env(actions)), margin, fast_margin)
         return self._from_env(safe.to(actions.dtype), changed)
 
-    def _guided_rows(self, guided: torch.Tensor) -> torch.Tensor:
-        """Per-arm flags (N, 2) onto rows: (rows,)."""
-        raise NotImplementedError
-
-    def guide(self, actions: torch.Tensor, stall_error: float, stall_progress: float, stall_clearance: float,
-              margin: float | None = None, fast_margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Stall guidance targets at the current state (:func:`marl_arms.stall_guide.guide_actions`); nothing is
-        stepped.
-
-        Args:
-            actions: Actions in this adapter's row layout. Shape: (num_envs, num_actions).
-            stall_error, stall_progress, stall_clearance: The stall thresholds
-                (:func:`marl_arms.stall_guide.stalled_arms`).
-            margin, fast_margin: The filter's margins for the targets (as :meth:`shield`).
-
-        Returns:
-            ``(targets, guided)``: the rows' targets (the input where no arm of the row is stalled) and whether an arm
-            of the row is. Shapes: (num_envs, num_actions), (num_envs,).
-
-        Raises:
-            ValueError: for a bad shape or setting, or an env that cannot be guided
-                (:func:`marl_arms.stall_guide.check_guidable`); the env is left unchanged.
-        """
-        check_stall_guide(stall_error, stall_progress, stall_clearance)
-        self._check_row_actions(actions)
-        env_actions = self.env.check_actions(self._to_env(actions))
-        targets, guided = guide_actions(self.env, env_actions, stall_error, stall_progress, stall_clearance, margin,
-                                        fast_margin)
-        rows, _ = self._from_env(targets.to(actions.dtype), guided.any(1))
-        guided_rows = self._guided_rows(guided)
-        return torch.where(guided_rows[:, None], rows, actions), guided_rows
-
     def _step(self, actions: torch.Tensor) -> tuple[BatchedStep, dict]:
         step = self.env.step(actions)
         self._obs = self._observe(step.observations, step.info["state"])
@@ -227,9 +192,6 @@ class MultiAgentVecEnv(_BatchedVecEnv):
 
     def _from_env(self, actions: torch.Tensor, changed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return env_to_agent_rows(actions), repeat_per_agent(changed)
-
-    def _guided_rows(self, guided: torch.Tensor) -> torch.Tensor:
-        return env_to_agent_rows(guided)
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Steps all envs with agent-row actions (shape (2N, 7)); returns 1-D rewards and dones (2N,)."""
@@ -311,9 +273,6 @@ class JointVecEnv(_BatchedVecEnv):
 
     def _from_env(self, actions: torch.Tensor, changed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return agent_to_joint_actions(actions), changed
-
-    def _guided_rows(self, guided: torch.Tensor) -> torch.Tensor:
-        return guided.any(1)
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Steps all envs with joint actions (shape (N, 14)); the reward is both agents' sum. Shapes (N,)."""

@@ -21,7 +21,7 @@ from marl_arms.fast_fk import DualArmFK
 from marl_arms.fast_rewards import CompiledRewardTerms
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
 from marl_arms.orientation import rotation_error
-from marl_arms.rewards import RewardTerms, StepQuantities, share_rewards
+from marl_arms.rewards import RewardTerms, StepQuantities
 from marl_arms.task_space import TaskSpaceMap
 from marl_arms.tasks import mid_plane, on_side, past_mid_plane, trajectory_from_uniform, trajectory_q, uniform_configs
 
@@ -42,11 +42,6 @@ FINE_ORIENT_RADIUS = 0.05
 """Radius of the magnified rotation error (rad): observation slots 41-43 hold ``e / max(|e|, r)``."""
 
 
-MOTION_SLOTS = 3
-"""Extra slots of ``observe_target_motion``, always the last ones: the observation's own target motion
-``l(t+2) - l(t+1)`` (own base frame), the state's ``2 * 3`` of both arms (world, arm-major)."""
-
-
 JOINT_MOTION_SLOTS = 14
 """Extra slots of ``observe_joint_motion``, after the pose slots: the observation's own then the other arm's joint
 velocities over the last step (rad/s), the state's arm 0's then arm 1's."""
@@ -59,17 +54,13 @@ def joint_motion_slots(config: EnvConfig) -> tuple[int, int]:
 
 
 def observation_dim(config: EnvConfig) -> int:
-    """Length of an agent's observation: 38, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``,
-    plus 3 with ``observe_target_motion``."""
-    return joint_motion_slots(config)[0] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0) + (
-        MOTION_SLOTS if config.observe_target_motion else 0)
+    """Length of an agent's observation: 38, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``."""
+    return joint_motion_slots(config)[0] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0)
 
 
 def state_dim(config: EnvConfig) -> int:
-    """Length of the global state: 37, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``, plus 6
-    with ``observe_target_motion``."""
-    return joint_motion_slots(config)[1] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0) + (
-        2 * MOTION_SLOTS if config.observe_target_motion else 0)
+    """Length of the global state: 37, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``."""
+    return joint_motion_slots(config)[1] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0)
 
 
 def _observation_index() -> np.ndarray:
@@ -400,7 +391,6 @@ class DualArmSim:
         self._measure(q)
         pos_error = self._refresh()
         reward, terms = self._rewards(pos_error, dq, prev_clearance, self.orient_error)
-        reward = share_rewards(reward, self.config.local_ratio)
         return StepResult(reward, terms, pos_error, self.clearance, self.self_distance, clipped)
 
     def _rewards(self, pos_error: np.ndarray, dq: np.ndarray, prev_clearance: float, orient_error: np.ndarray
@@ -432,9 +422,6 @@ class DualArmSim:
         if self.config.observe_joint_motion:
             start = joint_motion_slots(self.config)[1]
             self._state[start:start + JOINT_MOTION_SLOTS] = self.joint_velocity.reshape(-1)
-        if self.config.observe_target_motion:
-            after = self.target_pos[min(self.t + 2, self.config.max_steps)]
-            self._state[-2 * MOTION_SLOTS:] = (after - self.current_target()).reshape(-1)
         return self.pos_error
 
     # ------------------------------------------------------------------ views
@@ -448,7 +435,7 @@ class DualArmSim:
 
         Returns:
             Shape: (2, 38), plus the rotation errors (6) with ``target: pose``, plus the joint velocities (14) with
-            ``observe_joint_motion``, plus the own target motion (3) with ``observe_target_motion``.
+            ``observe_joint_motion``.
         """
         out = np.empty((2, observation_dim(self.config)))
         _observe(self._obs_matrix, self._obs_offset, self._state, ERROR_SLOT, FINE_ERROR_RADIUS, CLEARANCE_SLOT,
@@ -461,8 +448,6 @@ class DualArmSim:
             obs_start, state_start = joint_motion_slots(self.config)
             velocity = self._state[state_start:state_start + JOINT_MOTION_SLOTS].reshape(2, NUM_JOINTS)
             out[:, obs_start:obs_start + JOINT_MOTION_SLOTS] = np.concatenate([velocity, velocity[::-1]], 1)
-        if self.config.observe_target_motion:
-            out[:, -MOTION_SLOTS:] = self._to_base(self._state[-2 * MOTION_SLOTS:])
         return out
 
     def _to_base(self, world: np.ndarray) -> np.ndarray:

@@ -17,10 +17,6 @@ Jacobian in those units (``λ = task_damping``, dimensionless). Then the joint s
 down (its direction kept) where a joint would move faster than ``max_joint_speed``, and the result is applied as a
 ``delta`` action, with the same joint-limit clipping.
 
-With ``task_limit_gain = g > 0`` the map is the weighted least-norm one, ``W⁻¹ J_uᵀ (J_u W⁻¹ J_uᵀ + λ² I)⁻¹`` with
-``W = diag(1 + g · |∂H/∂q|)`` (Chan & Dubey's joint-limit measure, :func:`limit_scale`), and the same weighted
-inverse in the elbow's projector: a joint near its limit moves less and the others make up the twist.
-
 The 7 × 7 matrix ``M`` with ``Δq = M a`` is invertible away from the damping's effect, so a joint step of the
 safety filter maps back to an action (:func:`task_actions`); where that action leaves the box [-1, 1], the filter
 stands the arm still instead (:class:`marl_arms.safety.SafetyFilter`).
@@ -31,39 +27,35 @@ from __future__ import annotations
 import torch
 
 from marl_arms.config import EnvConfig
-from marl_arms.ik import geometric_jacobian, joint_limit_gradient
+from marl_arms.ik import geometric_jacobian
 from marl_arms.kinematics import NUM_JOINTS, forward_kinematics
 
 NULL_JOINT = 2
 """Joint 3 (index 2), the upper arm's rotation: its null-space projection is the elbow's self-motion."""
 
 
-def task_space_matrix(frames: torch.Tensor, base_rotations: torch.Tensor, config: EnvConfig,
-                      q: torch.Tensor | None = None) -> torch.Tensor:
+def task_space_matrix(frames: torch.Tensor, base_rotations: torch.Tensor, config: EnvConfig) -> torch.Tensor:
     """The linear map from a task-space action to the joint step it asks for (before the speed limit).
 
     Args:
         frames: World frames 0..7 of both arms at the current q. Shape: (..., 2, 8, 4, 4).
         base_rotations: Each arm's base rotation in the world. Shape: (2, 3, 3).
         config: The env config (``max_ee_speed``, ``max_ee_angular_speed``, ``max_joint_speed``, ``dt``,
-            ``task_damping``, ``task_limit_gain``).
-        q: The joint angles (rad); needed with ``task_limit_gain > 0``. Shape: (..., 2, 7).
+            ``task_damping``).
 
     Returns:
         ``M`` with ``Δq = M a`` (rad per step). Shape: (..., 2, 7, 7).
     """
-    return jacobian_map(geometric_jacobian(frames), base_rotations, config, q)
+    return jacobian_map(geometric_jacobian(frames), base_rotations, config)
 
 
-def jacobian_map(jac: torch.Tensor, base_rotations: torch.Tensor, config: EnvConfig,
-                 q: torch.Tensor | None = None) -> torch.Tensor:
+def jacobian_map(jac: torch.Tensor, base_rotations: torch.Tensor, config: EnvConfig) -> torch.Tensor:
     """:func:`task_space_matrix` from the world geometric Jacobians of both arms.
 
     Args:
         jac: ``(dp/dq; dω/dq)`` in the world. Shape: (..., 2, 6, 7).
         base_rotations: Each arm's base rotation in the world. Shape: (2, 3, 3).
         config: The env config.
-        q: The joint angles (rad); needed with ``task_limit_gain > 0`` (:func:`limit_scale`). Shape: (..., 2, 7).
 
     Returns:
         Shape: (..., 2, 7, 7).
@@ -72,27 +64,10 @@ def jacobian_map(jac: torch.Tensor, base_rotations: torch.Tensor, config: EnvCon
     units = jac.new_tensor([config.max_ee_speed * config.dt] * 3 + [config.max_ee_angular_speed * config.dt] * 3)
     jac = torch.cat([to_base @ jac[..., :3, :], to_base @ jac[..., 3:, :]], -2) / units[:, None]
     eye = torch.eye(6, dtype=jac.dtype, device=jac.device)
-    if config.task_limit_gain > 0.0:  # the weighted least-norm map W⁻¹ Jᵀ (J W⁻¹ Jᵀ + λ² I)⁻¹
-        if q is None:
-            raise ValueError("task_limit_gain > 0 needs the joint angles q for the task-space map")
-        scale = limit_scale(q, config.task_limit_gain)[..., None, :]  # (..., 2, 1, 7): W^(-1/2)
-        scaled = jac * scale
-        pinv = (scaled.transpose(-1, -2) @ torch.linalg.inv(scaled @ scaled.transpose(-1, -2)
-                                                          + config.task_damping**2 * eye)) * scale.transpose(-1, -2)
-    else:
-        pinv = jac.transpose(-1, -2) @ torch.linalg.inv(jac @ jac.transpose(-1, -2) + config.task_damping**2 * eye)
+    pinv = jac.transpose(-1, -2) @ torch.linalg.inv(jac @ jac.transpose(-1, -2) + config.task_damping**2 * eye)
     null = -(pinv @ jac[..., :, NULL_JOINT:NULL_JOINT + 1])
     null[..., NULL_JOINT, 0] += 1.0
     return torch.cat([pinv, null * (config.max_joint_speed * config.dt)], -1)
-
-
-def limit_scale(q: torch.Tensor, gain: float) -> torch.Tensor:
-    """``W^(-1/2)`` of the task-space map's joint-limit weights ``w_i = 1 + gain · |∂H/∂q_i|`` (Chan & Dubey's
-    measure, :func:`marl_arms.ik.joint_limit_gradient`): 1 at mid-range, towards 0 at a limit, so a joint near its
-    limit moves less and the others make up the twist. Unlike the tracker's weights (:mod:`marl_arms.tracker`) they
-    do not depend on the direction of motion, so the map stays linear in the action (the safety filter inverts it).
-    Shapes: (..., 7) -> (..., 7)."""
-    return (1.0 + gain * joint_limit_gradient(q).abs()).rsqrt()
 
 
 def joint_step_of(matrix: torch.Tensor, actions: torch.Tensor, joint_step: float) -> torch.Tensor:
@@ -152,7 +127,7 @@ class TaskSpaceMap:
         if q.shape[-2:] != (2, NUM_JOINTS):
             raise ValueError(f"q must have shape (..., 2, {NUM_JOINTS}), got {tuple(q.shape)}")
         frames = forward_kinematics(q.to(self.base_poses.dtype), self.base_poses)
-        return task_space_matrix(frames, self.base_poses[:, :3, :3], self.config, q.to(self.base_poses.dtype))
+        return task_space_matrix(frames, self.base_poses[:, :3, :3], self.config)
 
     def joint_actions(self, q: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """The ``delta`` actions that task-space ``actions`` ask for at ``q``. Shapes: (..., 2, 7)."""

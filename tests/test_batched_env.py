@@ -57,41 +57,11 @@ def test_equal_to_parallel_env_with_pose_targets(task: str, action_mode: str, dt
 
 
 @pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
-@pytest.mark.parametrize("task, target", [("reach", "position"), ("track", "position"), ("track", "pose")])
-def test_equal_to_parallel_env_with_target_motion(task: str, target: str, dtype: torch.dtype, tol: float) -> None:
-    _check_equal(task, "delta", dtype, tol, "torch", target=target, observe_target_motion=True)
-
-
-@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
 @pytest.mark.parametrize("task, target, action_mode",
                          [("reach", "position", "delta"), ("cross", "position", "absolute"), ("track", "pose", "task")])
 def test_equal_to_parallel_env_with_joint_motion(task: str, target: str, action_mode: str, dtype: torch.dtype,
                                                   tol: float) -> None:
-    _check_equal(task, action_mode, dtype, tol, "torch", target=target, observe_joint_motion=True,
-                 observe_target_motion=task == "track")
-
-
-@pytest.mark.parametrize("task", ["reach", "cross"])
-def test_equal_to_parallel_env_with_the_hinge_cost(task: str) -> None:
-    _check_equal(task, "delta", torch.float64, 1e-9, "torch", cost_shape="hinge", cost_margin=0.05)
-
-
-@pytest.mark.parametrize("task", ["reach", "cross"])
-def test_equal_to_parallel_env_with_shared_rewards(task: str) -> None:
-    _check_equal(task, "delta", torch.float64, 1e-9, "torch", local_ratio=0.25)
-
-
-@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
-@pytest.mark.parametrize("target", ["position", "pose"])
-def test_equal_to_parallel_env_with_task_space_limit_weights(target: str, dtype: torch.dtype, tol: float) -> None:
-    _check_equal("reach", "task", dtype, tol, "torch", target=target, task_limit_gain=1.0)
-
-
-@pytest.mark.parametrize("task", ["reach", "cross"])
-def test_equal_to_parallel_env_with_the_partner_terms(task: str) -> None:
-    rewards = {**default_rewards(), "partner_position_error_l2": {"weight": -1.0},
-               "partner_position_error_tanh": {"weight": 0.5, "std": 0.02}}
-    _check_equal(task, "delta", torch.float64, 1e-9, "torch", rewards=rewards)
+    _check_equal(task, action_mode, dtype, tol, "torch", target=target, observe_joint_motion=True)
 
 
 @pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
@@ -101,6 +71,7 @@ def test_equal_to_parallel_env_with_the_joint_limit_term(task: str, dtype: torch
     _check_equal(task, "delta", dtype, tol, "torch", rewards=rewards)
 
 
+@pytest.mark.slow
 def test_compiled_step_with_the_joint_limit_term_equals_eager() -> None:
     """``compile_env`` (the training default) traces the reward terms too, and rsl-rl steps the env under inference
     mode: a term that turned a numpy array into a tensor there failed dynamo's guards on its first step."""
@@ -223,80 +194,11 @@ def test_close_start_share_zero_keeps_rho0() -> None:
     torch.testing.assert_close(off.target_pos, plain.target_pos)
 
 
-def sampled_target_configs(monkeypatch, **kwargs) -> tuple[BatchedDualArmEnv, torch.Tensor]:
-    """A reach env built with ``kwargs`` and the target configurations its first reset drew. Shape: (N, 2, 7)."""
-    drawn = []
-    sample_free = BatchedDualArmEnv._sample_free
-
-    def spy(self, k, draw, max_clearance=None):
-        out = sample_free(self, k, draw, max_clearance)
-        drawn.append(out[0][:, 0])
-        return out
-
-    monkeypatch.setattr(BatchedDualArmEnv, "_sample_free", spy)
-    env = BatchedDualArmEnv(None, dtype=torch.float64, seed=6, **kwargs)
-    return env, drawn[0]  # the targets are drawn first, then the starts
-
-
-def test_close_target_curriculum_draws_close_collision_free_targets(monkeypatch) -> None:
-    env, target_q = sampled_target_configs(monkeypatch, num_envs=256, close_target_share=1.0,
-                                           close_target_clearance=0.06)
-    ee, clearance, self_d = env.geometry(target_q)
-    torch.testing.assert_close(ee, env.target_pos[:, 0])  # these are the configurations of the targets
-    assert is_collision_free(clearance, self_d, env.config.collision_threshold).all()
-    assert (clearance <= 0.06).all()
-    _, start_clearance, _ = env.geometry(env.q)
-    assert (start_clearance > 0.06).float().mean() > 0.5  # the starts stay rho0
-    plain, plain_q = sampled_target_configs(monkeypatch, num_envs=2000)
-    rho0_share = float((plain.geometry(plain_q)[1] <= 0.06).float().mean())
-    assert rho0_share < 0.2  # rho0's targets are rarely that close
-    half, half_q = sampled_target_configs(monkeypatch, num_envs=2000, close_target_share=0.5,
-                                          close_target_clearance=0.06)
-    share = float((half.geometry(half_q)[1] <= 0.06).float().mean())
-    assert abs(share - (0.5 + 0.5 * rho0_share)) < 0.05
-
-
-def test_close_target_share_zero_keeps_rho0() -> None:
-    off = BatchedDualArmEnv(None, 64, dtype=torch.float64, seed=4, close_target_share=0.0, close_target_clearance=0.3,
-                            close_start_share=0.3)
-    plain = BatchedDualArmEnv(None, 64, dtype=torch.float64, seed=4, close_start_share=0.3)
-    torch.testing.assert_close(off.q, plain.q)
-    torch.testing.assert_close(off.target_pos, plain.target_pos)
-
-
-def test_cross_share_mixes_crossing_episodes_into_reach() -> None:
-    """``cross_share`` draws that share of reach episodes from the cross task's ρ0: targets past the mid-plane and
-    starts on the own side, both by ``cross_margin``, collision-free; 0 keeps ρ0 bit for bit."""
-    every = BatchedDualArmEnv(None, 256, dtype=torch.float64, seed=5, cross_share=1.0)
-    plane, margin = mid_plane(torch.as_tensor(every.base_poses)), every.config.cross_margin
-    crossing = lambda env: ((past_mid_plane(env.target_pos[:, 0], *plane) >= margin - 1e-9).all(1)  # noqa: E731
-                            & (past_mid_plane(env.ee_pos, *plane) <= -margin + 1e-9).all(1))
-    assert crossing(every).all()
-    _, clearance, self_d = every.geometry(every.q)
-    assert is_collision_free(clearance, self_d, every.config.collision_threshold).all()
-    plain = BatchedDualArmEnv(None, 2000, seed=5)
-    assert float(crossing(plain).float().mean()) < 0.02  # plain reach hardly ever crosses
-    half = BatchedDualArmEnv(None, 2000, seed=5, cross_share=0.5)
-    assert abs(float(crossing(half).float().mean()) - 0.5) < 0.05
-    half.reset_envs(torch.arange(1000))  # a partial reset mixes too, and leaves the other rows alone
-    assert abs(float(crossing(half).float().mean()) - 0.5) < 0.06
-    off = BatchedDualArmEnv(None, 64, dtype=torch.float64, seed=4, cross_share=0.0)
-    torch.testing.assert_close(off.q, BatchedDualArmEnv(None, 64, dtype=torch.float64, seed=4).q)
-
-
 @pytest.mark.parametrize("kwargs, message", [
-    ({"cross_share": -0.1}, r"cross_share must be a number in \[0, 1\], got -0.1"),
-    ({"cross_share": 0.3, "config": EnvConfig(task="cross")}, "cross_share mixes crossing episodes into the reach"),
     ({"close_start_share": 1.5}, r"close_start_share must be a number in \[0, 1\], got 1.5"),
     ({"close_start_share": 0.2, "close_start_clearance": 0.01}, "close_start_clearance must be a number > "
                                                                "collision_threshold=0.02 m, got 0.01"),
     ({"close_start_share": 0.2, "config": EnvConfig(task="track")}, "reach task only"),
-    ({"close_target_share": -0.5}, r"close_target_share must be a number in \[0, 1\], got -0.5"),
-    ({"close_target_share": 0.2, "close_target_clearance": 0.02}, "close_target_clearance must be a number > "
-                                                                 "collision_threshold=0.02 m, got 0.02"),
-    ({"close_target_share": 0.2, "config": EnvConfig(task="cross")},
-     r"close_target_share applies to the reach task only \(track targets follow a trajectory, cross targets lie on "
-     r"the other side\), got 0.2 with task='cross'"),
 ])
 def test_bad_close_start_arguments(kwargs, message: str) -> None:
     config = kwargs.pop("config", None)
@@ -351,8 +253,10 @@ def test_bad_constructor_arguments() -> None:
         BatchedDualArmEnv(None, 2, dtype=torch.float16)
 
 
+@pytest.mark.slow
 def test_bench_script_reports_batched_figures() -> None:
-    """Smoke test of ``scripts/bench_env.py --json`` with a tiny budget (figures are not checked, keys are)."""
+    """Smoke test of ``python -m benchmarks.bench_env --json`` with a tiny budget (figures are not checked, keys
+    are)."""
     import json
     import os
     import subprocess
@@ -360,8 +264,8 @@ def test_bench_script_reports_batched_figures() -> None:
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    cmd = [sys.executable, "scripts/bench_env.py", "--quick", "--no-compile", "--seconds", "0.02", "--repeats", "1",
-           "--episodes", "5", "--json"]
+    cmd = [sys.executable, "-m", "benchmarks.bench_env", "--quick", "--no-compile", "--seconds", "0.02",
+           "--repeats", "1", "--episodes", "5", "--json"]
     out = subprocess.run(cmd, cwd=root, env={**os.environ, "PYTHONPATH": str(root)}, capture_output=True, text=True,
                          check=True, timeout=120)
     figures = json.loads(out.stdout.strip().splitlines()[-1])

@@ -125,6 +125,7 @@ def test_binomial_upper_bound_refuses_bad_input(args: tuple, message: str) -> No
         binomial_upper_bound(*args)
 
 
+@pytest.mark.notebook
 def test_the_committed_referee_episode_evaluations_equal_the_coal_ones() -> None:
     """Records holding both: every figure of ``marl-arms eval RUN --batched --referee-episodes --episodes 10000`` is
     that of the coal evaluation of the same 10,000 episodes (``eval_10000_episodes.json``)."""

@@ -1,19 +1,19 @@
-"""``scripts/bench_reset.py``: the reset timing of close starts (figures are not checked, their meaning is)."""
+"""``benchmarks/bench_reset.py``: the reset timing of close starts (figures are not checked, their meaning is)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+from benchmarks import bench_reset
+
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "scripts" / "bench_reset.py"
-spec = importlib.util.spec_from_file_location("bench_reset", SCRIPT)
-bench_reset = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(bench_reset)
+SCRIPT = [sys.executable, "-m", "benchmarks.bench_reset"]
 
 
 def test_closer_starts_take_more_sampling_rounds() -> None:
@@ -24,12 +24,11 @@ def test_closer_starts_take_more_sampling_rounds() -> None:
     assert 1 <= loose["geometry_calls"] < close["geometry_calls"]
 
 
+@pytest.mark.slow
 def test_cli_prints_one_row_per_clearance_and_refuses_bad_counts() -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, str(SCRIPT), "--envs", "8", "--repeats", "1", "--threads", "1", "--clearance", "0.1",
-           "0.05", "--json"]
+    cmd = [*SCRIPT, "--envs", "8", "--repeats", "1", "--threads", "1", "--clearance", "0.1", "0.05", "--json"]
     rows = json.loads(subprocess.run(cmd, env=env, capture_output=True, text=True, check=True, timeout=120).stdout)
     assert [r["clearance_m"] for r in rows] == [0.1, 0.05]
-    bad = subprocess.run([sys.executable, str(SCRIPT), "--envs", "0"], env=env, capture_output=True, text=True,
-                         timeout=120)
+    bad = subprocess.run([*SCRIPT, "--envs", "0"], env=env, capture_output=True, text=True, timeout=120)
     assert bad.returncode != 0 and "got 0" in bad.stderr

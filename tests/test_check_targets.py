@@ -1,16 +1,12 @@
-"""``scripts/check_targets.py``: each target's figure and mark, the contact bound, bad input."""
+"""``analysis/check_targets.py``: each target's figure and mark, the contact bound, bad input."""
 
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
-
-import check_targets  # noqa: E402
+from analysis import check_targets
 
 
 def reach_metrics(episodes: int = 10_000, arm_means: tuple[float, float] = (2.9, 3.1), within_10mm: float = 0.97,

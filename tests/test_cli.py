@@ -200,6 +200,7 @@ def test_one_shot_delta_steps_respect_speed() -> None:
     np.testing.assert_allclose(small, 0.01 / (config.max_joint_speed * config.dt))
 
 
+@pytest.mark.slow
 def test_python_dash_m_entry_point(tmp_path: Path) -> None:
     result = subprocess.run([sys.executable, "-m", "marl_arms", "eval", str(tmp_path / "missing.pt")],
                             cwd=ROOT, capture_output=True, text=True, timeout=120,

@@ -1,24 +1,17 @@
-"""``scripts/collision_report.py``: the per-episode collision lines and the summary; ``--failures``."""
+"""``analysis/collision_report.py``: the per-episode collision lines and the summary; ``--failures``."""
 
 from __future__ import annotations
-
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 import yaml
 
+from analysis import collision_report
 from marl_arms.config import EnvConfig
 from marl_arms.ik import position_jacobian
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
 from tests.test_cli import make_run
-
-SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "collision_report.py"
-spec = importlib.util.spec_from_file_location("collision_report", SCRIPT)
-collision_report = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(collision_report)
 
 
 def test_report_lists_colliding_episodes_with_their_steps() -> None:

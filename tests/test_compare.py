@@ -52,6 +52,7 @@ def test_the_budget_is_env_steps_unless_iterations_are_given() -> None:
     assert run_config(CompareSettings(), "mappo_lagrangian", 0).time_limit_minutes == 0.0
 
 
+@pytest.mark.slow
 def test_quick_compare_writes_results(tmp_path: Path) -> None:
     out = tmp_path / "results"
     args = ["compare", "--quick", "--with-ik", "--out", str(out), "--release-dir", str(tmp_path / "policies")]

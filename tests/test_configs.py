@@ -42,18 +42,20 @@ def test_env_yaml_equals_env_defaults():
     ("runner.num_steps_per_env=0", "num_steps_per_env must be an integer >= 1"),
     ("close_start_share=2.0", "close_start_share must be a number in"),
     ("close_start_clearance=0.0", "close_start_clearance must be a number >"),
-    ("close_target_share=2.0", "close_target_share must be a number in"),
-    ("cross_share=1.5", r"cross_share must be a number in \[0, 1\], got 1.5"),
-    ("replay_share=-0.5", r"replay_share must be a number in \[0, 1\], got -0.5"),
-    ("replay_capacity=0", "replay_capacity must be an integer >= 1, got 0"),
+    ("close_target_share=0.3", r"close_target_share=0.3: this option was retired \(measured and not adopted, see "
+                               r"docs/not-adopted.md\); only its off-value 0.0 is still accepted"),
+    ("cross_share=0.3", "cross_share=0.3: this option was retired"),
+    ("replay_share=0.5", "replay_share=0.5: this option was retired"),
+    ("runner.algorithm.stall_error=0.02", "runner.algorithm.stall_error=0.02: this option was retired"),
+    ("runner.algorithm.entropy_coef_final=0.002", "runner.algorithm.entropy_coef_final=0.002: this option was retired"),
     ("safety_filter_margin=0.2", r"safety filter margin must be a number in \[0, 0.1\] m, got 0.2"),
     ("safety_filter_weight=inf", "safety_filter_weight must be of type float"),
-    ("unfiltered_share=1.2", r"unfiltered_share must be a number in \[0, 1\], got 1.2"),
+    ("unfiltered_share=0.25", "unfiltered_share=0.25: this option was retired"),
     ("torch_threads=-1", "torch_threads must be >= 0.*-1"),
     ("compile_env=maybe", "compile_env must be of type bool"),
     ("env.cost_margin=-0.01", "cost_margin.*>= 0.*-0.01"),
     ("env.cross_margin=-0.1", "cross_margin.*>= 0.*-0.1"),
-    ("env.local_ratio=2", r"local_ratio must be in \[0, 1\], got 2"),
+    ("env.local_ratio=0.5", "env.local_ratio=0.5: this option was retired"),
     ("env.task=cross", "close_start_share applies to the reach task only"),
 ])
 def test_bad_values_name_the_key(override, message):
@@ -92,15 +94,13 @@ def default_and_record(trainer: str, task: str, record: str) -> tuple[dict, dict
     ran["runner"]["algorithm"]["use_mixed_precision"] = default["runner"]["algorithm"]["use_mixed_precision"]
     if "shield_margin_fast" in default["runner"]["algorithm"]:
         ran["runner"]["algorithm"].setdefault("shield_margin_fast", None)
-        for key, off in (("stall_error", None), ("stall_progress", 0.001), ("stall_clearance", 0.07),
-                         ("guide_coef", 3.0)):
-            ran["runner"]["algorithm"].setdefault(key, off)
     for key in BUDGET:
         ran.pop(key)
         default.pop(key)
     return default, ran
 
 
+@pytest.mark.notebook
 def test_the_main_job_trains_the_config_of_its_rows():
     """``python scripts/train_marl.py`` runs the config of ``main_amd512_seed*`` (the README's main table: close starts
     within 20 mm of D), ``shield_reach_fast02_neard04_seed*`` and ``main_zen3_seed*`` (with its rerun) but for budget,
@@ -140,6 +140,7 @@ def test_the_main_job_trains_the_config_of_its_rows():
     assert default_config("mappo_shield", "track")["runner"]["algorithm"]["entropy_coef"] == 0.002
 
 
+@pytest.mark.notebook
 def test_the_cross_default_trains_the_reward_of_its_readme_rows():
     """``--task cross`` runs the config of ``shield_cross_ent01_seed*`` (the 30 mm hinge and the larger entropy bonus)
     but for budget, seed, threads and precision."""
@@ -151,6 +152,7 @@ def test_the_cross_default_trains_the_reward_of_its_readme_rows():
     assert EnvConfig(task="cross").rewards["clearance_hinge"]["margin"] == 0.05  # the env's own default stays
 
 
+@pytest.mark.notebook
 def test_the_three_epoch_rows_ran_the_main_job_with_three_epochs():
     """``main_zen3_ep3_seed*`` (docs/results/learning-throughput.md "Fewer epochs on a slow CPU") ran the default
     config but for ``runner.algorithm.num_learning_epochs=3``."""
@@ -161,17 +163,7 @@ def test_the_three_epoch_rows_ran_the_main_job_with_three_epochs():
         assert ran == default
 
 
-def test_the_stall_guidance_rows_ran_the_main_job_with_guidance_on():
-    """``stall_guide_seed*`` and ``stall_guide_rows_seed*`` (docs/results/reach.md "Stall guidance": the guide on the
-    whole batch, then on the stalled envs only, the same answers) ran the default config but for
-    ``runner.algorithm.stall_error=0.02``."""
-    for record in (f"stall_guide{rows}_seed{seed}" for rows in ("", "_rows") for seed in (0, 1)):
-        default, ran = default_and_record("mappo_shield", "reach", record)
-        assert default["runner"]["algorithm"]["stall_error"] is None
-        default["runner"]["algorithm"]["stall_error"] = 0.02
-        assert ran == default
-
-
+@pytest.mark.notebook
 def test_the_contact_lever_rows_ran_the_main_job_with_their_changes():
     """``shield_fast03_seed*`` (the distillation targets 30 mm above D at full speed), ``shield_distill3k_seed*``
     (the distillation term three times as heavy), ``shield_fast03_distill3k_seed*`` (both) and

@@ -1,21 +1,18 @@
-"""``scripts/error_tails.py`` and ``marl_arms.metrics.bootstrap_mean_ci``: the tail figures and the intervals."""
+"""``analysis/error_tails.py`` and ``marl_arms.metrics.bootstrap_mean_ci``: the tail figures and the intervals."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from analysis import error_tails
 from marl_arms.evaluation import new_record
 from marl_arms.metrics import bootstrap_mean_ci
 
 ROOT = Path(__file__).resolve().parent.parent
-spec = importlib.util.spec_from_file_location("error_tails", ROOT / "scripts" / "error_tails.py")
-error_tails = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(error_tails)
 
 
 def test_bootstrap_interval_holds_the_mean_narrows_with_more_episodes_and_is_reproducible() -> None:

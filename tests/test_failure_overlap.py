@@ -1,20 +1,15 @@
-"""scripts/failure_overlap.py: which evaluation episodes fail in every run."""
+"""analysis/failure_overlap.py: which evaluation episodes fail in every run."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+from analysis import failure_overlap
 from marl_arms.config import EnvConfig
-
-SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "failure_overlap.py"
-spec = importlib.util.spec_from_file_location("failure_overlap", SCRIPT)
-failure_overlap = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(failure_overlap)
 
 HEADER = "  seed  arm     @50%     @70%     @85%    @100%   other collided   cause  (errors in mm)"
 

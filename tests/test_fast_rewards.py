@@ -16,8 +16,6 @@ ALL_TERMS = {
     "wide_hinge": {"term": "clearance_hinge", "weight": -3.0, "margin": 0.2},
     "slow_barrier": {"term": "clearance_barrier", "weight": -40.0, "rate": 0.1},
     "joint_pos_limits": {"weight": -2.0, "margin": 0.3},
-    "partner_position_error_l2": {"weight": -0.5},
-    "partner_position_error_tanh": {"weight": 0.7, "std": 0.02},
 }
 
 

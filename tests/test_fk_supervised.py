@@ -142,6 +142,7 @@ def test_yaml_configs_load() -> None:
     assert (paper.batch_size, paper.epochs) == (1000, 25)
 
 
+@pytest.mark.slow
 def test_script_writes_run_dir(tmp_path: Path) -> None:
     sets = [f"--set={k}={v}" for k, v in {**TINY, "epochs": 2}.items()]
     cmd = [sys.executable, str(ROOT / "scripts" / "train_fk_supervised.py"), "--variant", "improved",

@@ -90,6 +90,7 @@ def test_bad_job_count_is_an_error() -> None:
         LocalLauncher(0)
 
 
+@pytest.mark.slow
 def test_ray_launcher_gives_the_local_launchers_rows(tmp_path: Path) -> None:
     ray = pytest.importorskip("ray")
     local = LocalLauncher(1).map(run_job, _jobs(tmp_path / "local", seeds=2))

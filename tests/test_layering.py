@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 PACKAGE = Path(__file__).resolve().parents[1] / "marl_arms"
 
 
@@ -36,6 +38,7 @@ def test_importing_every_marl_arms_module_loads_no_trainers_module() -> None:
     assert out.stdout.strip() == "[]"
 
 
+@pytest.mark.slow
 def test_python_m_marl_arms_runs_the_console_script() -> None:
     out = subprocess.run([sys.executable, "-m", "marl_arms", "eval", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "--kind" in out.stdout

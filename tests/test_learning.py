@@ -11,6 +11,7 @@ from trainers.defaults import default_config
 from trainers.train import train
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mixed_precision", [True, False], ids=["bf16", "fp32"])
 def test_mappo_learns_to_reduce_the_position_error(tmp_path, mixed_precision):
     values = apply_overrides(default_config("mappo"), [

@@ -96,23 +96,11 @@ def test_observation_is_in_own_base_frame(small_env):
 
 
 def test_reward_is_sum_of_reported_terms(small_env):
-    """With the default ``local_ratio`` of 1: each agent's own terms, the shared collision terms included."""
+    """Each agent's own terms, the shared collision terms included."""
     small_env.reset(seed=1)
     _, rewards, _, _, infos = small_env.step({a: np.ones(7, np.float32) for a in small_env.agents})
     for agent in small_env.possible_agents:
         assert np.isclose(rewards[agent], sum(reward_terms(infos[agent]).values()))
-
-
-@pytest.mark.parametrize("local_ratio", [0.0, 0.3])
-def test_shared_reward_mixes_the_own_terms_with_the_team_mean(local_ratio):
-    """The terms in the infos stay the agent's own; the reward mixes their sums with the team's mean."""
-    e = parallel_env(max_steps=5, local_ratio=local_ratio)
-    e.reset(seed=3)
-    _, rewards, _, _, infos = e.step({a: np.linspace(-1, 1, 7) * (1 if a == "arm_0" else -0.5) for a in e.agents})
-    own = np.array([sum(reward_terms(infos[a]).values()) for a in e.possible_agents])
-    assert abs(own[0] - own[1]) > 1e-3  # the arms' own rewards differ, so the mixing shows
-    expected = local_ratio * own + (1 - local_ratio) * own.mean()
-    np.testing.assert_allclose([rewards[a] for a in e.possible_agents], expected)
 
 
 def test_start_and_targets_are_collision_free():
@@ -146,33 +134,6 @@ def test_track_targets_move_and_state_holds_next_point():
     assert np.linalg.norm(e.sim.target_pos[-1] - e.sim.target_pos[0]) > 1e-3
     step_sizes = np.linalg.norm(np.diff(e.sim.target_pos, axis=0), axis=-1)
     assert step_sizes.max() < 0.05  # smooth: below 5 cm per step
-
-
-@pytest.mark.parametrize("target", ["position", "pose"])
-def test_target_motion_slots_hold_the_next_steps_motion(target):
-    e = parallel_env(task="track", target=target, observe_target_motion=True, max_steps=40)
-    obs, _ = e.reset(seed=0)
-    assert obs["arm_0"].shape == e.observation_space("arm_0").shape == (38 + 3 + (6 if target == "pose" else 0),)
-    poses, plain = e.sim.base_poses, parallel_env(task="track", target=target, max_steps=40)
-    plain_obs, _ = plain.reset(seed=0)
-    for t in range(40):
-        motion = e.sim.target_pos[min(t + 2, 40)] - e.sim.target_pos[min(t + 1, 40)]  # (2, 3), world
-        np.testing.assert_allclose(e.state()[-6:], motion.reshape(-1), atol=1e-12)
-        for i, agent in enumerate(e.agents):
-            np.testing.assert_allclose(obs[agent][-3:], poses[i, :3, :3].T @ motion[i], atol=1e-12)
-            np.testing.assert_array_equal(obs[agent][:-3], plain_obs[agent])  # the other slots are the plain layout
-        if t == 39:  # l(t+2) = l(t+1): the trajectory ends at step 40
-            assert not obs["arm_0"][-3:].any()  # past the trajectory's end the target stands still
-        actions = {a: e.action_space(a).sample() for a in e.agents}
-        obs, *_ = e.step(actions)
-        plain_obs, *_ = plain.step(actions)
-
-
-def test_target_motion_is_zero_on_static_tasks():
-    e = parallel_env(task="reach", observe_target_motion=True, max_steps=10)
-    obs, _ = e.reset(seed=0)
-    assert not obs["arm_1"][-3:].any() and not e.state()[-6:].any()
-    parallel_api_test(parallel_env(task="track", observe_target_motion=True, max_steps=30), num_cycles=40)
 
 
 @pytest.mark.parametrize("target, action_mode", [("position", "delta"), ("pose", "delta"), ("position", "absolute")])
@@ -273,12 +234,12 @@ def test_bad_action_is_rejected_and_changes_nothing(actions, message):
     ({"collision_threshold": -0.1}, "collision_threshold.*>= 0.*-0.1"),
     ({"task": "juggle"}, "task.*reach.*cross.*track.*juggle"),
     ({"cross_margin": -0.1}, "cross_margin.*>= 0.*-0.1"),
-    ({"local_ratio": 1.5}, "local_ratio.*\\[0, 1\\].*1.5"),
-    ({"local_ratio": -0.5}, "local_ratio.*>= 0.*-0.5"),
-    ({"observe_target_motion": "yes"}, "observe_target_motion.*true or false.*'yes'"),
+    ({"local_ratio": 0.5}, "env.local_ratio=0.5: this option was retired.*docs/not-adopted.md.*off-value 1.0"),
+    ({"observe_target_motion": True}, "env.observe_target_motion=True: this option was retired"),
     ({"observe_joint_motion": 1}, "observe_joint_motion.*true or false.*1"),
-    ({"cost_shape": "square"}, "cost_shape.*indicator.*hinge.*square"),
-    ({"cost_shape": "hinge", "cost_margin": 0.0}, "hinge.*cost_margin > 0.*0.0"),
+    ({"cost_shape": "hinge"}, "env.cost_shape='hinge': this option was retired"),
+    ({"task_limit_gain": 1.0}, "env.task_limit_gain=1.0: this option was retired"),
+    ({"rewards": {"partner_position_error_l2": {"weight": -1.0}}}, "partner_position_error_l2.*retired"),
     ({"max_steps": 0}, "max_steps.*>= 1"),
     ({"link_radii": [0.1, 0.1]}, "link_radii.*3"),
     ({"base_poses": np.eye(4).tolist()}, "base_poses.*\\(2, 4, 4\\)"),

@@ -139,6 +139,7 @@ def test_the_env_reports_the_shared_cost_per_agent_row():
     assert isinstance(runner.env.get_observations(), TensorDict)
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_constrained_trainer_collides_less_than_mappo_on_the_same_seed(tmp_path):
     """Cross task without any collision penalty in the reward: only the cost tells the constrained trainer."""

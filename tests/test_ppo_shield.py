@@ -52,8 +52,8 @@ def test_distillation_term_is_the_mean_over_all_rows():
     runner = tiny_runner()
     alg = runner.alg
     rollout(runner)
-    obs, targets, weights = alg.storage.shielded_rows()
-    assert 0 < len(targets) < alg.storage.shielded.numel() and torch.equal(weights, torch.ones_like(weights))
+    obs, targets = alg.storage.shielded_rows()
+    assert 0 < len(targets) < alg.storage.shielded.numel()
     all_obs = alg.storage.observations.flatten(0, 1)
     per_row = torch.where(alg.storage.shielded.flatten()[:, None],
                           (alg._raw_actor(all_obs) - alg.storage.shield_targets.flatten(0, 1)).pow(2), 0.0)
@@ -72,7 +72,7 @@ def test_the_term_pulls_the_mean_towards_the_targets_where_ppo_alone_does_not():
         with torch.no_grad():
             st.shield_targets.copy_(runner.alg._raw_actor(st.observations.flatten(0, 1)).view_as(st.shield_targets)
                                     + 0.5)
-        obs, targets, _ = st.shielded_rows()
+        obs, targets = st.shielded_rows()
         runner.alg.update()
         with torch.no_grad():
             gaps.append(float((runner.alg._raw_actor(obs) - targets).pow(2).mean()))
@@ -174,60 +174,4 @@ def test_the_mappo_shield_trainer_distils_on_every_task():
         assert config.runner["algorithm"]["shield_margin_fast"] == (0.02 if task == "reach" else None)
 
 
-GUIDED = ["runner.algorithm.stall_error=0.01", "runner.algorithm.stall_progress=0.05",
-          "runner.algorithm.stall_clearance=0.0"]
-"""Every arm more than 1 cm off that its step brings less than 5 cm closer counts as stalled (close starts: no
-clearance bound)."""
 
-
-def test_stall_guidance_replaces_the_targets_of_the_guided_rows():
-    runner = tiny_runner(*GUIDED)
-    alg, vec = runner.alg, runner.env
-    obs = vec.get_observations()
-    with torch.inference_mode():
-        alg.act(obs)
-        mean = alg.actor(obs)
-        shielded, changed = vec.shield(mean, 0.01, 0.02)
-        guided_targets, guided = vec.guide(mean, 0.01, 0.05, 0.0, 0.01, 0.02)
-    assert guided.any()
-    torch.testing.assert_close(alg.transition.shield_targets, torch.where(guided[:, None], guided_targets, shielded))
-    assert torch.equal(alg.transition.shielded, changed | guided)
-    expected = torch.where(guided, alg.guide_coef / alg.distill_coef, 1.0)  # guided rows weigh guide_coef
-    torch.testing.assert_close(alg.transition.shield_weights, expected.to(alg.transition.shield_weights))
-    assert not torch.allclose(guided_targets[guided], mean[guided])  # the test has teeth: the guide moves them
-
-
-def test_update_reports_the_guided_share():
-    runner = tiny_runner(*GUIDED)
-    rollout(runner)
-    losses = runner.alg.update()
-    assert 0.0 < losses["guided_share"] <= losses["shielded_share"] <= 1.0
-    plain = tiny_runner()
-    rollout(plain)
-    assert "guided_share" not in plain.alg.update()  # off by default: not reported
-
-
-@pytest.mark.parametrize("key, value", [("stall_error", 0.0), ("stall_error", 2.0), ("stall_progress", 0.06),
-                                        ("stall_clearance", -0.1), ("guide_coef", -1.0)])
-def test_bad_stall_guidance_settings_are_clear_errors(key: str, value: float):
-    values = apply_overrides(default_config("mappo_shield"), [*TINY, f"runner.algorithm.{key}={value}"])
-    with pytest.raises(ValueError, match=f"runner.algorithm.{key}"):
-        TrainConfig.from_dict(values)
-
-
-def test_stall_guidance_needs_static_targets():
-    with pytest.raises(ValueError, match="static-target task"):
-        tiny_runner("env.task=track", "close_start_share=0.0", "runner.algorithm.stall_error=0.02",
-                    "runner.algorithm.shield_margin_fast=null")
-
-
-def test_a_guided_row_weighs_guide_coef_in_the_term():
-    runner = tiny_runner(*GUIDED)
-    alg = runner.alg
-    rollout(runner)
-    obs, targets, weights = alg.storage.shielded_rows()
-    assert (weights < 1.0).any()
-    per_row = (alg._raw_actor(obs) - targets).pow(2).mean(-1)
-    rows = alg.storage.shielded.numel()
-    torch.testing.assert_close(alg.distillation_loss(obs, targets, weights), (per_row * weights).sum() / rows)
-    assert not torch.allclose(alg.distillation_loss(obs, targets, weights), alg.distillation_loss(obs, targets))

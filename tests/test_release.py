@@ -50,6 +50,7 @@ def test_release_needs_an_evaluated_run(tmp_path: Path) -> None:
         release(tmp_path, tmp_path / "out")
 
 
+@pytest.mark.notebook
 @pytest.mark.parametrize("folder", RELEASES, ids=[p.name for p in RELEASES])
 def test_committed_release_reproduces_its_smoke_figures(folder: Path) -> None:
     """The figures of this CPU kind (:func:`trainers.release.smoke_file`): counts exactly, figures to 1e-3 relative

@@ -86,23 +86,3 @@ def test_empty_terms_give_zero_reward():
     total, values = R.RewardTerms({})(hand_built())
     assert total.tolist() == [0.0, 0.0] and values == []
 
-
-@pytest.mark.parametrize("to_torch", [False, True])
-def test_share_rewards_mixes_in_the_team_mean(to_torch):
-    reward = np.array([[-1.0, 0.0], [2.0, 4.0]])
-    if to_torch:
-        reward = torch.tensor(reward)
-    np.testing.assert_allclose(np.asarray(R.share_rewards(reward, 0.0)), [[-0.5, -0.5], [3.0, 3.0]])
-    np.testing.assert_allclose(np.asarray(R.share_rewards(reward, 0.5)), [[-0.75, -0.25], [2.5, 3.5]])
-    assert R.share_rewards(reward, 1.0) is reward
-    np.testing.assert_allclose(np.asarray(R.share_rewards(np.array([1.0, 3.0]), 0.0)), [2.0, 2.0])  # one env
-
-
-@pytest.mark.parametrize("to_torch", [False, True])
-def test_partner_terms_give_each_arm_the_other_arms_error(to_torch):
-    s = hand_built(to_torch)  # arm 0 is 1 cm off, arm 1 on its target
-    np.testing.assert_allclose(np.asarray(R.partner_position_error_l2(s)), [0.0, 0.01])
-    np.testing.assert_allclose(np.asarray(R.partner_position_error_tanh(s, 0.01)), [1.0, 1.0 - math.tanh(1.0)])
-    batch = np.array([[0.1, 0.2], [0.3, 0.4]])  # (E, 2): each env's arms swap, envs do not mix
-    s.pos_error = torch.tensor(batch) if to_torch else batch
-    np.testing.assert_allclose(np.asarray(R.partner_position_error_l2(s)), [[0.2, 0.1], [0.4, 0.3]])

@@ -18,7 +18,6 @@ from marl_arms.rsl_rl_env import (
     env_to_agent_rows,
     joint_to_agent_actions,
     repeat_per_agent,
-    step_log,
 )
 from marl_arms.simulator import OBS_DIM, STATE_DIM
 from marl_arms.task_space import jacobian_map, task_actions
@@ -74,18 +73,6 @@ def test_multi_agent_shapes_and_rows(critic: str, critic_dim: int) -> None:
     torch.testing.assert_close(agent_rows_to_env(obs["policy"][:, :OBS_DIM]), expected.observations)
     assert {"Metrics/pos_error_mm", "Metrics/collision_rate", "Metrics/clearance_mean_m"} <= set(extras["log"])
     assert all(f"Reward/{name}" in extras["log"] for name in env.rewards.names)
-
-
-def test_step_log_counts_collisions_of_the_unfiltered_envs_apart() -> None:
-    """``unfiltered_share``: the filtered envs never go below D, so the all-env collision rate hides the unfiltered
-    ones; ``Metrics/collision_rate_unfiltered`` is the rate over those alone, and absent without them."""
-    mixed = BatchedDualArmEnv(None, 8, seed=0, safety_filter_margin=0.003, unfiltered_share=0.25)  # envs 0 and 1
-    step = mixed.step(torch.zeros(8, 2, 7))
-    step.info["collision"] = torch.tensor([True, False, False, False, False, False, False, True])
-    log = step_log(mixed, step)
-    assert float(log["Metrics/collision_rate_unfiltered"]) == 0.5 and float(log["Metrics/collision_rate"]) == 0.25
-    plain = BatchedDualArmEnv(None, 8, seed=0, safety_filter_margin=0.003)
-    assert "Metrics/collision_rate_unfiltered" not in step_log(plain, plain.step(torch.zeros(8, 2, 7)))
 
 
 def test_multi_agent_time_outs_and_episode_length() -> None:

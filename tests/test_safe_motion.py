@@ -133,63 +133,6 @@ def test_training_filter_makes_the_evaluation_filters_choice(action_mode: str) -
     assert slowed >= 5  # the test has teeth: the reckless actions were stopped
 
 
-@pytest.mark.parametrize("action_mode", ["delta", "task"])
-def test_the_filter_on_some_envs_answers_as_on_the_whole_batch(action_mode: str) -> None:
-    """``env_ids``: the filter and the shield on a subset of the envs (stall guidance) give those rows of the
-    whole-batch answer, with a margin per row and a speed-dependent one."""
-    env = BatchedDualArmEnv(EnvConfig(action_mode=action_mode), 12, dtype=torch.float64, seed=3,
-                            close_start_share=1.0, close_start_clearance=0.05, safety_filter_margin=0.003)
-    actions = torch.as_tensor(np.sign(np.random.default_rng(0).normal(size=(12, 2, 7))))
-    ids = torch.tensor([7, 2, 5, 10])
-    margin = torch.linspace(0.002, 0.02, 12, dtype=torch.float64)
-    if action_mode == "delta":
-        whole, slowdown, changed = env.filter_actions(actions, margin)
-        some = env.filter_actions(actions[ids], margin[ids], env_ids=ids)
-        for full, part in zip((whole, slowdown, changed), some):
-            torch.testing.assert_close(part, full[ids])
-        assert changed[ids].any() and not changed[ids].all()  # the test has teeth: some rows are slowed
-    whole, changed = env.shield_actions(actions, 0.003, 0.02)
-    some, some_changed = env.shield_actions(actions[ids], 0.003, 0.02, env_ids=ids)
-    torch.testing.assert_close(some, whole[ids])
-    assert torch.equal(some_changed, changed[ids]) and changed[ids].any()
-
-
-@pytest.mark.parametrize("env_ids, match", [
-    (torch.tensor([0, 1]), "one row of actions per env id: got 3 rows for 2 env ids"),
-    (torch.tensor([0, 1, 4]), r"env_ids must lie in \[0, 4\), got 0 to 4"),
-    (torch.tensor([0.0, 1.0, 2.0]), "1-D integer tensor"),
-    (torch.tensor([[0, 1, 2]]), "1-D integer tensor"),
-])
-def test_bad_env_ids_are_clear_errors(env_ids: torch.Tensor, match: str) -> None:
-    env = BatchedDualArmEnv(None, 4, dtype=torch.float64, seed=3, safety_filter_margin=0.003)
-    q = env.q.clone()
-    for call in (env.filter_actions, env.shield_actions):
-        with pytest.raises(ValueError, match=match):
-            call(torch.zeros(3, 2, 7, dtype=torch.float64), None, env_ids=env_ids)
-    assert torch.equal(env.q, q)
-
-
-def test_unfiltered_envs_step_as_without_the_filter_the_others_as_with_it() -> None:
-    """``unfiltered_share``: the first round(share · N) envs step their own actions (no filter, no penalty), the rest
-    exactly as in an env with the filter everywhere."""
-    kw = {"dtype": torch.float64, "seed": 3, "close_start_share": 1.0, "close_start_clearance": 0.05}
-    config = EnvConfig(max_steps=25)
-    free, shielded = BatchedDualArmEnv(config, 8, **kw), BatchedDualArmEnv(config, 8, safety_filter_margin=0.003,
-                                                                           safety_filter_weight=-1.0, **kw)
-    mixed = BatchedDualArmEnv(config, 8, safety_filter_margin=0.003, safety_filter_weight=-1.0, unfiltered_share=0.3,
-                              **kw)
-    below_d = 0
-    for a in _bang_bang(config.max_steps - 1, 0):
-        actions = torch.as_tensor(np.broadcast_to(a, (8, 2, 7)).copy())
-        steps = [env.step(actions) for env in (free, shielded, mixed)]
-        torch.testing.assert_close(mixed.q[:2], free.q[:2])  # round(0.3 · 8) = 2 envs unfiltered
-        torch.testing.assert_close(mixed.q[2:], shielded.q[2:])
-        torch.testing.assert_close(steps[2].reward[:2], steps[0].reward[:2])  # no filter penalty where it is off
-        assert not steps[2].info["safety_filter_slowdown"][:2].any()
-        below_d += int((steps[2].info["clearance"][:2] < config.collision_threshold).sum())
-    assert below_d > 0 and not (mixed.q[:2] == shielded.q[:2]).all()  # the test has teeth: the filter would act
-
-
 def test_training_filter_off_by_default_leaves_the_step_alone() -> None:
     env = BatchedDualArmEnv(None, 4, seed=0)
     step = env.step(torch.zeros(4, 2, 7))
@@ -200,8 +143,6 @@ def test_training_filter_off_by_default_leaves_the_step_alone() -> None:
     ({"safety_filter_margin": 0.5}, r"margin must be a number in \[0, 0.1\] m, got 0.5"),
     ({"safety_filter_weight": -1.0}, "safety_filter_weight=-1.0 needs the filter in the loop"),
     ({"safety_filter_margin": 0.003, "safety_filter_weight": float("nan")}, "safety_filter_weight must be a finite"),
-    ({"unfiltered_share": 0.5}, r"unfiltered_share=0.5 is a share of the envs with the filter in the loop"),
-    ({"safety_filter_margin": 0.003, "unfiltered_share": 1.5}, r"unfiltered_share must be a number in \[0, 1\]"),
 ])
 def test_bad_training_filter_arguments(kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):

@@ -1,21 +1,15 @@
-"""``scripts/stall_rescue.py``: the trap ratio and the restarts from failed end states."""
+"""``analysis/stall_rescue.py``: the trap ratio and the restarts from failed end states."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from analysis import stall_rescue
 from marl_arms.config import EnvConfig
 from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER
-
-SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "stall_rescue.py"
-spec = importlib.util.spec_from_file_location("stall_rescue", SCRIPT)
-stall_rescue = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(stall_rescue)
 
 
 def test_trap_ratio_is_one_off_the_limits_and_drops_with_the_blocked_joints() -> None:

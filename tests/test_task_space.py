@@ -8,9 +8,9 @@ import torch
 
 from marl_arms.config import EnvConfig
 from marl_arms.ik import geometric_jacobian, random_configs
-from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, forward_kinematics
+from marl_arms.kinematics import NUM_JOINTS, forward_kinematics
 from marl_arms.parallel_env import DualArmParallelEnv
-from marl_arms.task_space import NULL_JOINT, TaskSpaceMap, jacobian_map, limit_scale, task_actions
+from marl_arms.task_space import NULL_JOINT, TaskSpaceMap, task_actions
 
 CONFIG = EnvConfig(action_mode="task")
 BASES = torch.as_tensor(CONFIG.resolved_base_poses())
@@ -125,40 +125,3 @@ def test_bad_task_space_settings_are_errors(key: str) -> None:
     with pytest.raises(ValueError, match=key):
         EnvConfig.from_dict({"action_mode": "task", key: 0.0})
 
-
-def test_negative_limit_gain_is_an_error() -> None:
-    with pytest.raises(ValueError, match="task_limit_gain.*-1"):
-        EnvConfig.from_dict({"action_mode": "task", "task_limit_gain": -1.0})
-
-
-def test_limit_weights_leave_mid_range_alone_and_hold_back_a_joint_near_its_limit() -> None:
-    """At mid-range the weights are 1 (the plain map); with joint 4 (index 3) 0.05 rad inside its upper limit the
-    weighted map moves it less for the same twist, the other joints make up for it and the hand still moves along
-    the twist as well as with the plain map; and the weighted map is still linear, so the safety filter's inverse
-    holds."""
-    weighted = EnvConfig(action_mode="task", task_limit_gain=1.0)
-    mid = torch.as_tensor(0.5 * (JOINT_LOWER + JOINT_UPPER)).expand(1, 2, NUM_JOINTS)
-    torch.testing.assert_close(limit_scale(mid, 1.0), torch.ones_like(mid))
-    q = _q(6, 4)
-    q[..., 3] = float(JOINT_UPPER[3]) - 0.05
-    assert float(limit_scale(q, 1.0)[..., 3].max()) < 0.5
-    action = torch.zeros_like(q)
-    action[..., :3] = torch.tensor([0.02, -0.015, 0.01], dtype=q.dtype)
-    plain_space, weighted_space = TaskSpaceMap(CONFIG, BASES), TaskSpaceMap(weighted, BASES)
-    plain, held = plain_space.joint_actions(q, action), weighted_space.joint_actions(q, action)
-    assert bool((held[..., 3].abs() < 0.5 * plain[..., 3].abs()).all())
-    hand = forward_kinematics(q, BASES)[..., -1, :3, 3]
-    twist = (BASES[:, :3, :3] @ action[..., :3, None])[..., 0]  # world direction of the asked motion
-    moved = [forward_kinematics(q + step * plain_space.joint_step, BASES)[..., -1, :3, 3] - hand
-             for step in (plain, held)]
-    cosine = [(m * twist).sum(-1) / (m.norm(dim=-1) * twist.norm(dim=-1)) for m in moved]
-    assert float(cosine[1].min()) > 0.8 and float((cosine[1] - cosine[0]).abs().max()) < 0.03  # as well as plain
-    torch.testing.assert_close(moved[1].norm(dim=-1), moved[0].norm(dim=-1), rtol=0.05, atol=0)
-    torch.testing.assert_close(task_actions(weighted_space.matrix(q), held, weighted_space.joint_step), action,
-                               atol=1e-9, rtol=0)
-
-
-def test_limit_weights_need_the_joint_angles() -> None:
-    jac = geometric_jacobian(forward_kinematics(_q(7, 1), BASES))
-    with pytest.raises(ValueError, match="task_limit_gain"):
-        jacobian_map(jac, BASES[:, :3, :3], EnvConfig(action_mode="task", task_limit_gain=1.0))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import signal
@@ -34,6 +33,7 @@ def run_script(*args: str, env: dict | None = None, timeout: float = 300) -> sub
                           text=True, env=environ, timeout=timeout, cwd=ROOT)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("trainer", ["mappo", "ippo", "joint", "mappo_shield"])
 def test_trainer_smoke_run(trainer, tmp_path):
     tiny = COMPILED_TINY if trainer == "mappo_shield" else TINY  # the main job's trainer, as it runs: compiled
@@ -48,29 +48,21 @@ def test_trainer_smoke_run(trainer, tmp_path):
     assert list(tmp_path.glob("events.out.tfevents*")), "TensorBoard logs missing"
 
 
-def test_the_progress_line_gives_the_collisions_of_the_unfiltered_envs(tmp_path):
-    result = run_script("--iterations", "1", "--run-dir", str(tmp_path), "--no-eval", "--set", "unfiltered_share=0.5",
-                        *TINY)
-    assert result.returncode == 0, result.stderr[-3000:]
-    line = next(s for s in result.stdout.splitlines() if s.startswith("[marl_arms] it 1/1"))
-    assert " %  (unfiltered envs " in line
-
-
 def test_the_main_job_is_mappo_with_shield_distillation():
-    spec = importlib.util.spec_from_file_location("train_marl", ROOT / "scripts" / "train_marl.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    from scripts import train_marl as script
     config = script.resolve_config(script.parse_args([]))
     assert config.trainer == "mappo_shield" and config.train_safety_filter
     assert config.runner["algorithm"]["class_name"] == "trainers.ppo_shield:PPOShieldDistillation"
 
 
+@pytest.mark.slow
 def test_track_task_trains(tmp_path):
     result = run_script("--task", "track", "--iterations", "1", "--run-dir", str(tmp_path), *TINY)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "tracking_rms_mm" in json.loads((tmp_path / "eval.json").read_text())
 
 
+@pytest.mark.slow
 def test_bad_flags_give_clear_errors(tmp_path):
     result = run_script("--set", "runner.algorithm.learning_rat=0.1", "--run-dir", str(tmp_path))
     assert result.returncode == 2 and "learning_rat" in result.stderr
@@ -78,11 +70,13 @@ def test_bad_flags_give_clear_errors(tmp_path):
     assert result.returncode != 0 and "nothing" in result.stderr
 
 
+@pytest.mark.slow
 def test_world_size_on_cpu_is_refused(tmp_path):
     result = run_script("--iterations", "1", "--run-dir", str(tmp_path), *TINY, env={"WORLD_SIZE": "2"})
     assert result.returncode == 2 and "WORLD_SIZE=2" in result.stderr and "cuda" in result.stderr
 
 
+@pytest.mark.slow
 def test_resume_restores_iteration_optimizer_and_normaliser(tmp_path):
     first = run_script("--iterations", "2", "--run-dir", str(tmp_path), "--no-eval", *TINY,
                        "--set", "runner.save_interval=1")
@@ -99,6 +93,7 @@ def test_resume_restores_iteration_optimizer_and_normaliser(tmp_path):
     assert "iterations: 4" in (tmp_path / "config.yaml").read_text()
 
 
+@pytest.mark.slow
 def test_a_resumed_run_staggers_its_episodes(tmp_path, monkeypatch):
     """The envs' episodes are not checkpointed, so a resumed run starts new ones: with random lengths, as a new run
     does, not all in step (they would then all end in the same iteration)."""
@@ -112,6 +107,7 @@ def test_a_resumed_run_staggers_its_episodes(tmp_path, monkeypatch):
     assert calls == [True]
 
 
+@pytest.mark.slow
 def test_sigkill_loses_only_steps_since_last_checkpoint(tmp_path):
     args = [sys.executable, str(ROOT / "scripts" / "train_marl.py"), "--iterations", "500", "--run-dir",
             str(tmp_path), "--no-eval", *TINY, "--set", "runner.save_interval=2"]
@@ -135,22 +131,17 @@ def test_sigkill_loses_only_steps_since_last_checkpoint(tmp_path):
 
 
 def test_close_start_curriculum_reaches_the_training_env():
-    values = apply_overrides(default_config(), ["num_envs=8", "close_start_share=0.5", "close_start_clearance=0.08",
-                                                "cross_share=0.25", "replay_share=0.3", "replay_capacity=64",
-                                                "close_target_share=0.2", "close_target_clearance=0.05"])
+    values = apply_overrides(default_config(), ["num_envs=8", "close_start_share=0.5", "close_start_clearance=0.08"])
     env = build_runner(TrainConfig.from_dict(values), None, "cpu", 0).env.env
-    assert (env.close_start_share, env.close_start_clearance, env.cross_share) == (0.5, 0.08, 0.25)
-    assert (env.close_target_share, env.close_target_clearance) == (0.2, 0.05)
-    assert (env.replay_share, env.replay.capacity) == (0.3, 64)
+    assert (env.close_start_share, env.close_start_clearance) == (0.5, 0.08)
     assert default_config(task="track")["close_start_share"] == 0.0  # the track task starts on its trajectory
 
 
 def test_safety_filter_reaches_the_training_env():
     values = apply_overrides(default_config(), ["num_envs=8", "train_safety_filter=true", "safety_filter_margin=0.005",
-                                                "safety_filter_weight=-1.5", "unfiltered_share=0.25"])
+                                                "safety_filter_weight=-1.5"])
     env = build_runner(TrainConfig.from_dict(values), None, "cpu", 0).env.env
-    assert (env.safety_filter_margin, env.safety_filter_weight, env.unfiltered_share) == (0.005, -1.5, 0.25)
-    assert int(env.unfiltered.sum()) == 2
+    assert (env.safety_filter_margin, env.safety_filter_weight) == (0.005, -1.5)
 
 
 def test_bf16_falls_back_to_fp32_only_where_the_device_lacks_native_bf16(capsys):
@@ -167,6 +158,7 @@ def test_bf16_falls_back_to_fp32_only_where_the_device_lacks_native_bf16(capsys)
     assert isinstance(native_bf16("cpu"), bool)
 
 
+@pytest.mark.slow
 def test_the_run_config_records_the_precision_that_ran(tmp_path):
     result = run_script("--iterations", "1", "--run-dir", str(tmp_path), "--no-eval", *TINY)
     assert result.returncode == 0, result.stderr[-3000:]

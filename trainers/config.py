@@ -17,10 +17,10 @@ from typing import Any
 import yaml
 from rsl_rl.utils import resolve_callable
 
-from marl_arms.batched_env import check_close_starts, check_cross_share, check_training_filter
+from marl_arms.batched_env import check_close_starts, check_training_filter
 from marl_arms.config import EnvConfig
-from marl_arms.episode_replay import check_replay
 from marl_arms.residual import check_residual
+from marl_arms.retired import RETIRED_ALGORITHM, RETIRED_TRAIN, drop_retired, drop_retired_env
 from marl_arms.safe_motion import check_safety_filter
 
 TRAINERS = ("mappo", "ippo", "joint", "mappo_lagrangian", "ippo_lagrangian", "mappo_shield")
@@ -59,18 +59,6 @@ class TrainConfig:
     """Training curriculum (reach): share of episodes started with the arms close (see ``BatchedDualArmEnv``)."""
     close_start_clearance: float = 0.1
     """Largest inter-arm clearance of a close start (m)."""
-    close_target_share: float = 0.0
-    """Training curriculum (reach): share of episodes whose two target configurations are close to each other
-    (see ``BatchedDualArmEnv``)."""
-    close_target_clearance: float = 0.08
-    """Largest inter-arm clearance of a close pair of target configurations (m)."""
-    cross_share: float = 0.0
-    """Training curriculum (reach): share of episodes drawn as crossing episodes (see ``BatchedDualArmEnv``)."""
-    replay_share: float = 0.0
-    """Training curriculum (reach, cross): failure replay, the largest share of new episodes started again from a
-    buffer of failed ones (:mod:`marl_arms.episode_replay`; 0: ρ0 only)."""
-    replay_capacity: int = 4096
-    """Most failed episodes the failure-replay buffer keeps."""
     train_safety_filter: bool = False
     """Shielded training: the safety filter (:mod:`marl_arms.safe_motion`) in the batched env's loop, so no training
     step goes below D and the policy learns around the filter it is deployed with."""
@@ -78,10 +66,6 @@ class TrainConfig:
     """Clearance the safety filter keeps above D (m), in training and in the filtered evaluation."""
     safety_filter_weight: float = 0.0
     """Reward weight of the share of motion the in-the-loop filter took away (shared by both agents; e.g. -2)."""
-    unfiltered_share: float = 0.0
-    """With ``train_safety_filter``: the share of the training envs that step without the filter (the policy meets
-    its own contacts there; shield distillation still learns the filter's answers in them). 0: the filter acts in
-    every env."""
     residual_base: str | None = None
     """Residual policy learning (:mod:`marl_arms.residual`): the classical controller the agents' actions are added
     to (``tracker``: :mod:`marl_arms.tracker`), or null (the actions are the env's own). Multi-agent trainers only."""
@@ -108,7 +92,10 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> TrainConfig:
-        """Builds and validates a config; unknown keys and wrong types are errors naming the key."""
+        """Builds and validates a config; unknown keys and wrong types are errors naming the key.
+
+        Retired keys (:mod:`marl_arms.retired`) at their off-value are dropped, at any other value refused."""
+        values = retire(values)
         known = {f.name: f for f in dataclasses.fields(cls)}
         unknown = sorted(set(values) - set(known))
         if unknown:
@@ -153,16 +140,13 @@ class TrainConfig:
         if self.eval_episodes < 0:
             raise ValueError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
         check_close_starts(self.env_config(), self.close_start_share, self.close_start_clearance)
-        check_close_starts(self.env_config(), self.close_target_share, self.close_target_clearance, what="target")
-        check_cross_share(self.env_config(), self.cross_share)
-        check_replay(self.env_config().task, self.replay_share, self.replay_capacity)
         check_residual(self.residual_base, self.residual_scale)
         if self.residual_base is not None and self.trainer == "joint":
             raise ValueError(f"residual_base={self.residual_base!r} needs a multi-agent trainer (one agent per arm), "
                              f"got trainer='joint'; set residual_base: null")
         check_safety_filter(self.safety_filter_margin)
         check_training_filter(self.safety_filter_margin if self.train_safety_filter else None,
-                              self.safety_filter_weight, self.unfiltered_share)
+                              self.safety_filter_weight)
         validate_runner(self.runner)
         self._check_shield_distillation()
 
@@ -179,6 +163,19 @@ class TrainConfig:
             raise ValueError(f"runner.algorithm.shield_margin_fast={fast!r} scales the margin with the speed asked "
                              "for, and absolute actions are positions: use env.action_mode 'delta' or 'task', or "
                              "shield_margin_fast: null")
+
+
+def retire(values: dict[str, Any]) -> dict[str, Any]:
+    """A copy of a train-config dict without the retired keys at their off-value (top level, ``env`` and
+    ``runner.algorithm``); raises ``ValueError`` naming a retired key at any other value."""
+    out = drop_retired(values, RETIRED_TRAIN, "")
+    if isinstance(out.get("env"), dict):
+        out["env"] = drop_retired_env(out["env"])
+    runner = out.get("runner")
+    if isinstance(runner, dict) and isinstance(runner.get("algorithm"), dict):
+        out["runner"] = {**runner, "algorithm": drop_retired(runner["algorithm"], RETIRED_ALGORITHM,
+                                                             "runner.algorithm.")}
+    return out
 
 
 def _check_type(key: str, value: Any, default: Any) -> None:

@@ -43,9 +43,8 @@ DISTILLED = ("mappo_shield",)
 """The trainers with shield distillation (:mod:`trainers.ppo_shield`): the safety filter in the loop on every task."""
 
 SHIELD_DISTILLATION = {"class_name": "trainers.ppo_shield:PPOShieldDistillation", "distill_coef": 1000.0,
-                       "shield_margin": 0.01, "shield_margin_fast": None, "stall_error": None, "stall_progress": 0.001,
-                       "stall_clearance": 0.07, "guide_coef": 3.0}
-"""``mappo_shield``'s algorithm settings beside PPO's (stall guidance, :mod:`marl_arms.stall_guide`, off). At 1000 the
+                       "shield_margin": 0.01, "shield_margin_fast": None}
+"""``mappo_shield``'s algorithm settings beside PPO's. At 1000 the
 term's gradient is of the order of PPO's clipped one while the filter changes ~0.1 % of the mean actions; the targets
 keep 10 mm above D (the in-the-loop filter 3 mm), so that the policy's imitation error does not use up the clearance:
 4-9x fewer collisions of the policy alone on 10,000 reach episodes than with the filter's own 3 mm
@@ -235,11 +234,6 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "torch_threads": 0,
         "close_start_share": CLOSE_START_SHARE[task],
         "close_start_clearance": close_start_clearance(trainer, task),
-        "close_target_share": 0.0,
-        "close_target_clearance": 0.08,
-        "cross_share": 0.0,
-        "replay_share": 0.0,
-        "replay_capacity": 4096,
         "residual_base": None,
         "residual_scale": 0.5,
         "residual_zero_init": False,
@@ -248,7 +242,6 @@ def default_config(trainer: str = "mappo", task: str = "reach") -> dict[str, Any
         "eval_seed": 10_000,
         **filter_training(trainer, task),
         "safety_filter_margin": 0.003,
-        "unfiltered_share": 0.0,
         "eval_safety_filter": True,
         "env": env,
         "runner": default_runner(trainer, task),

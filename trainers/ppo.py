@@ -8,10 +8,6 @@ mini-batches of 9 tensors per iteration: 110 ms of a 660 ms update under bf16 (`
 the same order, so the update is unchanged (a test checks it equal to rsl-rl's to the last bit); the clipped
 surrogate, GAE, the adaptive learning rate and the runner stay rsl-rl's.
 
-The subclass also carries the entropy bonus's linear schedule (``entropy_coef_final``, ``entropy_decay_updates``;
-:mod:`trainers.schedules`), which every trainer built on it inherits; without those keys the bonus is rsl-rl's
-constant ``entropy_coef``.
-
 The other CPU levers need no code here: ``use_mixed_precision`` (rsl-rl's bf16 autocast of the update, fp32 master
 weights, optimiser state and normalisers) and the runner's ``torch_compile_mode`` are rsl-rl config keys.
 """
@@ -26,7 +22,7 @@ from rsl_rl.models import MLPModel
 from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
-from trainers.schedules import check_entropy_schedule, linear_schedule
+from trainers.checks import check_number
 
 
 def gather_rows(value: torch.Tensor | TensorDict | tuple, idx: torch.Tensor) -> torch.Tensor | TensorDict | tuple:
@@ -83,44 +79,29 @@ class IndexSelectRolloutStorage(RolloutStorage):
 
 
 class PPO(RslRlPPO):
-    """rsl-rl's ``PPO`` on an :class:`IndexSelectRolloutStorage`, with an optional linear entropy schedule.
+    """rsl-rl's ``PPO`` on an :class:`IndexSelectRolloutStorage`.
 
     Args:
         actor, critic, storage: As rsl-rl's ``PPO``.
-        entropy_coef_final: The entropy bonus to decay to (None: rsl-rl's constant ``entropy_coef``).
-        entropy_decay_updates: PPO updates over which the bonus goes linearly from ``entropy_coef`` to
-            ``entropy_coef_final`` (0 without a schedule).
         **kwargs: rsl-rl ``PPO`` arguments.
     """
 
     storage_class: type[IndexSelectRolloutStorage] = IndexSelectRolloutStorage
     """The storage the algorithm re-creates from the one rsl-rl's ``construct_algorithm`` hands it."""
 
-    def __init__(self, actor: MLPModel, critic: MLPModel, storage: RolloutStorage,
-                 entropy_coef_final: float | None = None, entropy_decay_updates: int = 0, **kwargs) -> None:
-        check_entropy_schedule(kwargs.get("entropy_coef", 0.01), entropy_coef_final, entropy_decay_updates)
+    def __init__(self, actor: MLPModel, critic: MLPModel, storage: RolloutStorage, **kwargs) -> None:
+        check_number("entropy_coef", kwargs.get("entropy_coef", 0.01))
         super().__init__(actor, critic, self.storage_class.like(storage), **kwargs)
-        self.entropy_coef_start, self.entropy_coef_final = self.entropy_coef, entropy_coef_final
-        self.entropy_decay_updates = entropy_decay_updates
         self.updates_done = 0
-        """PPO updates so far (saved in checkpoints, so a resumed run goes on with the schedule where it stopped)."""
+        """PPO updates so far (saved in checkpoints beside rsl-rl's iteration count)."""
 
     @staticmethod
     def check_config(spec: dict) -> None:
-        """Checks the entropy settings of an ``algorithm`` config dict (when a train config is validated)."""
-        check_entropy_schedule(spec.get("entropy_coef", 0.01), spec.get("entropy_coef_final"),
-                               spec.get("entropy_decay_updates", 0))
-
-    def scheduled_entropy_coef(self) -> float:
-        """The entropy bonus of the next update."""
-        if self.entropy_coef_final is None:
-            return self.entropy_coef_start
-        return linear_schedule(self.updates_done, self.entropy_coef_start, self.entropy_coef_final,
-                               self.entropy_decay_updates)
+        """Checks the ``entropy_coef`` of an ``algorithm`` config dict (when a train config is validated)."""
+        check_number("entropy_coef", spec.get("entropy_coef", 0.01))
 
     def update(self) -> dict[str, float]:
-        """rsl-rl's update at the scheduled entropy bonus (``self.entropy_coef`` keeps the one it used)."""
-        self.entropy_coef = self.scheduled_entropy_coef()
+        """rsl-rl's update; counts it."""
         losses = super().update()
         self.updates_done += 1
         return losses

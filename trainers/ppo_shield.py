@@ -24,15 +24,6 @@ signal (``class_name: trainers.ppo_shield:PPOShieldDistillation``), in the spiri
 
 Rows the filter leaves alone get no distillation loss: there the policy is PPO's alone. The clipped surrogate, GAE,
 mini-batching and the runner stay rsl-rl's.
-
-**Stall guidance** (``stall_error``, off by default; :mod:`marl_arms.stall_guide`): rows where an arm makes no
-progress (under ``stall_progress`` per step) more than ``stall_error`` from its target, away from the other arm, get
-the filter's answer to the classical tracker's step as their target instead (and count as shielded rows), weighted
-``guide_coef`` instead of ``distill_coef``, so the policy is taught to move on where it would otherwise settle short.
-At ``distill_coef``'s weight the guided rows (1-7 % of a rollout's rows early on, their targets far from the mean)
-swamped PPO's gradient: the policy learnt to head for its target within 10 iterations and then stayed 170-220 mm
-off for a hundred (seed 0, stopped at iteration 149 of a 13-minute run: 115 mm mean final error in training, the
-default 8.5-11 mm at that iteration; docs/results/reach.md "Stall guidance").
 """
 
 from __future__ import annotations
@@ -44,7 +35,6 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from marl_arms.safe_motion import check_safety_filter
-from marl_arms.stall_guide import check_guidable, check_stall_guide
 from trainers.checks import check_number
 from trainers.ppo import PPO, IndexSelectRolloutStorage, gather_rows
 
@@ -69,31 +59,26 @@ def check_distillation(distill_coef: float, shield_margin: float | None = None,
 
 
 class ShieldRolloutStorage(IndexSelectRolloutStorage):
-    """The rollout plus each row's shield target, whether it has one and its weight in the term. Shapes: (T, N, A),
-    (T, N), (T, N)."""
+    """The rollout plus each row's shield target and whether it has one. Shapes: (T, N, A), (T, N)."""
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.shield_targets = torch.zeros(self.num_transitions_per_env, self.num_envs, *self.actions_shape,
                                           device=self.device)
         self.shielded = torch.zeros(self.num_transitions_per_env, self.num_envs, dtype=torch.bool, device=self.device)
-        self.shield_weights = torch.ones(self.num_transitions_per_env, self.num_envs, device=self.device)
 
     def add_transition(self, transition) -> None:
-        """Stores ``transition.shield_targets`` (N, A), ``transition.shielded`` (N,) and ``transition.shield_weights``
-        (N,) beside rsl-rl's fields."""
+        """Stores ``transition.shield_targets`` (N, A) and ``transition.shielded`` (N,) beside rsl-rl's fields."""
         if self.step < self.num_transitions_per_env:
             self.shield_targets[self.step].copy_(transition.shield_targets)
             self.shielded[self.step].copy_(transition.shielded)
-            self.shield_weights[self.step].copy_(transition.shield_weights)
         super().add_transition(transition)
 
-    def shielded_rows(self) -> tuple[TensorDict, torch.Tensor, torch.Tensor]:
-        """The observations, targets and weights of the rows with a target. Shapes: (R, ...), (R, A), (R,)."""
+    def shielded_rows(self) -> tuple[TensorDict, torch.Tensor]:
+        """The observations and targets of the rows with a target. Shapes: (R, ...), (R, A)."""
         idx = torch.nonzero(self.shielded.flatten()).flatten()
         return (gather_rows(self.observations.flatten(0, 1), idx),
-                self.shield_targets.flatten(0, 1).index_select(0, idx),
-                self.shield_weights.flatten().index_select(0, idx))
+                self.shield_targets.flatten(0, 1).index_select(0, idx))
 
 
 class PPOShieldDistillation(PPO):
@@ -109,14 +94,6 @@ class PPOShieldDistillation(PPO):
             the margin then grows linearly from ``shield_margin`` at rest (:func:`marl_arms.safe_motion.speed_margin`),
             so the buffer is widest where a step sweeps the links farthest and narrow where the arms settle at close
             targets. None (default): ``shield_margin`` at every speed.
-        stall_error: Stall guidance (module docstring): an arm further than this from its target (m) that stands
-            still gets the tracker's step as its target; None (default): no guidance.
-        stall_progress: "Stands still": its action brings the hand less than this much closer to the target (m per
-            step).
-        stall_clearance: Guidance only where the inter-arm clearance exceeds this (m).
-        guide_coef: Weight of a guided row in the term, in place of ``distill_coef``. The guide's targets are far from
-            the mean (the tracker's step against a standing arm), the filter's close to it: at ``distill_coef`` the
-            guided rows drown PPO's gradient (tried: the policy settled 170-220 mm off, module docstring).
         **kwargs: rsl-rl ``PPO`` arguments.
     """
 
@@ -125,21 +102,12 @@ class PPOShieldDistillation(PPO):
     """Tells :class:`trainers.config.TrainConfig` to refuse a config without the safety filter in the loop."""
 
     def __init__(self, actor, critic, storage, distill_coef: float = 1000.0, shield_margin: float | None = None,
-                 shield_margin_fast: float | None = None, stall_error: float | None = None,
-                 stall_progress: float = 0.001, stall_clearance: float = 0.07, guide_coef: float = 3.0,
-                 **kwargs) -> None:
+                 shield_margin_fast: float | None = None, **kwargs) -> None:
         check_distillation(distill_coef, shield_margin, shield_margin_fast)
-        check_stall_guide(stall_error, stall_progress, stall_clearance)
-        check_number("guide_coef", guide_coef)
         super().__init__(actor, critic, storage, **kwargs)
         self.distill_coef, self.shield_margin, self.shield_margin_fast = distill_coef, shield_margin, shield_margin_fast
-        self.stall_error, self.stall_progress, self.stall_clearance = stall_error, stall_progress, stall_clearance
-        self.guide_coef = guide_coef
         self.shield: Shield | None = None
         """Set by :meth:`construct_algorithm` to the env's ``shield``."""
-        self.guide: Callable[..., tuple[torch.Tensor, torch.Tensor]] | None = None
-        """Set by :meth:`construct_algorithm` to the env's ``guide`` when ``stall_error`` is set."""
-        self._guided_rows = 0  # rows guided in the current rollout
         self._rows: tuple[TensorDict, torch.Tensor, torch.Tensor] | None = None  # shielded rows, during an update
         self._distill_losses: list[float] = []
         self.optimizer.register_step_pre_hook(lambda *_: self._add_distillation_gradient())
@@ -149,26 +117,19 @@ class PPOShieldDistillation(PPO):
         """Checks the distillation settings of an ``algorithm`` config dict (when a train config is validated)."""
         PPO.check_config(spec)
         check_distillation(spec.get("distill_coef", 1000.0), spec.get("shield_margin"), spec.get("shield_margin_fast"))
-        check_stall_guide(spec.get("stall_error"), spec.get("stall_progress", 0.001), spec.get("stall_clearance", 0.07))
-        check_number("guide_coef", spec.get("guide_coef", 3.0))
 
     @staticmethod
     def construct_algorithm(obs: TensorDict, env: VecEnv, cfg: dict, device: str) -> PPOShieldDistillation:
         """rsl-rl's construction, then the env's ``shield`` wired in (it must have the filter in the loop).
 
         Raises:
-            ValueError: when ``env`` has no ``shield`` or no safety filter in the loop, or with ``stall_error`` an env
-                that cannot be guided (:func:`marl_arms.stall_guide.check_guidable`).
+            ValueError: when ``env`` has no ``shield`` or no safety filter in the loop.
         """
         if not hasattr(env, "shield") or getattr(getattr(env, "env", None), "safety_filter_margin", None) is None:
             raise ValueError("trainers.ppo_shield:PPOShieldDistillation needs the safety filter in the training loop "
                              "(train_safety_filter: true)")
-        if cfg.get("algorithm", {}).get("stall_error") is not None:
-            check_guidable(env.env)
         alg = PPO.construct_algorithm(obs, env, cfg, device)
         alg.shield = env.shield
-        if alg.stall_error is not None:
-            alg.guide = env.guide
         return alg
 
     def act(self, obs: TensorDict) -> torch.Tensor:
@@ -177,26 +138,15 @@ class PPOShieldDistillation(PPO):
         with torch.no_grad():
             mean = self.actor.output_mean.detach()
             targets, changed = self.shield(mean, self.shield_margin, self.shield_margin_fast)
-            weights = torch.ones(len(targets), device=self.device)
-            if self.guide is not None:
-                guided_targets, guided = self.guide(mean, self.stall_error, self.stall_progress, self.stall_clearance,
-                                                    self.shield_margin, self.shield_margin_fast)
-                targets, changed = torch.where(guided[:, None], guided_targets, targets), changed | guided
-                ratio = self.guide_coef / self.distill_coef if self.distill_coef else 0.0
-                weights = torch.where(guided.to(self.device), ratio, weights)
-                self._guided_rows += int(guided.sum())
-            self.transition.shield_weights = weights
         self.transition.shield_targets, self.transition.shielded = targets.to(actions), changed.to(self.device)
         return actions
 
-    def distillation_loss(self, obs: TensorDict, targets: torch.Tensor, weights: torch.Tensor | None = None
-                          ) -> torch.Tensor:
-        """The term: the shielded rows' squared distance to their targets (mean over joints; times each row's weight:
-        1, or ``guide_coef / distill_coef`` for a guided row), summed and divided by the rollout's row count, i.e. the
-        mean over all rows with zeros where the filter did nothing. Shapes: targets (R, A), weights (R,); scalar."""
+    def distillation_loss(self, obs: TensorDict, targets: torch.Tensor) -> torch.Tensor:
+        """The term: the shielded rows' squared distance to their targets (mean over joints), summed and divided by
+        the rollout's row count, i.e. the mean over all rows with zeros where the filter did nothing. Shapes: targets
+        (R, A); scalar."""
         rows = self.storage.num_envs * self.storage.num_transitions_per_env
-        per_row = (self._raw_actor(obs) - targets).pow(2).mean(-1)
-        return (per_row if weights is None else per_row * weights).sum() / rows
+        return (self._raw_actor(obs) - targets).pow(2).mean(-1).sum() / rows
 
     def _add_distillation_gradient(self) -> None:
         """Before each of PPO's optimiser steps in an update: the term's gradient added to the actor's, clipped."""
@@ -209,10 +159,9 @@ class PPOShieldDistillation(PPO):
         self._distill_losses.append(loss.item())
 
     def update(self) -> dict[str, float]:
-        """rsl-rl's PPO update with the distillation term; adds ``distill`` (its mean), ``shielded_share`` and, with
-        stall guidance, ``guided_share`` (the rollout's rows whose target is the guide's)."""
-        obs, targets, weights = self.storage.shielded_rows()
-        self._rows = (obs, targets, weights) if len(targets) else None
+        """rsl-rl's PPO update with the distillation term; adds ``distill`` (its mean) and ``shielded_share``."""
+        obs, targets = self.storage.shielded_rows()
+        self._rows = (obs, targets) if len(targets) else None
         self._distill_losses.clear()
         try:
             losses = super().update()
@@ -220,7 +169,4 @@ class PPOShieldDistillation(PPO):
             self._rows = None
         losses["shielded_share"] = float(self.storage.shielded.float().mean())
         losses["distill"] = sum(self._distill_losses) / len(self._distill_losses) if self._distill_losses else 0.0
-        if self.guide is not None:
-            losses["guided_share"] = self._guided_rows / self.storage.shielded.numel()
-            self._guided_rows = 0
         return losses

@@ -74,12 +74,11 @@ class ProgressPrinter:
         extras = {k: float(torch.stack([torch.as_tensor(e[k]).float().mean() for e in self.runner.logger.ep_extras
                                         if k in e]).mean())
                   for k in ("Metrics/final_pos_error_mm", "Metrics/collision_rate", "Metrics/safety_filter_rate",
-                            "Metrics/cost", "Metrics/collision_rate_unfiltered")
+                            "Metrics/cost")
                   if any(k in e for e in self.runner.logger.ep_extras)}
         rewards = self.runner.logger.rewbuffer
         self._log(it=it, start_it=start_it, total_it=total_it, **kwargs)
         lagrangian = self._log_lagrangian(it)
-        self._log_entropy_schedule(it)
         self.done += 1
         elapsed = time.time() - self.start
         eta = elapsed / self.done * (total_it - start_it - self.done)
@@ -91,19 +90,11 @@ class ProgressPrinter:
               f"reward {np.mean(rewards) if rewards else float('nan'):.2f}  "
               f"final error {extras.get('Metrics/final_pos_error_mm', float('nan')):.1f} mm  "
               f"collisions {100 * extras.get('Metrics/collision_rate', float('nan')):.2f} %  "
-              + (f"(unfiltered envs {100 * extras['Metrics/collision_rate_unfiltered']:.2f} %)  "
-                 if "Metrics/collision_rate_unfiltered" in extras else "")
               + (f"filter {100 * extras['Metrics/safety_filter_rate']:.2f} %  "
                  if "Metrics/safety_filter_rate" in extras else "") + lagrangian +
               f"ETA {eta / 60:.1f} min", flush=True)
         if self.time_limit_s and elapsed > self.time_limit_s and it + 1 < total_it:
             raise TimeLimitReached(it)
-
-    def _log_entropy_schedule(self, it: int) -> None:
-        """``Policy/entropy_coef`` to TensorBoard when the entropy bonus follows a schedule."""
-        alg, writer = self.runner.alg, self.runner.logger.writer
-        if getattr(alg, "entropy_coef_final", None) is not None and writer is not None:
-            writer.add_scalar("Policy/entropy_coef", alg.entropy_coef, it)
 
     def _log_lagrangian(self, it: int) -> str:
         """``Metrics/lambda`` and ``Metrics/episode_cost`` to TensorBoard for a constrained trainer; their text."""
@@ -163,13 +154,9 @@ def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: i
     env = BatchedDualArmEnv(config.env_config(), config.num_envs, device=device,
                             collision_backend=config.collision_backend, seed=seed, compile=config.compile_env,
                             close_start_share=config.close_start_share,
-                            close_start_clearance=config.close_start_clearance, cross_share=config.cross_share,
-                            close_target_share=config.close_target_share,
-                            close_target_clearance=config.close_target_clearance,
-                            replay_share=config.replay_share, replay_capacity=config.replay_capacity,
+                            close_start_clearance=config.close_start_clearance,
                             safety_filter_margin=config.safety_filter_margin if config.train_safety_filter else None,
-                            safety_filter_weight=config.safety_filter_weight,
-                            unfiltered_share=config.unfiltered_share)
+                            safety_filter_weight=config.safety_filter_weight)
     make_vec_env = trainer_module(config.trainer).make_vec_env
     if config.residual_base is None:
         vec_env = make_vec_env(env)

@@ -1,9 +1,9 @@
 """Which of the cooperation targets (issue 13's table) an evaluation meets, one markdown row per run and file.
 
-    python scripts/check_targets.py results/run_records/main_amd512_seed0            # its eval.json
-    python scripts/check_targets.py --eval-file eval_10000_episodes.json \\
+    python -m analysis.check_targets results/run_records/main_amd512_seed0            # its eval.json
+    python -m analysis.check_targets --eval-file eval_10000_episodes.json \\
         --eval-file eval_batched_100000_episodes.json results/run_records/main_amd512_seed0 RUN...
-    python scripts/check_targets.py --task cross results/run_records/shield_cross_ent01_seed0
+    python -m analysis.check_targets --task cross results/run_records/shield_cross_ent01_seed0
 
 Each cell is the evaluation's figure and ✓ or ✗ against its target; a figure the file does not hold (the filter's
 share in a file without ``with_safety_filter``) is left empty. The task's targets are taken from the evaluation's own
@@ -28,8 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from summarize_runs import read_eval  # the sibling script (scripts/ is on the path when a script runs)
-
+from analysis.summarize_runs import read_eval
 from marl_arms.metrics import binomial_upper_bound
 
 ZERO_IN_10000 = binomial_upper_bound(0, 10_000)

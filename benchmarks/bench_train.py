@@ -22,10 +22,16 @@ small CPU for a grid of runs: one run on all cores, or several runs on one core 
 The default variants add the levers one at a time, from rsl-rl's plain ``PPO`` in fp32 (the config before the
 levers) to today's default, and then take each lever out of the default again.
 
-    python scripts/bench_train.py [--iterations 4] [--warmup 2] [--repeats 3] [--threads 2 1] [--processes 1 2]
+Each variant runs its update in the precision the main job would run it in: on a device without native bf16 (a CPU
+without oneDNN's bf16 kernels) ``bf16_fallback`` turns ``use_mixed_precision`` off, as ``trainers.train`` does
+(:func:`trainers.train.resolve_precision`), so a bf16 variant there measures the fp32 update; ``--set
+bf16_fallback=false`` measures the emulated bf16 update instead. Each row names the precision that ran (``precision``:
+``bf16`` or ``fp32``).
+
+    python -m benchmarks.bench_train [--iterations 4] [--warmup 2] [--repeats 3] [--threads 2 1] [--processes 1 2]
         [--trainer mappo] [--task reach]
         [--variant NAME=KEY=VALUE,KEY=VALUE ...] [--set KEY=VALUE ...] [--json]
-    python scripts/bench_train.py --markdown results/bench_train.json    # the table of a saved --json output
+    python -m benchmarks.bench_train --markdown results/bench_train.json    # the table of a saved --json output
 """
 
 from __future__ import annotations
@@ -47,7 +53,7 @@ from marl_arms.batched_env import reuse_freed_memory
 from marl_arms.config import TASKS
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
-from trainers.train import build_runner, seed_everything
+from trainers.train import build_runner, resolve_precision, seed_everything
 
 TIME_LIMIT_S = 780.0
 BEFORE = ["runner.algorithm.class_name=PPO", "runner.algorithm.use_mixed_precision=false",
@@ -155,13 +161,28 @@ def combine(figures: list[dict[str, float]], per_iteration: int) -> dict[str, fl
                                                                             "learn_s")}}
 
 
-def measure(overrides: list[str], threads: int, args: argparse.Namespace, processes: int = 1) -> dict[str, float]:
-    """The median figures of one variant at ``threads`` torch threads, in ``processes`` processes side by side.
+def precision(config: TrainConfig) -> str:
+    """``"bf16"`` where ``config``'s PPO update runs in bf16 (rsl-rl's ``use_mixed_precision``), else ``"fp32"``."""
+    return "bf16" if config.runner["algorithm"].get("use_mixed_precision", False) else "fp32"
 
-    ``learn_env_steps_per_s`` is the processes' throughput added up; the other figures are per process (medians).
-    """
+
+def resolved_config(overrides: list[str], args: argparse.Namespace) -> TrainConfig:
+    """The config of a variant as the main job runs it on ``config.device``: the embedded defaults of ``--trainer`` and
+    ``--task``, the ``--set`` and the variant's overrides, then the trainer's bf16 fallback
+    (:func:`trainers.train.resolve_precision`; its note is not printed, :func:`precision` names the result)."""
     defaults = default_config(args.trainer, args.task)
     config = TrainConfig.from_dict(apply_overrides(defaults, [*args.overrides, *overrides]))
+    with contextlib.redirect_stdout(io.StringIO()):  # the fallback's note (once per variant) would garble --json
+        return resolve_precision(config, config.device)
+
+
+def measure(overrides: list[str], threads: int, args: argparse.Namespace, processes: int = 1) -> dict[str, Any]:
+    """The median figures of one variant at ``threads`` torch threads, in ``processes`` processes side by side.
+
+    ``learn_env_steps_per_s`` is the processes' throughput added up; the other figures are per process (medians);
+    ``precision``: the update's precision that ran (:func:`resolved_config`).
+    """
+    config = resolved_config(overrides, args)
     per_iteration = config.num_envs * config.runner["num_steps_per_env"]
     repeats = []
     for seed in range(args.repeats):
@@ -171,17 +192,20 @@ def measure(overrides: list[str], threads: int, args: argparse.Namespace, proces
     return {"learn_env_steps_per_s": statistics.median(r["total"] for r in repeats), "seconds_per_iteration": seconds,
             "collect_s": statistics.median(r["collect_s"] for r in repeats),
             "learn_s": statistics.median(r["learn_s"] for r in repeats),
-            "iterations_13_min": TIME_LIMIT_S / seconds}
+            "iterations_13_min": TIME_LIMIT_S / seconds, "precision": precision(config)}
 
 
 def markdown(rows: list[dict]) -> str:
-    """The results as a markdown table (with a column of processes where any row ran side by side)."""
+    """The results as a markdown table (with a column of processes where any row ran side by side, and one of the
+    update's precision where the rows name it: saved outputs from before it was recorded have none)."""
     side_by_side = any(r.get("processes", 1) > 1 for r in rows)
-    lines = ["| variant | threads |" + (" processes |" if side_by_side else "")
+    named = any("precision" in r for r in rows)
+    lines = ["| variant | threads |" + (" processes |" if side_by_side else "") + (" update |" if named else "")
              + " env-steps/s | s / iteration (collect + learn) | iterations in 13 min | speedup |",
-             "|---|---|" + ("---|" if side_by_side else "") + "---|---|---|---|"]
+             "|---|---|" + ("---|" if side_by_side else "") + ("---|" if named else "") + "---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['variant']} | {r['threads']} | " + (f"{r.get('processes', 1)} | " if side_by_side else "")
+                     + (f"{r.get('precision', '?')} | " if named else "")
                      + f"{r['learn_env_steps_per_s']:,.0f} | "
                      f"{r['seconds_per_iteration']:.3f} ({r['collect_s']:.3f} + {r['learn_s']:.3f}) | "
                      f"{r['iterations_13_min']:.0f} | {r['speedup']:.2f}x |")
@@ -227,7 +251,7 @@ def main(argv: list[str] | None = None) -> None:
                 row["speedup"] = row["learn_env_steps_per_s"] / first
                 rows.append(row)
                 if not args.json:
-                    print(f"{name} ({threads} threads, {processes} processes): "
+                    print(f"{name} ({threads} threads, {processes} processes, {row['precision']} update): "
                           f"{row['learn_env_steps_per_s']:,.0f} env-steps/s", flush=True)
     default = next((r for r in rows if not r["overrides"]), rows[0])
     if args.json:

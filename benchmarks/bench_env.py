@@ -16,7 +16,7 @@ reuse warm pages) and uses one torch thread unless ``--threads`` says otherwise.
 ``--json`` prints the same figures as one flat JSON object (e.g. ``batched_torch_4096_env_steps_per_s``,
 ``batched_coal_4096_env_steps_per_s``). ``--quick`` measures 4,096 envs only, with shorter runs.
 
-    python scripts/bench_env.py [--seconds 1] [--repeats 3] [--threads 1] [--quick] [--no-compile] [--json]
+    python -m benchmarks.bench_env [--seconds 1] [--repeats 3] [--threads 1] [--quick] [--no-compile] [--json]
 """
 
 from __future__ import annotations

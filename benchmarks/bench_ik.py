@@ -8,7 +8,7 @@ and the collision-aware (null-space) variant.
 
 Example::
 
-    PYTHONPATH=. python scripts/bench_ik.py --targets 1000 --json
+    python -m benchmarks.bench_ik --targets 1000 --json
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ close_start_clearance=...)`` with the default reach env of ``mappo_shield``, tim
 (``reset_envs``, after one untimed) and prints the median milliseconds per reset and the geometry calls of the last
 one (each rejection-sampling round is one call of the env's geometry kernels):
 
-    python scripts/bench_reset.py [--envs 1024] [--share 0.3] [--clearance 0.1 0.05 0.04 0.03] [--repeats 10]
+    python -m benchmarks.bench_reset [--envs 1024] [--share 0.3] [--clearance 0.1 0.05 0.04 0.03] [--repeats 10]
         [--threads 2] [--json]
 """
 

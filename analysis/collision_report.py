@@ -1,6 +1,6 @@
 """Where a controller touches the other arm or itself, or fails an episode: one line per such evaluation episode.
 
-    python scripts/collision_report.py RUN_DIR [--episodes 1000] [--seed 10000] [--safety-filter] [--failures]
+    python -m analysis.collision_report RUN_DIR [--episodes 1000] [--seed 10000] [--safety-filter] [--failures]
         [--batched]
 
 Runs the same seeded coal ParallelEnv episodes as ``marl-arms eval`` and prints, for each episode with a step below

@@ -1,8 +1,8 @@
 """Where a controller's mean final error comes from: its far-off tail, with bootstrap intervals.
 
-    python scripts/error_tails.py RUN [RUN ...] [--episodes 1000] [--seed 10000] [--safety-filter]
+    python -m analysis.error_tails RUN [RUN ...] [--episodes 1000] [--seed 10000] [--safety-filter]
         [--far-mm 50] [--figure final|tracking_rms] [--json]
-    python scripts/error_tails.py --markdown ALONE.json FILTER.json     # the README's table from two --json files
+    python -m analysis.error_tails --markdown ALONE.json FILTER.json     # the README's table from two --json files
 
 Runs the same seeded coal ParallelEnv episodes as ``marl-arms eval`` (policy alone, or behind the safety filter) and
 prints per controller: the mean final error (both arms) with its 95 % bootstrap interval over the episodes, the

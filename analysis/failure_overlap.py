@@ -1,8 +1,8 @@
 """Which evaluation episodes fail in every run: the overlap of several runs' ``--failures`` lists.
 
-    python scripts/failure_overlap.py RUN_DIR/failures.txt [RUN_DIR/failures.txt ...] [--seed 10000] [--references]
+    python -m analysis.failure_overlap RUN_DIR/failures.txt [RUN_DIR/failures.txt ...] [--seed 10000] [--references]
 
-Reads the failed episodes (their seeds) of each ``python scripts/collision_report.py RUN --failures`` output and
+Reads the failed episodes (their seeds) of each ``python -m analysis.collision_report RUN --failures`` output and
 prints, for k = 0 .. N, how many of the evaluation episodes failed in exactly k of the N runs, with the p10 / median /
 p90 of their *target clearance* (the inter-arm clearance with both arms at their targets, above D: how tight an end
 the episode asks for; :func:`marl_arms.layout_stats.episode_targets`) and the share within 10 mm of D. Episodes that

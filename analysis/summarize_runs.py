@@ -1,12 +1,12 @@
 """One markdown row per run folder from its ``eval.json`` (what the README's run tables show).
 
-    python scripts/summarize_runs.py results/run_records/*        # every committed run
-    python scripts/summarize_runs.py runs/a runs/b --names "today" "new"
-    python scripts/summarize_runs.py --track results/run_records/mappo_track_seed0   # tracking columns
-    python scripts/summarize_runs.py --cross results/run_records/shield_cross_seed0  # with episode success
-    python scripts/summarize_runs.py --accuracy --eval-file eval_10000_episodes.json results/run_records/new_seed0
-    python scripts/summarize_runs.py --arms results/policies/main_mappo_shield_reach     # one run, per arm
-    python scripts/summarize_runs.py --contacts --eval-file eval_batched_100000_episodes.json RUN...  # contact rates
+    python -m analysis.summarize_runs results/run_records/*        # every committed run
+    python -m analysis.summarize_runs runs/a runs/b --names "today" "new"
+    python -m analysis.summarize_runs --track results/run_records/mappo_track_seed0   # tracking columns
+    python -m analysis.summarize_runs --cross results/run_records/shield_cross_seed0  # with episode success
+    python -m analysis.summarize_runs --accuracy --eval-file eval_10000_episodes.json results/run_records/new_seed0
+    python -m analysis.summarize_runs --arms results/policies/main_mappo_shield_reach     # one run, per arm
+    python -m analysis.summarize_runs --contacts --eval-file eval_batched_100000_episodes.json RUN...  # contact rates
 
 Columns: iterations and env-steps; the policy alone (mean error of both arms and per arm, share within 10 mm, the
 share of episodes with an inter-arm collision and with a self-collision); the same behind the safety filter, and the

@@ -1,7 +1,7 @@
 """Are a policy's failed episodes traps or stalls? Hand each one over from where it ended.
 
-    python scripts/stall_rescue.py RUN_DIR [--episodes 1000] [--seed 10000] [--steps STEPS] [--json FILE]
-    python scripts/stall_rescue.py --markdown FILE.json [FILE.json ...]   # the README's table of such files
+    python -m analysis.stall_rescue RUN_DIR [--episodes 1000] [--seed 10000] [--steps STEPS] [--json FILE]
+    python -m analysis.stall_rescue --markdown FILE.json [FILE.json ...]   # the README's table of such files
 
 Runs the same seeded coal ParallelEnv episodes as ``marl-arms eval``, takes every failed one (an arm ends more than
 ``success_threshold``, 10 mm, off) and measures, for its lagging arms:
@@ -20,23 +20,19 @@ A policy that does not get out while the tracker does has *stalled* (a fixed poi
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from analysis import collision_report
 from marl_arms.config import EnvConfig
 from marl_arms.controllers import Controller, tracker_reference
 from marl_arms.evaluation import run_episodes
 from marl_arms.parallel_env import AGENTS, DualArmParallelEnv
 from marl_arms.simulator import Episode
 from trainers.loading import load_controller
-
-_spec = importlib.util.spec_from_file_location("collision_report", Path(__file__).with_name("collision_report.py"))
-collision_report = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(collision_report)
 
 
 def trap_ratio(q: np.ndarray, error: np.ndarray, base_poses: np.ndarray) -> np.ndarray:

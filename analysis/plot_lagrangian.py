@@ -1,6 +1,6 @@
 """λ and the episode cost of constrained runs against the iteration, as one PNG.
 
-    python scripts/plot_lagrangian.py runs/lag_cross runs/lag_reach --out results/lagrangian.png
+    python -m analysis.plot_lagrangian runs/lag_cross runs/lag_reach --out results/lagrangian.png
 
 Reads ``Metrics/lambda`` and ``Metrics/episode_cost`` (written by ``trainers.train.ProgressPrinter`` for
 ``mappo_lagrangian``) from a run folder's TensorBoard logs, or from its ``lagrangian_curves.csv`` (what a committed
