@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from analysis.summarize_runs import read_eval
-from marl_arms.metrics import binomial_upper_bound
+from marl_arms.evaluation.metrics import binomial_upper_bound
 
 ZERO_IN_10000 = binomial_upper_bound(0, 10_000)
 """The one-sided 95 % upper bound of the contact rate after 0 contacts in 10,000 episodes (≈ 0.0003)."""

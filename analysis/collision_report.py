@@ -7,10 +7,10 @@ Runs the same seeded coal ParallelEnv episodes as ``marl-arms eval`` and prints,
 D: the first and last such step, how many steps, the clearance at the start, its minimum and at the end, and both
 arms' final errors; then a summary (collisions in the first 5 steps, median start clearance of colliding episodes
 against all). Then the same for the *self* contacts (an arm's upper arm and hand closer than D, the one self pair of
-:mod:`marl_arms.collision`), one line per arm and episode: its self distance at the start, minimum, end and at the
+:mod:`marl_arms.robot.collision`), one line per arm and episode: its self distance at the start, minimum, end and at the
 target's configuration, the arm's final error, the elbow angle and the joints at a limit when it first touched; and
 how many arms (and target configurations) come within ``SELF_NEAR`` of D at all. ``--batched`` plays the same
-episodes on the batched env (:func:`marl_arms.batched_evaluation.referee_episodes_at`), which gives the same report
+episodes on the batched env (:func:`marl_arms.evaluation.batched.referee_episodes_at`), which gives the same report
 to float rounding in a fraction of the time: enough for the rare contacts of 100,000 episodes.
 
 With ``--failures``, every *failed* episode instead (an arm ends more than ``success_threshold``, 10 mm, off, or a
@@ -26,10 +26,10 @@ is the one the limit stops. A joint merely resting on its limit does not count (
 limits in most successful episodes too; the summary gives that base rate). The last line says where the failed and
 the successful episodes come to rest: their inter-arm clearance over the last 30 %, and how many rest inside the
 band where the shared ``clearance_hinge`` reward term pushes the arms apart. Two lines before it say where the
-targets of the failed episodes lie (static tasks; :func:`marl_arms.layout_stats.episode_targets`): the failure rate
-by *target clearance* (the clearance with both arms at their targets: how tight the end the episode asks for is) and, on
-``reach``, how often the lagging arm's target lies past the mid-plane, on the other arm's side, against how often
-each arm's targets do in all the episodes.
+targets of the failed episodes lie (static tasks; :func:`marl_arms.evaluation.layout_stats.episode_targets`): the
+failure rate by *target clearance* (the clearance with both arms at their targets: how tight the end the episode asks
+for is) and, on ``reach``, how often the lagging arm's target lies past the mid-plane, on the other arm's side, against
+how often each arm's targets do in all the episodes.
 """
 
 from __future__ import annotations
@@ -40,14 +40,14 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from marl_arms.batched_env import BatchedDualArmEnv
-from marl_arms.batched_evaluation import play, referee_episodes_at
 from marl_arms.config import STATIC_TASKS
-from marl_arms.ik import position_jacobian
-from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
-from marl_arms.layout_stats import episode_targets
-from marl_arms.parallel_env import AGENTS, DualArmParallelEnv
-from marl_arms.safety import FilteredController
+from marl_arms.control.ik import position_jacobian
+from marl_arms.envs.batched_env import BatchedDualArmEnv
+from marl_arms.envs.parallel_env import AGENTS, DualArmParallelEnv
+from marl_arms.evaluation.batched import play, referee_episodes_at
+from marl_arms.evaluation.layout_stats import episode_targets
+from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
+from marl_arms.safety.filter import FilteredController
 from trainers.loading import load_controller
 
 CHECKPOINTS = (0.5, 0.7, 0.85, 1.0)
@@ -280,7 +280,7 @@ def late_clearance(clearance: np.ndarray, failed: np.ndarray, threshold: float, 
 def failure_sides(errors: np.ndarray, failed: np.ndarray, past: np.ndarray) -> str:
     """Per arm: in how many failed episodes it lags with its target past the mid-plane (on the other arm's side),
     against the share of all episodes whose target for that arm lies there. Shapes: errors (E, T + 1, 2) m, failed
-    (E,) bool, past (E, 2) m (:func:`marl_arms.layout_stats.episode_targets`)."""
+    (E,) bool, past (E, 2) m (:func:`marl_arms.evaluation.layout_stats.episode_targets`)."""
     lagging = errors[:, -1].argmax(1)
     parts = []
     for arm in range(2):
@@ -345,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("run", help="run folder, checkpoint, ONNX file or fk_supervised model")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--seed", type=int, default=10_000)
-    p.add_argument("--safety-filter", action="store_true", help="behind the safety filter (marl_arms.safety)")
+    p.add_argument("--safety-filter", action="store_true", help="behind the safety filter (marl_arms.safety.filter)")
     p.add_argument("--failures", action="store_true", help="every failed episode (an arm > 10 mm off or a collision)")
     p.add_argument("--batched", action="store_true",
                    help="play the same episodes on the batched env (float64): the same report, fast enough for "

@@ -22,9 +22,9 @@ import json
 
 import numpy as np
 
-from marl_arms.evaluation import EpisodeRecord, run_episodes
-from marl_arms.metrics import bootstrap_mean_ci, jsonable
-from marl_arms.safety import FilteredController
+from marl_arms.evaluation.episodes import EpisodeRecord, run_episodes
+from marl_arms.evaluation.metrics import bootstrap_mean_ci, jsonable
+from marl_arms.safety.filter import FilteredController
 from trainers.loading import load_controller
 
 FIGURES = ("final", "tracking_rms")
@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> None:
                    help="print the table of two saved --json outputs (alone, behind the filter) instead")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--seed", type=int, default=10_000)
-    p.add_argument("--safety-filter", action="store_true", help="behind the safety filter (marl_arms.safety)")
+    p.add_argument("--safety-filter", action="store_true", help="behind the safety filter (marl_arms.safety.filter)")
     p.add_argument("--far-mm", type=float, default=50.0, help="an episode is far off when its worse arm is")
     p.add_argument("--figure", choices=FIGURES, default="final",
                    help="final error (default) or the per-episode tracking RMS (task track)")

@@ -5,10 +5,10 @@
 Reads the failed episodes (their seeds) of each ``python -m analysis.collision_report RUN --failures`` output and
 prints, for k = 0 .. N, how many of the evaluation episodes failed in exactly k of the N runs, with the p10 / median /
 p90 of their *target clearance* (the inter-arm clearance with both arms at their targets, above D: how tight an end
-the episode asks for; :func:`marl_arms.layout_stats.episode_targets`) and the share within 10 mm of D. Episodes that
-fail in every run are what no seed has learnt. The runs must share one set of evaluation episodes: the count is read
-from the lists' summary lines, the env from the ``config.yaml`` beside each list; the runs' envs must draw the same
-episodes (checked on the first two).
+the episode asks for; :func:`marl_arms.evaluation.layout_stats.episode_targets`) and the share within 10 mm of D.
+Episodes that fail in every run are what no seed has learnt. The runs must share one set of evaluation episodes: the
+count is read from the lists' summary lines, the env from the ``config.yaml`` beside each list; the runs' envs must draw
+the same episodes (checked on the first two).
 
 ``--references`` then asks whether the episodes that fail in every run can be solved at all: it runs the classical
 references (:data:`REFERENCE_KINDS`) behind the safety filter on each of them, over the env's horizon and over
@@ -26,11 +26,11 @@ import numpy as np
 import yaml
 
 from marl_arms.config import STATIC_TASKS, EnvConfig
-from marl_arms.controllers import ik_reference, tracker_reference
-from marl_arms.evaluation import evaluate
-from marl_arms.layout_stats import episode_targets
-from marl_arms.parallel_env import DualArmParallelEnv
-from marl_arms.safety import FilteredController
+from marl_arms.control.controllers import ik_reference, tracker_reference
+from marl_arms.envs.parallel_env import DualArmParallelEnv
+from marl_arms.evaluation.episodes import evaluate
+from marl_arms.evaluation.layout_stats import episode_targets
+from marl_arms.safety.filter import FilteredController
 
 SUMMARY = re.compile(r"^(\d+) of (\d+) episodes failed")
 """The summary line of a ``--failures`` list: failed and evaluated episodes."""

@@ -11,8 +11,8 @@ Runs the same seeded coal ParallelEnv episodes as ``marl-arms eval``, takes ever
   towards the target (a trap); near 1: the arm could go on with its other joints.
 * **a restart from the end state**, ``STEPS`` more steps (default: the task's ``max_steps``) with the same targets,
   of (a) the policy itself (a new episode from there: its time-left input starts again at 1) and (b) the classical
-  tracker (``marl_arms.tracker``: proportional control with joint-limit weights, blind to the other arm), counting the
-  episodes where both arms end within ``success_threshold`` and, of those, the ones without contact.
+  tracker (``marl_arms.control.tracker``: proportional control with joint-limit weights, blind to the other arm),
+  counting the episodes where both arms end within ``success_threshold`` and, of those, the ones without contact.
 
 A policy that does not get out while the tracker does has *stalled* (a fixed point of the policy), not met a wall.
 """
@@ -28,10 +28,10 @@ import torch
 
 from analysis import collision_report
 from marl_arms.config import EnvConfig
-from marl_arms.controllers import Controller, tracker_reference
-from marl_arms.evaluation import run_episodes
-from marl_arms.parallel_env import AGENTS, DualArmParallelEnv
-from marl_arms.simulator import Episode
+from marl_arms.control.controllers import Controller, tracker_reference
+from marl_arms.envs.parallel_env import AGENTS, DualArmParallelEnv
+from marl_arms.envs.simulator import Episode
+from marl_arms.evaluation.episodes import run_episodes
 from trainers.loading import load_controller
 
 

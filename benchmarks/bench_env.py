@@ -4,13 +4,14 @@ Prints env-steps/s (one env-step = both arms stepped once, resets included) as t
 runs under uniform random actions:
 
 * the ParallelEnv (numpy + coal, one env), the naive-motion collision share of the default layout and, per arm, the
-  share of reach targets past the mid-plane and in front of the shoulders (:func:`marl_arms.layout_stats.target_sides`);
+  share of reach targets past the mid-plane and in front of the shoulders
+  (:func:`marl_arms.evaluation.layout_stats.target_sides`);
 * the batched torch env at 1,024 / 4,096 / 16,384 envs with each collision backend (``torch``, ``coal``), eager, and
   with ``torch.compile`` (torch backend; compile time excluded, compiled results checked against eager first);
 * the collision kernels alone at 4,096 envs (torch closed form vs the coal functor loop) and their ratio;
 * the rsl-rl adapters (multi-agent and joint) at 4,096 envs.
 
-It calls :func:`marl_arms.batched_env.reuse_freed_memory` first (glibc keeps freed blocks: eager temporaries then
+It calls :func:`marl_arms.envs.batched_env.reuse_freed_memory` first (glibc keeps freed blocks: eager temporaries then
 reuse warm pages) and uses one torch thread unless ``--threads`` says otherwise.
 
 ``--json`` prints the same figures as one flat JSON object (e.g. ``batched_torch_4096_env_steps_per_s``,
@@ -31,10 +32,10 @@ import numpy as np
 import torch
 
 from marl_arms import parallel_env
-from marl_arms.batched_env import BatchedDualArmEnv, reuse_freed_memory
 from marl_arms.config import EnvConfig
-from marl_arms.layout_stats import naive_motion_collision_share, target_sides
-from marl_arms.rsl_rl_env import JointVecEnv, MultiAgentVecEnv
+from marl_arms.envs.batched_env import BatchedDualArmEnv, reuse_freed_memory
+from marl_arms.evaluation.layout_stats import naive_motion_collision_share, target_sides
+from trainers.rsl_rl_env import JointVecEnv, MultiAgentVecEnv
 
 SIZES = (1024, 4096, 16384)
 BACKENDS = ("torch", "coal")

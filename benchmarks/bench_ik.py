@@ -1,4 +1,4 @@
-"""Benchmarks the damped-least-squares IK reference (``marl_arms.ik``) on the environment's targets.
+"""Benchmarks the damped-least-squares IK reference (``marl_arms.control.ik``) on the environment's targets.
 
 Targets are drawn like the environment's reach targets (uniform joint angles within Table 1's ranges, FK in the
 world; ``--free-targets`` keeps only collision-free source angles, as ``DualArmSim.sample_episode`` does). Prints the
@@ -19,8 +19,8 @@ import json
 import torch
 
 from marl_arms.config import EnvConfig
-from marl_arms.ik import collision_share, random_configs, solve_ik_pair
-from marl_arms.kinematics import end_effector_position
+from marl_arms.control.ik import collision_share, random_configs, solve_ik_pair
+from marl_arms.robot.kinematics import end_effector_position
 
 
 def parse_args() -> argparse.Namespace:
@@ -41,7 +41,7 @@ def make_targets(n: int, env: EnvConfig, bases: torch.Tensor, seed: int, free: b
     gen = torch.Generator().manual_seed(seed)
     q = random_configs((4 * n if free else n, 2), gen, bases)
     if free:
-        from marl_arms.ik import pair_distances
+        from marl_arms.control.ik import pair_distances
 
         clearance, self_d = pair_distances(q, bases, env.link_radii)
         d = env.collision_threshold

@@ -21,7 +21,7 @@ from unittest import mock
 
 import torch
 
-from marl_arms.batched_env import BatchedDualArmEnv
+from marl_arms.envs.batched_env import BatchedDualArmEnv
 from trainers.config import TrainConfig
 from trainers.defaults import default_config
 

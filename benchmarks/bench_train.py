@@ -49,8 +49,8 @@ from typing import Any
 
 import torch
 
-from marl_arms.batched_env import reuse_freed_memory
 from marl_arms.config import TASKS
+from marl_arms.envs.batched_env import reuse_freed_memory
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
 from trainers.train import build_runner, resolve_precision, seed_everything

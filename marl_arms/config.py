@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from marl_arms.layout import torso_base_poses
+from marl_arms.envs.rewards import validate_reward_terms
 from marl_arms.retired import drop_retired_env
-from marl_arms.rewards import validate_reward_terms
+from marl_arms.robot.layout import torso_base_poses
 
 TASKS = ("reach", "cross", "track")
 STATIC_TASKS = ("reach", "cross")
@@ -25,7 +25,7 @@ TARGETS = ("position", "pose")
 
 
 def default_rewards() -> dict[str, dict[str, float]]:
-    """Default reward terms: name -> ``{"weight": w, **params}`` (see :mod:`marl_arms.rewards`)."""
+    """Default reward terms: name -> ``{"weight": w, **params}`` (see :mod:`marl_arms.envs.rewards`)."""
     return {
         "position_error_l2": {"weight": -1.0},
         "position_error_tanh": {"weight": 1.0, "std": 0.02},
@@ -68,7 +68,8 @@ class EnvConfig:
     """Control period (s)."""
     action_mode: str = "delta"
     """``delta``: q += a * max_joint_speed * dt; ``absolute``: a in [-1, 1] maps linearly onto the joint range;
-    ``task``: a = (end-effector twist in the arm's base frame, elbow self-motion), see :mod:`marl_arms.task_space`."""
+    ``task``: a = (end-effector twist in the arm's base frame, elbow self-motion), see
+    :mod:`marl_arms.control.task_space`."""
     max_joint_speed: float = 1.0
     """Largest joint speed of the ``delta`` and ``task`` actions (rad/s): 0.05 rad per step at the default ``dt``."""
     max_ee_speed: float = 0.5
@@ -96,7 +97,7 @@ class EnvConfig:
     track_speed_fraction: float = 0.5
     """Peak joint speed of a trajectory as a share of ``max_joint_speed``."""
     cost_margin: float = 0.01
-    """Safety cost (:mod:`marl_arms.costs`): a step costs when a distance is below D + this margin (m)."""
+    """Safety cost (:mod:`marl_arms.envs.costs`): a step costs when a distance is below D + this margin (m)."""
     cross_margin: float = 0.1
     """Task ``cross``: how far past the shoulders' mid-plane each target lies, and each start on the own side (m)."""
     max_sampling_tries: int = 1000

@@ -1,4 +1,4 @@
-"""Writes ``configs/*.yaml`` from the embedded defaults (``tests/test_configs.py`` checks they stay equal).
+"""Writes ``configs/*.yaml`` from the embedded defaults (``tests/trainers/test_configs.py`` checks they stay equal).
 
     python scripts/write_configs.py
 """

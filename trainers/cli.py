@@ -26,11 +26,11 @@ from pathlib import Path
 import torch
 
 from marl_arms.config import ACTION_MODES, TARGETS, TASKS, EnvConfig
-from marl_arms.controllers import REFERENCES, LoadedController, reference_controller
-from marl_arms.evaluation import format_table
-from marl_arms.gif import render_gif
-from marl_arms.metrics import jsonable
-from marl_arms.referee import evaluate_loaded
+from marl_arms.control.controllers import REFERENCES, LoadedController, reference_controller
+from marl_arms.evaluation.episodes import format_table
+from marl_arms.evaluation.gif import render_gif
+from marl_arms.evaluation.metrics import jsonable
+from marl_arms.evaluation.referee import evaluate_loaded
 from trainers.compare import main as compare_main
 from trainers.config import TrainConfig
 from trainers.export import env_dims, export_onnx, max_abs_difference
@@ -52,7 +52,7 @@ def _eval_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--onnx", metavar="FILE", help="evaluate this exported policy with onnxruntime")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: small batches)")
     p.add_argument("--safety-filter", action="store_true",
-                   help="put the safety filter (marl_arms.safety) between the controller and the env")
+                   help="put the safety filter (marl_arms.safety.filter) between the controller and the env")
     p.add_argument("--safety-margin", type=float, default=0.003,
                    help="clearance the safety filter keeps above D, m (default 0.003)")
     p.add_argument("--kind", choices=sorted([*FACTORIES, *REFERENCES]),

@@ -33,9 +33,9 @@ import numpy as np
 from scipy import stats
 
 from marl_arms.config import TASKS
-from marl_arms.controllers import ik_reference, with_task
-from marl_arms.metrics import jsonable
-from marl_arms.safety import DEFAULT_MARGIN
+from marl_arms.control.controllers import ik_reference, with_task
+from marl_arms.evaluation.metrics import jsonable
+from marl_arms.safety.filter import DEFAULT_MARGIN
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
 from trainers.defaults import default_config
 from trainers.jobs import CURVES, FILTERED, Job, LocalLauncher, RayLauncher, evaluate_both, refresh_curves, run_job

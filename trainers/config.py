@@ -17,11 +17,11 @@ from typing import Any
 import yaml
 from rsl_rl.utils import resolve_callable
 
-from marl_arms.batched_env import check_close_starts, check_training_filter
 from marl_arms.config import EnvConfig
-from marl_arms.residual import check_residual
+from marl_arms.control.residual import check_residual
+from marl_arms.envs.batched_env import check_close_starts, check_training_filter
 from marl_arms.retired import RETIRED_ALGORITHM, RETIRED_TRAIN, drop_retired, drop_retired_env
-from marl_arms.safe_motion import check_safety_filter
+from marl_arms.safety.safe_motion import check_safety_filter
 
 TRAINERS = ("mappo", "ippo", "joint", "mappo_lagrangian", "ippo_lagrangian", "mappo_shield")
 RUNNER_KEYS = {"num_steps_per_env", "save_interval", "obs_groups", "logger", "check_for_nan", "algorithm", "actor",
@@ -60,15 +60,16 @@ class TrainConfig:
     close_start_clearance: float = 0.1
     """Largest inter-arm clearance of a close start (m)."""
     train_safety_filter: bool = False
-    """Shielded training: the safety filter (:mod:`marl_arms.safe_motion`) in the batched env's loop, so no training
-    step goes below D and the policy learns around the filter it is deployed with."""
+    """Shielded training: the safety filter (:mod:`marl_arms.safety.safe_motion`) in the batched env's loop, so no
+    training step goes below D and the policy learns around the filter it is deployed with."""
     safety_filter_margin: float = 0.003
     """Clearance the safety filter keeps above D (m), in training and in the filtered evaluation."""
     safety_filter_weight: float = 0.0
     """Reward weight of the share of motion the in-the-loop filter took away (shared by both agents; e.g. -2)."""
     residual_base: str | None = None
-    """Residual policy learning (:mod:`marl_arms.residual`): the classical controller the agents' actions are added
-    to (``tracker``: :mod:`marl_arms.tracker`), or null (the actions are the env's own). Multi-agent trainers only."""
+    """Residual policy learning (:mod:`marl_arms.control.residual`): the classical controller the agents' actions are
+    added to (``tracker``: :mod:`marl_arms.control.tracker`), or null (the actions are the env's own). Multi-agent
+    trainers only."""
     residual_scale: float = 0.5
     """Weight of the residual action: the env gets ``clip(base + residual_scale · a, -1, 1)``."""
     residual_zero_init: bool = False
@@ -83,7 +84,7 @@ class TrainConfig:
     eval_seed: int = 10_000
     """Seed of the first evaluation episode."""
     eval_safety_filter: bool = True
-    """Also evaluate the policy behind the safety filter (:mod:`marl_arms.safety`); ``eval.json`` gets it as
+    """Also evaluate the policy behind the safety filter (:mod:`marl_arms.safety.filter`); ``eval.json`` gets it as
     ``with_safety_filter``."""
     env: dict[str, Any] = field(default_factory=dict)
     """Environment fields (:class:`marl_arms.config.EnvConfig`)."""

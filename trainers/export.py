@@ -18,8 +18,8 @@ import torch
 from rsl_rl.models import MLPModel
 
 from marl_arms.config import EnvConfig
-from marl_arms.evaluation import Controller
-from marl_arms.simulator import OBS_DIM, STATE_DIM, observation_dim, state_dim
+from marl_arms.envs.simulator import OBS_DIM, STATE_DIM, observation_dim, state_dim
+from marl_arms.evaluation.episodes import Controller
 from trainers.config import TrainConfig
 from trainers.policy import make_controller, trainer_module
 
@@ -127,7 +127,7 @@ def env_dims(config: EnvConfig) -> dict[str, int]:
 def max_abs_difference(actor: MLPModel, trainer: str, path: str | Path, episodes: int = 64, seed: int = 0,
                        obs_size: int = OBS_DIM, state_size: int = STATE_DIM) -> float:
     """Largest |onnxruntime - torch| action over random observations of ``episodes`` envs (a parity check; the
-    observation and state lengths of the env, :func:`marl_arms.simulator.observation_dim` and ``state_dim``)."""
+    observation and state lengths of the env, :func:`marl_arms.envs.simulator.observation_dim` and ``state_dim``)."""
     rng = np.random.default_rng(seed)
     obs, state = rng.normal(size=(episodes, 2, obs_size)), rng.normal(size=(episodes, state_size))
     reference = make_controller(actor, trainer)(obs, state)

@@ -2,8 +2,8 @@
 
 The network maps both targets ``(C1, C2)`` (6 linear inputs, world metres) through 6 hidden ReLU layers of 1,024
 units to both arms' joint angles (14 linear outputs). Training needs no angle labels: the predicted angles go
-through FK (:func:`marl_arms.kinematics.forward_kinematics`, torch, differentiable) and the loss is the distance of
-the resulting end effectors to the targets. Two variants share data, network and budget:
+through FK (:func:`marl_arms.robot.kinematics.forward_kinematics`, torch, differentiable) and the loss is the distance
+of the resulting end effectors to the targets. Two variants share data, network and budget:
 
 ``faithful`` — exactly the paper's loss, per sample
     ``1e5 · (|p1 - C1| + |p2 - C2|) + 1000 · [collision or joint outside Table 1's range]``,
@@ -43,7 +43,7 @@ import torch
 from torch import nn
 
 from marl_arms.config import EnvConfig
-from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
+from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
 from trainers.fk_supervised_data import BatchGeometry, DualArmGeometry, FKDataset, make_dataset
 
 VARIANTS = ("faithful", "improved")

@@ -9,7 +9,7 @@ reachable by colliding configurations or by a different, free solution. ``filter
 collision-free source angles (the environment's own target distribution).
 
 :class:`DualArmGeometry` evaluates a batch of predicted angles against the targets: end-effector distances,
-clearance and self distances (the torch capsule kernel :mod:`marl_arms.segment_distance`, checked against coal in
+clearance and self distances (the torch capsule kernel :mod:`marl_arms.robot.segment_distance`, checked against coal in
 its own tests), joint-limit violations and the paper's accuracy metric (Fig. 7): the mean over arms and samples of
 ``<r̂_achieved, r̂_target>`` where ``r`` is the end effector's radius vector **from its own arm's base origin**
 (the shoulder) — the paper does not say which origin; the shoulder is the one where the metric is meaningful
@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import torch
 
 from marl_arms.config import EnvConfig
-from marl_arms.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, forward_kinematics
-from marl_arms.segment_distance import capsule_distances
+from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, forward_kinematics
+from marl_arms.robot.segment_distance import capsule_distances
 
 
 @dataclass

@@ -33,10 +33,10 @@ from typing import Any
 
 import yaml
 
-from marl_arms.controllers import LoadedController
-from marl_arms.metrics import jsonable
-from marl_arms.referee import evaluate_loaded
-from marl_arms.safety import DEFAULT_MARGIN
+from marl_arms.control.controllers import LoadedController
+from marl_arms.evaluation.metrics import jsonable
+from marl_arms.evaluation.referee import evaluate_loaded
+from marl_arms.safety.filter import DEFAULT_MARGIN
 from trainers.config import TrainConfig
 from trainers.loading import load_controller
 from trainers.runner import atomic_write_text, latest_checkpoint

@@ -13,8 +13,8 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from marl_arms.batched_env import BatchedDualArmEnv
-from marl_arms.rsl_rl_env import JointVecEnv
+from marl_arms.envs.batched_env import BatchedDualArmEnv
+from trainers.rsl_rl_env import JointVecEnv
 
 
 def make_vec_env(env: BatchedDualArmEnv) -> JointVecEnv:

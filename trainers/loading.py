@@ -1,6 +1,6 @@
 """Loading trained controllers for the evaluation: rsl-rl runs, ONNX exports and the paper's supervised network.
 
-Every factory returns a :class:`marl_arms.controllers.LoadedController`. Factories live in :data:`FACTORIES`
+Every factory returns a :class:`marl_arms.control.controllers.LoadedController`. Factories live in :data:`FACTORIES`
 (:func:`register_factory` adds one), so new kinds join the CLI and the comparison without changes there.
 
 Loading is safe: checkpoints go through ``torch.load(weights_only=True)``; a file with pickled code, a truncated
@@ -15,8 +15,8 @@ from pathlib import Path
 import torch
 
 from marl_arms.config import EnvConfig
-from marl_arms.controllers import LoadedController, one_shot_controller, with_task
-from marl_arms.simulator import observation_dim, state_dim
+from marl_arms.control.controllers import LoadedController, one_shot_controller, with_task
+from marl_arms.envs.simulator import observation_dim, state_dim
 from trainers.export import onnx_controller, read_metadata
 from trainers.fk_supervised import MODEL_FORMAT, load_fk_policy
 from trainers.policy import deployed, load_run, make_controller

@@ -13,16 +13,16 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from marl_arms.batched_env import BatchedDualArmEnv
-from marl_arms.evaluation import Controller
-from marl_arms.rsl_rl_env import MultiAgentVecEnv, multi_agent_vec_env
+from marl_arms.envs.batched_env import BatchedDualArmEnv
+from marl_arms.evaluation.episodes import Controller
+from trainers.rsl_rl_env import MultiAgentVecEnv, multi_agent_vec_env
 
 CRITIC = "global"
 
 
 def make_vec_env(env: BatchedDualArmEnv, residual: tuple[Controller, float] | None = None) -> MultiAgentVecEnv:
     """The rsl-rl view of ``env`` for this trainer. ``residual = (base, scale)``: actions
-    are residuals on ``base`` (:class:`marl_arms.rsl_rl_env.ResidualVecEnv`)."""
+    are residuals on ``base`` (:class:`trainers.rsl_rl_env.ResidualVecEnv`)."""
     return multi_agent_vec_env(env, CRITIC, residual)
 
 

@@ -1,6 +1,6 @@
 """MAPPO-Lagrangian: MAPPO's actors and centralised critic, plus a centralised cost critic and a learned λ.
 
-The env side is MAPPO's (:class:`marl_arms.rsl_rl_env.MultiAgentVecEnv` with the global-state critic; it reports the
+The env side is MAPPO's (:class:`trainers.rsl_rl_env.MultiAgentVecEnv` with the global-state critic; it reports the
 shared safety cost in ``extras["costs"]``); the algorithm is :class:`trainers.ppo_lagrangian.PPOLagrangian`.
 """
 

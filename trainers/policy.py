@@ -12,9 +12,9 @@ from rsl_rl.models import MLPModel
 from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
-from marl_arms.evaluation import Controller
-from marl_arms.residual import base_controller, residual_controller
-from marl_arms.simulator import observation_dim, state_dim
+from marl_arms.control.residual import base_controller, residual_controller
+from marl_arms.envs.simulator import observation_dim, state_dim
+from marl_arms.evaluation.episodes import Controller
 from trainers.config import TrainConfig
 from trainers.runner import latest_checkpoint, safe_load_checkpoint
 
@@ -40,7 +40,7 @@ def build_actor(config: TrainConfig) -> MLPModel:
 
 
 def make_controller(actor: MLPModel, trainer: str, device: str = "cpu") -> Controller:
-    """Deterministic controller (the actor's mean) for :func:`marl_arms.evaluation.evaluate`."""
+    """Deterministic controller (the actor's mean) for :func:`marl_arms.evaluation.episodes.evaluate`."""
     module = trainer_module(trainer)
     actor = actor.to(device).eval()
 
@@ -55,7 +55,8 @@ def make_controller(actor: MLPModel, trainer: str, device: str = "cpu") -> Contr
 
 def deployed(controller: Controller, config: TrainConfig) -> Controller:
     """The controller a run deploys: the actor's, or with ``residual_base`` the classical controller plus the actor's
-    residual (:func:`marl_arms.residual.residual_controller`, a fresh base per call: one stream of episodes each)."""
+    residual (:func:`marl_arms.control.residual.residual_controller`, a fresh base per call: one stream of episodes
+    each)."""
     if config.residual_base is None:
         return controller
     return residual_controller(base_controller(config.residual_base, config.env_config()), controller,

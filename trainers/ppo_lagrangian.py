@@ -3,7 +3,7 @@
 MAPPO-Lagrangian (Gu et al., "Safe multi-agent reinforcement learning for multi-robot control", Artificial
 Intelligence 2023) for this project's agent-row batches (``class_name: trainers.ppo_lagrangian:PPOLagrangian``):
 
-* **cost**: every env-step's shared safety cost ``c_t`` (``extras["costs"]``, :mod:`marl_arms.costs`: 1 when a
+* **cost**: every env-step's shared safety cost ``c_t`` (``extras["costs"]``, :mod:`marl_arms.envs.costs`: 1 when a
   distance is below D + ``cost_margin``, or with ``env.cost_shape: hinge`` a ramp from 0 there to 1 at D), the same
   value for both agents of an env;
 * **cost critic**: a copy of the critic made at construction (same inputs: the centralised state under MAPPO, the

@@ -6,7 +6,7 @@ its own: the penalty is a reward like any other, traded against accuracy. Shield
 signal (``class_name: trainers.ppo_shield:PPOShieldDistillation``), in the spirit of DAgger (Ross et al., 2011):
 
 * **targets**: at every rollout step, the filter is asked what it would make of the actor's *mean* action (the
-  deterministic policy that is deployed) at the current state (:meth:`marl_arms.rsl_rl_env.MultiAgentVecEnv.shield`,
+  deterministic policy that is deployed) at the current state (:meth:`trainers.rsl_rl_env.MultiAgentVecEnv.shield`,
   nothing is stepped; the env then steps the sampled action through the same filter as before). Where it changes the
   mean, the filtered action is stored as the row's target (with task-space actions, the task-space action that asks
   for the filter's joint step);
@@ -34,7 +34,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from marl_arms.safe_motion import check_safety_filter
+from marl_arms.safety.safe_motion import check_safety_filter
 from trainers.checks import check_number
 from trainers.ppo import PPO, IndexSelectRolloutStorage, gather_rows
 
@@ -91,9 +91,10 @@ class PPOShieldDistillation(PPO):
         shield_margin: Clearance above D the targets keep (m); None: the in-the-loop filter's margin. A larger one
             teaches the policy a buffer that its own imitation error cannot use up.
         shield_margin_fast: Clearance above D the targets keep when the actor's mean action asks for full speed (m):
-            the margin then grows linearly from ``shield_margin`` at rest (:func:`marl_arms.safe_motion.speed_margin`),
-            so the buffer is widest where a step sweeps the links farthest and narrow where the arms settle at close
-            targets. None (default): ``shield_margin`` at every speed.
+            the margin then grows linearly from ``shield_margin`` at rest
+            (:func:`marl_arms.safety.safe_motion.speed_margin`), so the buffer is widest where a step sweeps the links
+            farthest and narrow where the arms settle at close targets. None (default): ``shield_margin`` at every
+            speed.
         **kwargs: rsl-rl ``PPO`` arguments.
     """
 

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import torch
 
-from marl_arms.metrics import jsonable
-from marl_arms.referee import evaluate_loaded
+from marl_arms.evaluation.metrics import jsonable
+from marl_arms.evaluation.referee import evaluate_loaded
 from trainers.export import export_onnx
 from trainers.loading import load_controller
 from trainers.policy import load_run, resolve_checkpoint

@@ -16,11 +16,11 @@ import numpy as np
 import torch
 import yaml
 
-from marl_arms.batched_env import BatchedDualArmEnv, reuse_freed_memory
-from marl_arms.evaluation import evaluate, format_table
-from marl_arms.metrics import jsonable
-from marl_arms.residual import base_controller
-from marl_arms.safety import evaluate_with_filter
+from marl_arms.control.residual import base_controller
+from marl_arms.envs.batched_env import BatchedDualArmEnv, reuse_freed_memory
+from marl_arms.evaluation.episodes import evaluate, format_table
+from marl_arms.evaluation.metrics import jsonable
+from marl_arms.safety.filter import evaluate_with_filter
 from trainers.config import TrainConfig
 from trainers.models import zero_action_head
 from trainers.policy import deployed, make_controller, trainer_module
@@ -238,7 +238,7 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evalua
     print("[marl_arms] the policy alone, coal ParallelEnv:\n" + format_table(metrics), flush=True)
     if filtered is not None:
         metrics["with_safety_filter"] = filtered
-        how = "it was trained with" if config.train_safety_filter else "(marl_arms.safety)"
+        how = "it was trained with" if config.train_safety_filter else "(marl_arms.safety.filter)"
         print(f"[marl_arms] the policy behind the safety filter {how}:\n" + format_table(filtered), flush=True)
     atomic_write_text(json.dumps(jsonable(metrics), indent=2, allow_nan=False), run_dir / "eval.json")
     return metrics

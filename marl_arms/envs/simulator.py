@@ -1,0 +1,466 @@
+"""The dual-arm simulation of one environment in numpy: state, transition, episode sampling (ρ0).
+
+This is the physics part behind :class:`marl_arms.envs.parallel_env.DualArmParallelEnv`, kept free of the PettingZoo
+API. An episode is fully described by an :class:`Episode`: the start configuration and the joint configuration that
+generates the target at every step (constant for ``reach``), so the batched env can be started from the same one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+import torch
+
+from marl_arms.backend import Array
+from marl_arms.config import STATIC_TASKS, EnvConfig
+from marl_arms.control.task_space import TaskSpaceMap
+from marl_arms.envs.fast_rewards import CompiledRewardTerms
+from marl_arms.envs.rewards import RewardTerms, StepQuantities
+from marl_arms.envs.tasks import (
+    mid_plane,
+    on_side,
+    past_mid_plane,
+    trajectory_from_uniform,
+    trajectory_q,
+    uniform_configs,
+)
+from marl_arms.robot.collision import CoalCollisionChecker
+from marl_arms.robot.fast_fk import DualArmFK
+from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
+from marl_arms.robot.orientation import rotation_error
+
+AFFINE_OBS_DIM = 34
+"""Observation slots that are an affine map of the state (see :func:`observation_map`)."""
+OBS_DIM = 38
+STATE_DIM = 37
+FINE_ERROR_RADIUS = 0.01
+"""Radius of the magnified own error (m): observation slots 34-36 hold ``e / max(|e|, r)``."""
+SIDE_BATCH = 64
+"""Configurations one round of the per-arm side sampling of the ``cross`` task draws."""
+NEAR_CONTACT_SCALE = 0.02
+"""Width of the magnified clearance (m): observation slot 37 holds ``clip((clearance - D) / w, -1, 1)``."""
+POSE_SLOTS = 6
+"""Extra slots of ``target: pose``: the observation's 38-43 (own rotation error in the own base frame, then magnified),
+the state's 37-42 (both arms' rotation errors, world frame)."""
+FINE_ORIENT_RADIUS = 0.05
+"""Radius of the magnified rotation error (rad): observation slots 41-43 hold ``e / max(|e|, r)``."""
+
+
+JOINT_MOTION_SLOTS = 14
+"""Extra slots of ``observe_joint_motion``, after the pose slots: the observation's own then the other arm's joint
+velocities over the last step (rad/s), the state's arm 0's then arm 1's."""
+
+
+def joint_motion_slots(config: EnvConfig) -> tuple[int, int]:
+    """Where the ``observe_joint_motion`` slots start: ``(in the observation, in the state)``."""
+    pose = POSE_SLOTS if config.target == "pose" else 0
+    return OBS_DIM + pose, STATE_DIM + pose
+
+
+def observation_dim(config: EnvConfig) -> int:
+    """Length of an agent's observation: 38, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``."""
+    return joint_motion_slots(config)[0] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0)
+
+
+def state_dim(config: EnvConfig) -> int:
+    """Length of the global state: 37, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``."""
+    return joint_motion_slots(config)[1] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0)
+
+
+def _observation_index() -> np.ndarray:
+    """Where each affine observation slot of each agent is read from the state vector. Shape: (2, 34)."""
+    index = np.zeros((2, AFFINE_OBS_DIM), dtype=np.int64)
+    for i, j in ((0, 1), (1, 0)):
+        index[i] = np.concatenate([
+            np.arange(7) + 7 * i, np.arange(7) + 7 * j,  # joints
+            np.arange(3) + 14 + 3 * i, np.arange(3) + 14 + 3 * j,  # targets
+            np.arange(3) + 20 + 3 * i, np.arange(3) + 26 + 3 * i,  # own end effector, own error
+            np.arange(3) + 20 + 3 * j, [32, 33],  # other end effector, clearance, time left
+            np.arange(3) + 34,  # separation direction (towards the other arm)
+        ])
+    return index
+
+
+OBSERVATION_INDEX = _observation_index()
+"""Where agent i's observation slots come from in the global state (world frame): ``state[OBSERVATION_INDEX[i]]``."""
+
+POSITION_SLOTS = (14, 17, 20, 26)
+"""First index of each 3-D point of an observation (targets, own and other end effector)."""
+ERROR_SLOT = 23
+"""First index of the own error target - end effector in an observation."""
+VECTOR_SLOTS = (ERROR_SLOT,)
+"""First index of each 3-D direction of an observation (the own error)."""
+CLEARANCE_SLOT = 29
+"""Index of the signed inter-arm clearance in an observation."""
+SEPARATION_SLOT = 31
+"""First index of the separation direction; the state holds it from arm 0 to arm 1, so arm 1 sees it reversed."""
+
+
+def observation_map(base_poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Agent observations as an affine map of the global state: ``obs[i] = matrix[i] @ state + offset[i]``.
+
+    The map gathers :data:`OBSERVATION_INDEX` and expresses every point and direction in arm i's own base frame
+    (``R_i^T (p - t_i)`` and ``R_i^T e``), so that reaching looks the same to both arms whatever the layout; the
+    separation direction is turned to point from arm i towards the other arm.
+
+    Args:
+        base_poses: Base poses of the two arms in the world. Shape: (2, 4, 4).
+
+    Returns:
+        ``(matrix, offset)``. Shapes: (2, 34, 37), (2, 34).
+    """
+    matrix, offset = np.zeros((2, AFFINE_OBS_DIM, STATE_DIM)), np.zeros((2, AFFINE_OBS_DIM))
+    for i in range(2):
+        matrix[i, np.arange(AFFINE_OBS_DIM), OBSERVATION_INDEX[i]] = 1.0
+        rot_t = base_poses[i, :3, :3].T
+        for slot in POSITION_SLOTS + VECTOR_SLOTS:
+            rows = slice(slot, slot + 3)
+            matrix[i, rows] = 0.0
+            matrix[i, rows][:, OBSERVATION_INDEX[i, rows]] = rot_t  # a view: rows of slot, columns of its source
+            if slot in POSITION_SLOTS:
+                offset[i, rows] = -rot_t @ base_poses[i, :3, 3]
+        rows = slice(SEPARATION_SLOT, SEPARATION_SLOT + 3)  # towards the other arm
+        matrix[i, rows] = 0.0
+        matrix[i, rows][:, OBSERVATION_INDEX[i, rows]] = rot_t if i == 0 else -rot_t
+    return matrix, offset
+
+
+def fine_error(error: Array, radius: float = FINE_ERROR_RADIUS) -> Array:
+    """The own error magnified near the target: ``e / max(|e|, radius)`` — ``e / radius`` within ``radius`` of the
+    target, the unit direction beyond (numpy or torch). Keeps millimetres visible after observation normalisation.
+
+    Args:
+        error: Error vectors target - end effector (m). Shape: (..., 3).
+
+    Returns:
+        Shape: (..., 3), entries in [-1, 1].
+    """
+    norm = ((error * error).sum(-1) ** 0.5)[..., None]
+    return error / norm.clip(min=radius)
+
+
+def near_contact(clearance: Array, threshold: float, scale: float = NEAR_CONTACT_SCALE) -> Array:
+    """The clearance magnified near the collision threshold: ``clip((clearance - D) / scale, -1, 1)`` (numpy or
+    torch): -1 at ``scale`` inside D, 0 at D, 1 from ``scale`` beyond D on. Keeps millimetres of clearance visible
+    after observation normalisation, where the raw clearance (spread over decimetres) hides them.
+
+    Args:
+        clearance: Signed inter-arm clearance (m). Shape: (...,).
+        threshold: The collision threshold D (m).
+        scale: Width of the linear zone (m).
+
+    Returns:
+        Shape: (...,), entries in [-1, 1].
+    """
+    return ((clearance - threshold) / scale).clip(-1.0, 1.0)
+
+
+@numba.njit(cache=True)
+def _advance(q, action, delta_mode, scale, mid, half_range, lo, hi, out_q, out_dq, out_clipped):  # pragma: no cover
+    """Compiled :meth:`DualArmSim.next_q`: writes the new q, Δq and per-arm clip counts."""
+    for arm in range(q.shape[0]):
+        count = 0
+        for j in range(q.shape[1]):
+            a = min(max(action[arm, j], -1.0), 1.0)
+            raw = q[arm, j] + a * scale if delta_mode else mid[j] + a * half_range[j]
+            new = min(max(raw, lo[j]), hi[j])
+            count += new != raw
+            out_q[arm, j] = new
+            out_dq[arm, j] = new - q[arm, j]
+        out_clipped[arm] = count
+
+
+@numba.njit(cache=True)
+def _views(q, frames, target, target_next, clearance, time_left, separation, ee, pos_error, state):  # pragma: no cover
+    """Compiled end effectors, position errors (to ``target``) and the global state (with ``target_next``)."""
+    for arm in range(2):
+        acc = 0.0
+        for k in range(3):
+            ee[arm, k] = frames[arm, 7, k, 3]
+            diff = target[arm, k] - ee[arm, k]
+            acc += diff * diff
+            state[14 + 3 * arm + k] = target_next[arm, k]
+            state[20 + 3 * arm + k] = ee[arm, k]
+            state[26 + 3 * arm + k] = target_next[arm, k] - ee[arm, k]
+        pos_error[arm] = np.sqrt(acc)
+        for j in range(7):
+            state[7 * arm + j] = q[arm, j]
+    state[32] = clearance
+    state[33] = time_left
+    for k in range(3):
+        state[34 + k] = separation[k]
+
+
+@numba.njit(cache=True)
+def _observe(matrix, offset, state, error_slot, radius, clearance_slot, threshold, contact_scale,
+             out):  # pragma: no cover - compiled
+    """Compiled :meth:`DualArmSim.observations`: the affine map, :func:`fine_error` and :func:`near_contact`,
+    into ``out`` (2, 38)."""
+    for i in range(2):
+        for r in range(matrix.shape[1]):
+            acc = offset[i, r]
+            for c in range(matrix.shape[2]):
+                acc += matrix[i, r, c] * state[c]
+            out[i, r] = acc
+        e0, e1, e2 = out[i, error_slot], out[i, error_slot + 1], out[i, error_slot + 2]
+        scale = max(math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), radius)
+        base = matrix.shape[1]
+        out[i, base], out[i, base + 1], out[i, base + 2] = e0 / scale, e1 / scale, e2 / scale
+        out[i, base + 3] = min(max((out[i, clearance_slot] - threshold) / contact_scale, -1.0), 1.0)
+
+
+@dataclass
+class Episode:
+    """Initial state and targets of one episode.
+
+    Attributes:
+        q0: Start joint angles of both arms (rad). Shape: (2, 7).
+        target_q: Joint angles generating the target of each step ``t = 0..max_steps``; the target to reach at step
+            ``t`` is ``FK(target_q[t])``. Shape: (max_steps + 1, 2, 7).
+    """
+
+    q0: np.ndarray
+    target_q: np.ndarray
+
+
+@dataclass
+class StepResult:
+    """Quantities of one transition (numpy, per arm on the leading axis of size 2)."""
+
+    reward: np.ndarray
+    terms: np.ndarray
+    """Weighted value of each reward term. Shape: (num_terms, 2)."""
+    pos_error: np.ndarray
+    clearance: float
+    self_distance: np.ndarray
+    clipped: np.ndarray
+
+
+class DualArmSim:
+    """Two 7-DOF arms, their targets and the coal distance model.
+
+    Args:
+        config: A validated environment config.
+    """
+
+    def __init__(self, config: EnvConfig) -> None:
+        self.config = config
+        self.base_poses = config.resolved_base_poses()
+        self.fk = DualArmFK(self.base_poses)
+        self.checker = CoalCollisionChecker(config.link_radii)
+        self.q = np.zeros((2, NUM_JOINTS))
+        self.joint_velocity = np.zeros((2, NUM_JOINTS))
+        """Joint velocities over the last step, ``(q_t - q_{t-1}) / dt`` (rad/s; 0 after a reset). Shape: (2, 7)."""
+        self.t = 0
+        self.episode: Episode | None = None
+        self.target_pos = np.zeros((config.max_steps + 1, 2, 3))
+        self.ee_pos = np.zeros((2, 3))
+        self.pos_error = np.zeros(2)
+        self.clearance = 0.0
+        self.separation = np.zeros(3)
+        """Unit vector from arm 0's closest link point to arm 1's (world). Shape: (3,)."""
+        self.self_distance = np.zeros(2)
+        self.rewards = RewardTerms(config.rewards)
+        self._compiled_rewards = CompiledRewardTerms(self.rewards) if CompiledRewardTerms.supports(self.rewards) \
+            else None
+        self._clearance2 = np.zeros(2)
+        self._delta = config.action_mode in ("delta", "task")
+        self._task_space = TaskSpaceMap(config, torch.as_tensor(self.base_poses)) if config.action_mode == "task" \
+            else None
+        self._scale = config.max_joint_speed * config.dt
+        self._half_range = 0.5 * (JOINT_UPPER - JOINT_LOWER)
+        self._mid = 0.5 * (JOINT_UPPER + JOINT_LOWER)
+        self._obs_matrix, self._obs_offset = observation_map(self.base_poses)
+        self._pose = config.target == "pose"
+        self.target_rot = np.zeros((config.max_steps + 1, 2, 3, 3))
+        self.orient_error = np.zeros(2)
+        """Geodesic angle of each hand to its target rotation (rad; zeros with position targets). Shape: (2,)."""
+        self._mid_plane = mid_plane(self.base_poses)
+
+    # ------------------------------------------------------------------ distances
+    def geometry(self, q: np.ndarray) -> tuple[float, float, float]:
+        """Moves the arms to ``q`` (shape (2, 7)) and returns ``(clearance, self distance arm 0, arm 1)`` (m)."""
+        self._place(q)
+        return self.checker.clearance_and_self()
+
+    def _place(self, q: np.ndarray) -> None:
+        """Moves the kinematics and the coal capsules to ``q`` (shape (2, 7))."""
+        self.fk.update(q)
+        self.checker.set_poses(self.fk.rotations, self.fk.centres)
+
+    def _measure(self, q: np.ndarray) -> None:
+        """Moves the arms to ``q`` (shape (2, 7)) and stores the clearance, self distances and separation direction."""
+        self._place(q)
+        self.clearance, s0, s1, self.separation = self.checker.clearance_self_and_direction()
+        self.self_distance = np.array([s0, s1])
+
+    def configuration_is_free(self, q: np.ndarray) -> bool:
+        """True when ``q`` (shape (2, 7)) has clearance and both self distances >= D."""
+        d = self.config.collision_threshold
+        clearance, s0, s1 = self.geometry(q)
+        return clearance >= d and s0 >= d and s1 >= d
+
+    # ------------------------------------------------------------------ episodes
+    def _sample_free(self, rng: np.random.Generator, draw) -> np.ndarray:
+        for _ in range(self.config.max_sampling_tries):
+            candidate = draw()
+            if all(self.configuration_is_free(q) for q in candidate.reshape(-1, 2, NUM_JOINTS)):
+                return candidate
+        raise RuntimeError(
+            f"no collision-free sample in max_sampling_tries={self.config.max_sampling_tries} tries; "
+            "the layout, link_radii or collision_threshold leave too little free space"
+        )
+
+    def _draw_sided(self, rng: np.random.Generator, beyond: bool) -> np.ndarray:
+        """Per arm, a uniform configuration whose end effector is past the mid-plane (``beyond``) or on the own side
+        (task ``cross``, see :mod:`marl_arms.envs.tasks`). Shape: (2, 7)."""
+        out, need = np.empty((2, NUM_JOINTS)), np.ones(2, dtype=bool)
+        for _ in range(self.config.max_sampling_tries):
+            q = uniform_configs(rng.random((SIDE_BATCH, 2, NUM_JOINTS)))
+            past = past_mid_plane(forward_kinematics(q, self.base_poses)[..., -1, :3, 3], *self._mid_plane)
+            ok = on_side(past, self.config.cross_margin, beyond) & need
+            for arm in np.flatnonzero(ok.any(0)):
+                out[arm] = q[np.argmax(ok[:, arm]), arm]
+            need &= ~ok.any(0)
+            if not need.any():
+                return out
+        raise RuntimeError(f"no configuration of arm(s) {np.flatnonzero(need).tolist()} with the end effector "
+                           f"{'past' if beyond else 'on the own side of'} the mid-plane by cross_margin="
+                           f"{self.config.cross_margin} m in max_sampling_tries={self.config.max_sampling_tries} "
+                           f"rounds")
+
+    def sample_episode(self, rng: np.random.Generator) -> Episode:
+        """Draws a collision-free episode for the configured task."""
+        c = self.config
+        if c.task in STATIC_TASKS:
+            if c.task == "reach":
+                draw_target = draw_start = lambda: uniform_configs(rng.random((2, NUM_JOINTS)))  # noqa: E731
+            else:
+                draw_target, draw_start = (lambda: self._draw_sided(rng, True)), (lambda: self._draw_sided(rng, False))
+            target = self._sample_free(rng, draw_target)
+            q0 = self._sample_free(rng, draw_start)
+            return Episode(q0, np.repeat(target[None], c.max_steps + 1, axis=0))
+        times = np.arange(c.max_steps + 1) * c.dt
+        peak = c.track_speed_fraction * c.max_joint_speed
+
+        def draw() -> np.ndarray:
+            params = trajectory_from_uniform(rng.random((4, 2, NUM_JOINTS)), c.track_max_amplitude, peak)
+            return trajectory_q(params, times)
+
+        target_q = self._sample_free(rng, draw)
+        return Episode(target_q[0].copy(), target_q)
+
+    def reset(self, episode: Episode) -> None:
+        """Starts ``episode``."""
+        self.episode = episode
+        self.t = 0
+        self.q = np.array(episode.q0, dtype=np.float64)
+        self.joint_velocity = np.zeros((2, NUM_JOINTS))
+        unique = episode.target_q[:1] if self.config.task in STATIC_TASKS else episode.target_q
+        tips = forward_kinematics(unique, self.base_poses)[..., -1, :, :]
+        tips = np.broadcast_to(tips, (len(episode.target_q), *tips.shape[1:]))
+        self.target_pos = tips[..., :3, 3]
+        self.target_euler = euler_zyx(tips[..., :3, :3])
+        self.target_rot = tips[..., :3, :3]
+        self._measure(self.q)
+        self._refresh()
+
+    # ------------------------------------------------------------------ transition
+    def next_q(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The transition's joint update.
+
+        ``a`` is clipped to [-1, 1]; ``delta``: ``q + a · max_joint_speed · dt``, ``absolute``:
+        ``mid + a · half_range``, ``task``: the ``delta`` action of :mod:`marl_arms.control.task_space`; then clipped to
+        the joint limits.
+
+        Args:
+            action: Actions of both arms. Shape: (2, 7).
+
+        Returns:
+            ``(new q, Δq, number of joints clipped per arm)``, shapes (2, 7), (2, 7), (2,).
+        """
+        q, dq, clipped = np.empty((2, NUM_JOINTS)), np.empty((2, NUM_JOINTS)), np.empty(2, dtype=np.int64)
+        if self._task_space is not None:
+            action = self._task_space.joint_actions(torch.as_tensor(self.q), torch.as_tensor(action)).numpy()
+        _advance(self.q, action, self._delta, self._scale, self._mid, self._half_range, JOINT_LOWER, JOINT_UPPER,
+                 q, dq, clipped)
+        return q, dq, clipped
+
+    def step(self, action: np.ndarray) -> StepResult:
+        """Applies ``action`` (shape (2, 7)) and returns the transition's quantities."""
+        q, dq, clipped = self.next_q(action)
+        self.q, self.joint_velocity = q, dq / self.config.dt
+        self.t += 1
+        prev_clearance = self.clearance
+        self._measure(q)
+        pos_error = self._refresh()
+        reward, terms = self._rewards(pos_error, dq, prev_clearance, self.orient_error)
+        return StepResult(reward, terms, pos_error, self.clearance, self.self_distance, clipped)
+
+    def _rewards(self, pos_error: np.ndarray, dq: np.ndarray, prev_clearance: float, orient_error: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """The configured reward terms (compiled when every term has a compiled twin)."""
+        d = self.config.collision_threshold
+        if self._compiled_rewards is not None:
+            return self._compiled_rewards(pos_error, dq, self.clearance, prev_clearance, self.self_distance, d,
+                                          orient_error, self.q)
+        self._clearance2.fill(self.clearance)
+        quantities = StepQuantities(pos_error, dq, self._clearance2, np.full(2, prev_clearance), self.self_distance, d,
+                                    orient_error, self.q)
+        reward, terms = self.rewards(quantities)
+        return reward, np.array(terms).reshape(len(terms), 2)
+
+    def _refresh(self) -> np.ndarray:
+        """Recomputes end effectors, the global state and the errors to this step's target (returned, (2,))."""
+        self.ee_pos, self.pos_error = np.empty((2, 3)), np.empty(2)
+        self._state = np.empty(state_dim(self.config))
+        _views(self.q, self.fk.frames, self.target_pos[self.t], self.current_target(), self.clearance,
+               1.0 - self.t / self.config.max_steps, self.separation, self.ee_pos, self.pos_error, self._state)
+        if self._pose:
+            hand = self.fk.frames[:, NUM_JOINTS, :3, :3]
+            now = rotation_error(self.target_rot[self.t], hand)
+            self.orient_error = np.sqrt((now * now).sum(-1))
+            upcoming = now if self.config.task in STATIC_TASKS else rotation_error(
+                self.target_rot[min(self.t + 1, self.config.max_steps)], hand)
+            self._state[STATE_DIM:STATE_DIM + POSE_SLOTS] = upcoming.reshape(-1)
+        if self.config.observe_joint_motion:
+            start = joint_motion_slots(self.config)[1]
+            self._state[start:start + JOINT_MOTION_SLOTS] = self.joint_velocity.reshape(-1)
+        return self.pos_error
+
+    # ------------------------------------------------------------------ views
+    def current_target(self) -> np.ndarray:
+        """The target l_{t+1} the arms must reach at the next step (world, m). Shape: (2, 3)."""
+        return self.target_pos[min(self.t + 1, self.config.max_steps)]
+
+    def observations(self) -> np.ndarray:
+        """Per-agent observations (see the env card): an affine map of :meth:`state`, the fine error and the
+        near-contact clearance.
+
+        Returns:
+            Shape: (2, 38), plus the rotation errors (6) with ``target: pose``, plus the joint velocities (14) with
+            ``observe_joint_motion``.
+        """
+        out = np.empty((2, observation_dim(self.config)))
+        _observe(self._obs_matrix, self._obs_offset, self._state, ERROR_SLOT, FINE_ERROR_RADIUS, CLEARANCE_SLOT,
+                 self.config.collision_threshold, NEAR_CONTACT_SCALE, out)
+        if self._pose:
+            local = self._to_base(self._state[STATE_DIM:STATE_DIM + POSE_SLOTS])
+            out[:, OBS_DIM:OBS_DIM + 3] = local
+            out[:, OBS_DIM + 3:OBS_DIM + POSE_SLOTS] = fine_error(local, FINE_ORIENT_RADIUS)
+        if self.config.observe_joint_motion:  # own joints' velocities, then the other arm's
+            obs_start, state_start = joint_motion_slots(self.config)
+            velocity = self._state[state_start:state_start + JOINT_MOTION_SLOTS].reshape(2, NUM_JOINTS)
+            out[:, obs_start:obs_start + JOINT_MOTION_SLOTS] = np.concatenate([velocity, velocity[::-1]], 1)
+        return out
+
+    def _to_base(self, world: np.ndarray) -> np.ndarray:
+        """Each arm's world direction (flat, arm-major: shape (6,)) in its own base frame. Shape: (2, 3)."""
+        return np.einsum("aji,aj->ai", self.base_poses[:, :3, :3], world.reshape(2, 3))
+
+    def state(self) -> np.ndarray:
+        """The global state for a centralised critic (see the env card). Shape: (:func:`state_dim`,)."""
+        return self._state.copy()

@@ -1,0 +1,163 @@
+"""Evaluation of a controller on the batched env: the coal evaluation's metrics on 10-100x more episodes per minute.
+
+The coal ParallelEnv (:mod:`marl_arms.evaluation.episodes`) is the referee: every result table is its. But a contact
+rate of 1e-4 per episode is a count of about one in its 10,000 episodes, mostly noise, and the referee needs ~25 s per
+1,000 episodes on this project's CPU. :class:`~marl_arms.envs.batched_env.BatchedDualArmEnv` is the same environment
+(transitions proved equal to the ParallelEnv's, float64 to 1e-9) stepped as tensors, so the same controller can be
+run on 100,000 or 1,000,000 episodes in minutes, and a rare event's rate measured with an interval that says
+something (:func:`marl_arms.evaluation.metrics.binomial_upper_bound`).
+
+The episodes are the batched env's own draws from ρ0 (the distribution of the ParallelEnv's, not its episodes: batch
+``k`` of ``batch_size`` envs is drawn from the env's generator seeded ``seed + k``), so the figures agree with the
+referee's in distribution, not episode by episode. With ``referee_episodes`` the batched env plays the referee's own
+episodes instead (the ParallelEnv's draws at seeds ``seed, seed + 1, ...``, started with
+:meth:`~marl_arms.envs.batched_env.BatchedDualArmEnv.reset_to`) and gives its records, to float rounding
+(``tests/evaluation/test_batched_evaluation.py``), in a fraction of its time. Every metric is
+:func:`marl_arms.evaluation.episodes.summarise`'s, from the same :class:`~marl_arms.evaluation.episodes.EpisodeRecord`,
+plus the contact counts and their upper bounds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import torch
+
+from marl_arms.config import EnvConfig
+from marl_arms.envs.batched_env import BatchedDualArmEnv
+from marl_arms.envs.parallel_env import DualArmParallelEnv
+from marl_arms.envs.simulator import Episode
+from marl_arms.evaluation.episodes import Controller, EpisodeRecord, concat_records, new_record, summarise
+from marl_arms.evaluation.metrics import binomial_upper_bound, paper_accuracy
+
+
+def _numpy(x: torch.Tensor) -> np.ndarray:
+    return x.detach().to("cpu", torch.float64).numpy()
+
+
+def _record_distances(rec: EpisodeRecord, clearance: torch.Tensor, self_distance: torch.Tensor, d: float) -> None:
+    """Folds one step's inter-arm clearance (N,) and self distances (N, 2) into the record."""
+    clearance = _numpy(clearance)
+    rec.min_clearance = np.minimum(rec.min_clearance, clearance)
+    rec.collided |= clearance < d
+    rec.self_collided |= _numpy(self_distance) < d
+
+
+def _record_step(rec: EpisodeRecord, info: dict, q: torch.Tensor, ee: torch.Tensor, target: torch.Tensor,
+                 origins: np.ndarray, t: int, d: float) -> None:
+    """Folds step ``t``'s ``info`` and the joints (N, 2, 7), hands and targets (N, 2, 3) after it into the record,
+    as :mod:`marl_arms.evaluation.episodes` does for the ParallelEnv."""
+    err = _numpy(info["pos_error"])
+    rec.final_error = err
+    rec.squared_error_sum += err**2
+    rec.max_error = np.maximum(rec.max_error, err)
+    rec.cost += _numpy(info["cost"])
+    if "orient_error" in info:
+        rec.final_orient = _numpy(info["orient_error"])
+        rec.squared_orient_sum += rec.final_orient**2
+    reached = np.isnan(rec.steps_to_5mm) & (err < 0.005)
+    rec.steps_to_5mm[reached] = t
+    rec.accuracy = paper_accuracy(_numpy(ee), _numpy(target), origins)
+    rec.clips += _numpy(info["joints_clipped"])
+    q = _numpy(q)
+    rec.motion += np.abs(q - rec.last_q).sum(-1)
+    rec.last_q = q
+    _record_distances(rec, info["clearance"], info["self_distance"], d)
+
+
+def play(controller: Controller, env: BatchedDualArmEnv) -> Iterator[tuple[int, dict, torch.Tensor, torch.Tensor,
+                                                                         torch.Tensor]]:
+    """Steps the episodes ``env`` has just started (all envs at step 0) to their end under ``controller``.
+
+    Args:
+        controller: ``controller(obs (N, 2, 38), state (N, 37)) -> actions (N, 2, 7)`` (numpy).
+        env: A batched env without the in-loop filter, freshly reset (or started with ``reset_to``).
+
+    Yields:
+        ``(t, info, q, ee, target)`` after each step ``t = 1 .. max_steps``: the step's ``info``, the joints (N, 2, 7),
+        hands and targets (N, 2, 3) after it (at the last step from before the env resets its episodes).
+    """
+    if env.safety_filter_margin is not None:
+        raise ValueError("the batched evaluation needs an env without the in-loop safety filter (safety_filter_margin "
+                         "None): put the filter in the controller instead (marl_arms.safety.filter.FilteredController)")
+    if bool((env.t != 0).any()):
+        raise ValueError("the batched evaluation needs every env at step 0: reset the env (or reset_to episodes) first")
+    rows = torch.arange(env.num_envs, device=env.device)
+    for t in range(1, env.max_steps + 1):
+        target = env.target_pos[rows, min(t, env.target_pos.shape[1] - 1)].clone()  # before a reset replaces it
+        obs, state = env.observe()
+        actions = np.asarray(controller(_numpy(obs), _numpy(state)), dtype=np.float64)
+        info = env.step(torch.as_tensor(actions, dtype=env.dtype, device=env.device)).info
+        last = t == env.max_steps
+        yield t, info, info["final_q"] if last else env.q, info["final_ee_pos"] if last else env.ee_pos, target
+
+
+def record_episodes(controller: Controller, env: BatchedDualArmEnv) -> EpisodeRecord:
+    """The per-episode records of the N episodes ``env`` has just started, run to their end under ``controller``
+    (:func:`play`; the env has reset them all again at the end)."""
+    d = env.config.collision_threshold
+    origins = env.base_poses[None, :, :3, 3]
+    rec = new_record(env.num_envs)
+    rec.last_q = _numpy(env.q)
+    _record_distances(rec, env.clearance, env.self_distance, d)
+    for t, info, q, ee, target in play(controller, env):
+        _record_step(rec, info, q, ee, target, origins, t, d)
+    return rec
+
+
+def referee_episodes_at(config: EnvConfig, seeds: range) -> list[Episode]:
+    """The episodes the coal evaluation plays at ``seeds`` (its ParallelEnv's draw after ``reset(seed=s)``)."""
+    sim = DualArmParallelEnv(config).sim
+    return [sim.sample_episode(np.random.default_rng(s)) for s in seeds]
+
+
+def evaluate_batched(controller: Controller, config: EnvConfig, episodes: int = 100_000, seed: int = 10_000,
+                     batch_size: int = 10_000, dtype: torch.dtype = torch.float64, level: float = 0.95,
+                     referee_episodes: bool = False) -> dict:
+    """Evaluates ``controller`` on ``episodes`` ρ0 episodes of the batched env (torch backend, CPU).
+
+    Args:
+        controller: As for :func:`marl_arms.evaluation.episodes.evaluate`; behind the safety filter, wrap it in a
+            :class:`marl_arms.safety.filter.FilteredController`.
+        config: The env config.
+        episodes: Number of episodes (>= 1).
+        seed: Seed of the first batch's draw (batch ``k`` draws from ``seed + k``).
+        batch_size: Episodes run at once (>= 1; memory grows with it, ~10,000 is fast on a CPU).
+        dtype: ``torch.float64`` (default: the referee's precision) or ``torch.float32``.
+        level: Confidence of the contact rates' upper bounds.
+        referee_episodes: Play the coal evaluation's episodes of seeds ``seed .. seed + episodes - 1`` (the same
+            figures as :func:`marl_arms.evaluation.episodes.evaluate`, to float rounding) instead of the batched env's
+            draws.
+
+    Returns:
+        :func:`marl_arms.evaluation.episodes.summarise`'s metrics plus the episode counts ``collision_episodes`` (with
+        the other arm), ``self_collision_episodes`` and ``contact_episodes`` (either: issue 13's figure), each with its
+        rate's one-sided Clopper-Pearson upper bound at ``level`` (``collision_rate_upper``, ...), ``bound_level``
+        and ``backend: "batched"``.
+
+    Raises:
+        ValueError: naming a bad ``episodes``, ``batch_size`` or ``level``.
+    """
+    for name, value in (("episodes", episodes), ("batch_size", batch_size)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    records = []
+    for k, start in enumerate(range(0, episodes, batch_size)):
+        n = min(batch_size, episodes - start)
+        env = BatchedDualArmEnv(config, n, dtype=dtype, seed=seed + k)
+        if referee_episodes:
+            env.reset_to(referee_episodes_at(config, range(seed + start, seed + start + n)))
+        records.append(record_episodes(controller, env))
+    rec = concat_records(records)
+    metrics = summarise(rec, config)
+    counts = {"collision": rec.collided, "self_collision": rec.self_collided.any(-1),
+              "contact": rec.collided | rec.self_collided.any(-1)}
+    for what, happened in counts.items():
+        events = int(happened.sum())
+        metrics[f"{what}_episodes"] = events
+        metrics[f"{what}_rate_upper"] = binomial_upper_bound(events, episodes, level)
+    metrics.update(bound_level=level, backend="batched")
+    return metrics

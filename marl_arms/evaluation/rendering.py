@@ -1,0 +1,114 @@
+"""Matplotlib drawing of the two arms, their targets and the clearance (the paper's Fig. 4 colours, per arm).
+
+Each arm has its own colour: arm_0 magenta, arm_1 orange (current links, drawn as thick lines, and its target, a
+cross of the same colour). The reference pose that generates each target is blue, as in the paper (dark blue for
+arm_0, light blue for arm_1), drawn thin and dashed. The torso (the line between the shoulders and a spine below
+it) and each arm's base are grey. The closest pair of link points is joined by a dotted line (green above D, red
+below), and the title gives the step, each arm's position error and the clearance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from marl_arms.config import EnvConfig
+from marl_arms.robot.collision import link_segments
+from marl_arms.robot.kinematics import forward_kinematics
+
+CURRENT_COLOURS = ("#d01c8b", "#f28e2b")
+"""Current links and target of arm_0 (magenta) and arm_1 (orange)."""
+REFERENCE_COLOURS = ("#1f3fbf", "#6baed6")
+"""Reference pose of arm_0 (dark blue) and arm_1 (light blue)."""
+TORSO_COLOUR = "#7f7f7f"
+
+
+def closest_points(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closest points of segments p0-p1 and q0-q1 (sampled; for drawing only)."""
+    s = np.linspace(0.0, 1.0, 41)[:, None]
+    a, b = p0 + (p1 - p0) * s, q0 + (q1 - q0) * s
+    d = ((a[:, None] - b[None]) ** 2).sum(-1)
+    i, j = np.unravel_index(np.argmin(d), d.shape)
+    return a[i], b[j]
+
+
+class ArmRenderer:
+    """Draws :class:`~marl_arms.envs.simulator.DualArmSim` states.
+
+    Args:
+        config: The env config (link radii, threshold, base poses).
+        human: Show the figure in a window instead of only returning pixels.
+        size: Image width and height in pixels.
+    """
+
+    def __init__(self, config: EnvConfig, human: bool = False, size: int = 480) -> None:
+        import matplotlib
+
+        if not human:
+            matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        self._plt = plt
+        self.config = config
+        self.human = human
+        self.fig = plt.figure(figsize=(size / 100, size / 100), dpi=100)
+        self.ax = self.fig.add_subplot(projection="3d")
+
+    def _draw_arm(self, frames: np.ndarray, colour: str, width: float, style: str = "-", alpha: float = 1.0,
+                  label: str | None = None) -> None:
+        origins = frames[:, :3, 3]
+        self.ax.plot(*origins.T, color=colour, linewidth=width, linestyle=style, alpha=alpha, marker="o",
+                     markersize=2, label=label)
+
+    def _draw_torso(self, base_poses: np.ndarray) -> None:
+        shoulders = base_poses[:, :3, 3]
+        middle = shoulders.mean(0)
+        self.ax.plot(*shoulders.T, color=TORSO_COLOUR, linewidth=6, solid_capstyle="round")
+        self.ax.plot(*np.stack([middle, middle - [0.0, 0.0, 0.45]]).T, color=TORSO_COLOUR, linewidth=8)
+        self.ax.scatter(*shoulders.T, color=TORSO_COLOUR, marker="s", s=40)
+
+    def _closest_pair(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        starts, ends = link_segments(frames)
+        pairs = [(i, j) for i in range(3) for j in range(3)]
+        dists = [np.linalg.norm(np.subtract(*closest_points(starts[0, i], ends[0, i], starts[1, j], ends[1, j])))
+                 for i, j in pairs]
+        i, j = pairs[int(np.argmin(dists))]
+        return closest_points(starts[0, i], ends[0, i], starts[1, j], ends[1, j])
+
+    def draw(self, sim) -> np.ndarray:
+        """Draws the current state. Returns an RGB image. Shape: (H, W, 3), uint8."""
+        ax = self.ax
+        ax.cla()
+        t = sim.t
+        self._draw_torso(sim.base_poses)
+        frames = sim.fk.update(sim.q).copy()
+        for arm in range(2):
+            ref = forward_kinematics(sim.episode.target_q[t, arm], sim.base_poses[arm])
+            self._draw_arm(ref, REFERENCE_COLOURS[arm], 1.5, "--", 0.9, f"arm_{arm} reference")
+            self._draw_arm(frames[arm], CURRENT_COLOURS[arm], 4.5, label=f"arm_{arm}")
+            ax.scatter(*sim.target_pos[t, arm], color=CURRENT_COLOURS[arm], marker="X", s=70, edgecolors="black",
+                       linewidths=0.5)
+        a, b = self._closest_pair(frames)
+        colour = "red" if sim.clearance < self.config.collision_threshold else "green"
+        ax.plot(*np.stack([a, b]).T, color=colour, linestyle=":", linewidth=2)
+        error = np.linalg.norm(sim.target_pos[t] - frames[:, -1, :3, 3], axis=-1) * 1000
+        ax.set_title(f"step {t}/{self.config.max_steps}   error arm_0 {error[0]:.1f} mm, arm_1 {error[1]:.1f} mm\n"
+                     f"clearance {sim.clearance * 1000:.1f} mm (D = {self.config.collision_threshold * 1000:.0f} mm)",
+                     fontsize=8)
+        for old in self.fig.legends:
+            old.remove()
+        self.fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=4, fontsize=7, frameon=False)
+        ax.set_xlim(-0.6, 0.6)
+        ax.set_ylim(-0.6, 0.6)
+        ax.set_zlim(-0.6, 0.6)
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+        ax.set_zlabel("z")
+        self.fig.canvas.draw()
+        image = np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
+        if self.human:
+            self._plt.pause(0.001)
+        return image
+
+    def close(self) -> None:
+        """Closes the figure."""
+        self._plt.close(self.fig)

@@ -1,0 +1,12 @@
+"""The robot model: the paper's 7-DOF arm, the two-arm layout and the exact distances between link capsules.
+
+=====================  ==============================================================================
+``kinematics``         Table 1's DH forward kinematics, numpy or torch (the reference implementation)
+``fast_fk``            the same FK of both arms, allocation-free with numba (the ParallelEnv's hot path)
+``torch_fk``           the same FK batched in torch, batch last (the batched env's hot path)
+``layout``             the base poses of the two arms on the torso
+``orientation``        orientation errors of pose targets
+``collision``          the capsule model and signed distances with coal (the referee)
+``segment_distance``   closed-form capsule distances in torch, proved equal to coal (the accelerator)
+=====================  ==============================================================================
+"""

@@ -1,0 +1,23 @@
+"""The safety filter: a one-step projection that never steps the arms below ``D + margin``.
+
+==================  ============================================================================
+``safe_motion``     the projection itself (how far each arm may move this step), numpy or torch
+``filter``          :class:`SafetyFilter`, the filter around any controller (the deployment layer)
+==================  ============================================================================
+
+The same projection runs in the batched env's loop (``train_safety_filter``) and gives shield distillation its
+targets (``trainers.ppo_shield``).
+"""
+
+
+
+def __getattr__(name: str):
+    """``from marl_arms.safety import SafetyFilter`` (the documented import) without importing the filter's
+    dependencies whenever the projection alone is needed."""
+    import importlib
+
+    module = importlib.import_module("marl_arms.safety.filter")
+    try:
+        return getattr(module, name)
+    except AttributeError:
+        raise AttributeError(f"module 'marl_arms.safety' has no attribute {name!r}") from None

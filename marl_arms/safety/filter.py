@@ -1,0 +1,147 @@
+"""A safety filter for any controller: it never steps the arms into a collision.
+
+Each step the filter takes the controller's actions for both arms and turns them into the joint motion
+``Δq = q_next - q`` they ask for. It then tries, in order: the motion as asked; the motion slid along the distance
+limits (the part that closes in removed); versions ``q + (α_0 Δq_0, α_1 Δq_1)`` with each ``α`` from ``levels``, one
+arm or both slowed; one arm backing off so that the other can pass; and last both standing still. It keeps the first
+candidate whose inter-arm clearance and both self distances stay at least ``D + margin``. Where the arms are already
+closer than that, it keeps the first candidate that does not bring them closer. Standing still always qualifies, so
+an episode that starts collision-free never goes below D. The choice is :func:`marl_arms.safety.safe_motion.safe_step`,
+which the batched env also uses for shielded training. The filter's distances are the batched env's torch capsule
+kernels, equal to coal's within 1e-6 m (``tests/envs/test_batched_env.py``), far inside the margin.
+
+This is a shield in its simplest form: a verified layer between a learned policy and the robot. The evaluation
+reports how often it stepped in (``safety_filter_interventions``: the share of env-steps it changed). It does not
+make the policy better: where no candidate gets past the other arm, the arms stop there, and the error stays.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from marl_arms.config import EnvConfig
+from marl_arms.control.controllers import actions_towards
+from marl_arms.control.task_space import TaskSpaceMap, task_actions
+from marl_arms.envs.batched_env import BatchedDualArmEnv
+from marl_arms.evaluation.episodes import Controller, evaluate
+from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
+from marl_arms.safety.safe_motion import (
+    DEFAULT_LEVELS,
+    DEFAULT_MARGIN,
+    check_safety_filter,
+    reachable_box,
+    safe_step,
+    speed_pairs,
+)
+
+
+class SafetyFilter:
+    """Slows the arms' motion where it would bring them closer than ``D + margin`` (see the module docstring).
+
+    Args:
+        config: The env the actions are for (action mode, speed, layout, radii, D).
+        margin: Clearance kept above D where the arms are not already closer (m).
+        levels: Speed factors per arm in [-1, 1]; must include 1 (no change) and 0 (stand still); negative ones back
+            an arm off (see :func:`marl_arms.safety.safe_motion.speed_pairs`).
+    """
+
+    def __init__(self, config: EnvConfig, margin: float = DEFAULT_MARGIN,
+                 levels: tuple[float, ...] = DEFAULT_LEVELS) -> None:
+        check_safety_filter(margin, tuple(levels))
+        self.config, self.margin = config, float(margin)
+        self._geometry = BatchedDualArmEnv(config, 1, dtype=torch.float64).geometry
+        self._pairs = speed_pairs(levels)  # (C, 2): (1, 1) first, (0, 0) last
+        self._lo, self._hi = np.asarray(JOINT_LOWER), np.asarray(JOINT_UPPER)
+        self._mid, self._half = 0.5 * (self._hi + self._lo), 0.5 * (self._hi - self._lo)
+        self._scale = config.max_joint_speed * config.dt
+        self._joint_mode = "absolute" if config.action_mode == "absolute" else "delta"
+        self._task_space = TaskSpaceMap(config, torch.as_tensor(config.resolved_base_poses())) \
+            if config.action_mode == "task" else None
+
+    def next_q(self, q: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """The configuration the env steps to (as the env's action mode and joint limits). Shape: (E, 2, 7)."""
+        if self._task_space is not None:
+            actions = self._task_space.joint_actions(torch.as_tensor(q), torch.as_tensor(actions)).numpy()
+        a = np.clip(actions, -1.0, 1.0)
+        raw = q + a * self._scale if self._joint_mode == "delta" else self._mid + a * self._half
+        return np.clip(raw, self._lo, self._hi)
+
+    def _as_actions(self, q_next: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """The env's actions that step ``q`` to ``q_next`` (shapes (E, 2, 7)). Task-space actions come from the
+        inverse of :func:`marl_arms.control.task_space.task_space_matrix`; an env whose step needs an action outside
+        [-1, 1] gets zero actions (both arms stand still, which is always safe)."""
+        joint = actions_towards(q_next, q, self.config)
+        if self._task_space is None:
+            return joint
+        task = task_actions(self._task_space.matrix(torch.as_tensor(q)), torch.as_tensor(joint), self._scale)
+        fits = (task.abs() <= 1.0 + 1e-9).flatten(1).all(1)
+        return torch.where(fits[:, None, None], task.clamp(-1.0, 1.0), 0.0).numpy()
+
+    def __call__(self, q: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Filters one step of actions.
+
+        Args:
+            q: Joint angles of both arms (rad). Shape: (E, 2, 7).
+            actions: The controller's actions. Shape: (E, 2, 7).
+
+        Returns:
+            ``(actions (E, 2, 7), intervened (E,) bool)``; rows it left alone hold the input actions unchanged.
+        """
+        q, actions = np.asarray(q, dtype=np.float64), np.asarray(actions, dtype=np.float64)
+        if q.shape != actions.shape or q.shape[1:] != (2, NUM_JOINTS):
+            raise ValueError(f"q and actions must both have shape (E, 2, {NUM_JOINTS}), got {q.shape} and "
+                             f"{actions.shape}")
+        q_t = torch.as_tensor(q)
+        step = torch.as_tensor(self.next_q(q, actions)) - q_t
+        _, clearance, self_d = self._geometry(q_t)
+        q_next, _, changed = safe_step(q_t, step, (clearance, self_d), lambda x: self._geometry(x)[1:], self._pairs,
+                                       reachable_box(q_t, torch.as_tensor(self._lo), torch.as_tensor(self._hi),
+                                                     self._joint_mode, self._scale),
+                                       self.config.collision_threshold, self.margin)
+        intervened = changed.numpy()
+        slowed = self._as_actions(q_next.numpy(), q)
+        return np.where(intervened[:, None, None], slowed, actions), intervened
+
+
+class FilteredController:
+    """A controller with a :class:`SafetyFilter` in front of the env; counts its interventions.
+
+    Args:
+        controller: ``controller(obs (E, 2, 38), state (E, 37)) -> actions (E, 2, 7)``.
+        config: The env config (see :class:`SafetyFilter`).
+        margin: See :class:`SafetyFilter`.
+    """
+
+    def __init__(self, controller: Controller, config: EnvConfig, margin: float = DEFAULT_MARGIN) -> None:
+        self.controller, self.filter = controller, SafetyFilter(config, margin)
+        self.steps = self.interventions = 0
+
+    def __call__(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
+        q = state[:, : 2 * NUM_JOINTS].reshape(-1, 2, NUM_JOINTS)
+        actions, intervened = self.filter(q, np.asarray(self.controller(obs, state), dtype=np.float64))
+        self.steps += len(q)
+        self.interventions += int(intervened.sum())
+        return actions
+
+    @property
+    def intervention_rate(self) -> float:
+        """Share of env-steps whose actions the filter changed."""
+        return self.interventions / max(self.steps, 1)
+
+
+def evaluate_with_filter(controller: Controller, config: EnvConfig, episodes: int = 1000, seed: int = 10_000,
+                         margin: float = DEFAULT_MARGIN, evaluator: Callable[..., dict] = evaluate) -> dict:
+    """:func:`marl_arms.evaluation.episodes.evaluate` (or another ``evaluator`` of the same signature, e.g.
+    :func:`marl_arms.evaluation.batched.evaluate_batched`) of ``controller`` behind a :class:`SafetyFilter`.
+
+    Returns:
+        The evaluation metrics plus ``safety_filter_interventions`` (share of env-steps changed) and
+        ``safety_filter_margin_m``.
+    """
+    filtered = FilteredController(controller, config, margin)
+    metrics = evaluator(filtered, config, episodes, seed)
+    metrics.update(safety_filter_interventions=filtered.intervention_rate, safety_filter_margin_m=float(margin))
+    return metrics
