@@ -23,7 +23,7 @@ import torch
 
 from marl_arms.envs.batched_env import BatchedDualArmEnv
 from trainers.config import TrainConfig
-from trainers.defaults import default_config
+from trainers.presets import default_config
 
 
 def time_resets(envs: int, share: float, clearance: float, repeats: int) -> dict:

@@ -1,6 +1,6 @@
 """Throughput of the whole learning loop (rollout + PPO update) for MAPPO's config, lever by lever.
 
-Each variant is MAPPO's embedded default config (``trainers/defaults.py``, ``--trainer mappo``: the main job's before
+Each variant is MAPPO's preset (``marl-arms config show mappo``, ``--trainer mappo``: the main job's before
 shield distillation, which adds one safety-filter call per env-step to the rollout; ``--trainer`` and ``--task`` pick
 another) with some ``--set``-style overrides. For each variant and thread count it builds the runner ``--repeats`` times
 (seeds 0, 1, ...), runs ``--warmup`` iterations (``torch.compile`` happens there), then times ``--iterations``
@@ -52,7 +52,7 @@ import torch
 from marl_arms.config import TASKS
 from marl_arms.envs.batched_env import reuse_freed_memory
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
-from trainers.defaults import default_config
+from trainers.presets import default_config
 from trainers.train import build_runner, resolve_precision, seed_everything
 
 TIME_LIMIT_S = 780.0

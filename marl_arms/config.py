@@ -1,7 +1,8 @@
 """Configuration of the dual-arm environment.
 
-:class:`EnvConfig` maps one-to-one onto ``configs/env.yaml``; :meth:`EnvConfig.from_dict` rejects unknown keys, wrong
-types and out-of-range values with an error naming the key, the value and what is allowed.
+:class:`EnvConfig` maps one-to-one onto a train config's ``env`` section (``docs/configuration.md``);
+:meth:`EnvConfig.from_dict` rejects unknown keys, wrong types and out-of-range values with an error naming the key, the
+value and what is allowed.
 """
 
 from __future__ import annotations

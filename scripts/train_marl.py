@@ -1,8 +1,9 @@
 """The main job: train MAPPO with shield distillation (or another trainer) on the dual-arm task, then evaluate it.
 
 With no arguments: ``mappo_shield`` (MAPPO with the safety filter in the loop and shield distillation) on ``reach``
-with the embedded default config (``trainers/defaults.py``, the same values as ``configs/mappo_shield.yaml``) on
-CPU, then a 1,000-episode evaluation on the coal ParallelEnv, the policy alone and behind the filter.
+with its preset (``configs/``, layered over the base config by ``trainers/presets.py``; ``marl-arms config show``
+prints it) on CPU, then a 1,000-episode evaluation on the coal ParallelEnv, the policy alone and behind the filter.
+``--config FILE`` takes a partial file, layered over the preset of its ``trainer`` and ``env.task``.
 
     python scripts/train_marl.py [--trainer mappo|ippo|joint|mappo_lagrangian|ippo_lagrangian|mappo_shield]
         [--task reach|cross|track] [--config FILE]
@@ -20,14 +21,16 @@ import time
 from pathlib import Path
 
 from marl_arms.config import TASKS
-from trainers.config import TRAINERS, TrainConfig, apply_overrides
-from trainers.defaults import MAIN_JOB, default_config
+from trainers.config import TrainConfig, apply_overrides
+from trainers.presets import MAIN_JOB, default_config, resolve_file
+from trainers.registry import TRAINERS
 from trainers.train import train
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", help="YAML train config (default: the embedded config of --trainer)")
+    p.add_argument("--config", help="YAML train config, whole or partial (layered over the preset of its trainer and "
+                   "task; default: the preset of --trainer on --task)")
     p.add_argument("--trainer", choices=TRAINERS,
                    help="mappo_shield (default), mappo, ippo, joint, mappo_lagrangian, ippo_lagrangian")
     p.add_argument("--task", choices=TASKS, help="reach (default), cross or track")
@@ -44,19 +47,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def resolve_config(args: argparse.Namespace) -> TrainConfig:
-    """Base config (resumed run, file or embedded default), then flags, then ``--set`` overrides."""
+    """Base config (resumed run, file over its preset, or the preset), then flags, then ``--set`` overrides."""
     if args.resume:
         values = TrainConfig.from_yaml(str(Path(args.resume) / "config.yaml")).to_dict()
     elif args.config:
-        values = TrainConfig.from_yaml(args.config).to_dict()
-        if args.trainer and args.trainer != values["trainer"]:
-            raise ValueError(f"--trainer {args.trainer} conflicts with trainer {values['trainer']!r} in {args.config}")
+        values = resolve_file(args.config, args.trainer, args.task)
     else:
         values = default_config(args.trainer or MAIN_JOB, args.task or "reach")
     if args.task:
         values["env"]["task"] = args.task
         if args.task != "reach":
-            values["close_start_share"] = 0.0  # the curriculum is for reach; track episodes start on their trajectory
+            values["reset"]["close_start_share"] = 0.0  # a reach curriculum; track episodes start on their trajectory
     for flag, key in (("seed", "seed"), ("device", "device"), ("num_envs", "num_envs"), ("iterations", "iterations")):
         if getattr(args, flag) is not None:
             values[key] = getattr(args, flag)

@@ -18,6 +18,10 @@ from pathlib import Path
 import pytest
 import torch
 
+from marl_arms.retired import RETIRED_ALGORITHM, RETIRED_ENV, RETIRED_TRAIN
+from trainers.config import FLAT_KEYS, ResidualConfig, TrainConfig
+from trainers.presets import MAIN_JOB, default_config
+
 ROOT = Path(__file__).resolve().parents[1]
 LOCK = ROOT / "tests" / "data" / "behaviour_lock.json"
 TRAINERS = ("mappo", "ippo", "joint", "mappo_lagrangian", "ippo_lagrangian", "mappo_shield")
@@ -29,11 +33,14 @@ def cpu_kind() -> str:
     return "avx512" if "AVX512" in torch.backends.cpu.get_cpu_capability() else "avx2"
 
 
-def resolved_config(trainer: str, task: str) -> dict:
-    """The config ``scripts/train_marl.py --trainer T --task K`` resolves to (as its run folder would record)."""
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "train_marl.py"), "--trainer", trainer, "--task", task,
-                          "--print-config"], capture_output=True, text=True, check=True, cwd=ROOT)
-    return json.loads(out.stdout)
+def without_retired(values: dict) -> dict:
+    """A resolved config as recorded before the consolidation, less the keys retired since
+    (:mod:`marl_arms.retired`)."""
+    out = {k: v for k, v in values.items() if k not in RETIRED_TRAIN}
+    out["env"] = {k: v for k, v in values["env"].items() if k not in RETIRED_ENV}
+    out["runner"] = {**values["runner"], "algorithm": {k: v for k, v in values["runner"]["algorithm"].items()
+                                                       if k not in RETIRED_ALGORITHM}}
+    return out
 
 
 def state_fingerprint(trainer: str, task: str) -> str:
@@ -52,6 +59,27 @@ def state_fingerprint(trainer: str, task: str) -> str:
     return digest.hexdigest()
 
 
+def flat(config: dict) -> dict:
+    """A resolved config in the flat keys of the recorded ones (the sub-configs came after them)."""
+    out = {k: v for k, v in config.items() if k not in ("reset", "safety_filter", "residual", "eval")}
+    residual = config["residual"] or {**vars(ResidualConfig()), "base": None}
+    for key, (section, name) in FLAT_KEYS.items():
+        out[key] = (residual if section == "residual" else config[section])[name]
+    return out
+
+
+@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("trainer", TRAINERS)
+def test_resolved_configs_unchanged(trainer: str, task: str) -> None:
+    recorded = without_retired(json.loads(LOCK.read_text())["configs"][f"{trainer}/{task}"])
+    assert flat(TrainConfig.from_dict(default_config(trainer, task)).to_dict()) == recorded
+
+
+def test_the_main_job_config_unchanged() -> None:
+    recorded = without_retired(json.loads(LOCK.read_text())["configs"]["default"])
+    assert flat(TrainConfig.from_dict(default_config(MAIN_JOB, "reach")).to_dict()) == recorded
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("task", TASKS)
 @pytest.mark.parametrize("trainer", TRAINERS)
@@ -63,7 +91,8 @@ def test_state_dicts_unchanged(trainer: str, task: str) -> None:
 
 
 def write_lock() -> None:
-    """Records this CPU kind's fingerprints (and the resolved configs) into the lock file."""
+    """Records this CPU kind's fingerprints into the lock file (the configs were recorded once, before the
+    consolidation)."""
     lock = json.loads(LOCK.read_text()) if LOCK.exists() else {"configs": {}, "state_sha256": {}}
     kind = lock["state_sha256"].setdefault(cpu_kind(), {})
     for trainer in TRAINERS:

@@ -10,8 +10,8 @@ import yaml
 from marl_arms.config import EnvConfig
 from marl_arms.retired import RETIRED_ALGORITHM, RETIRED_ENV, RETIRED_TRAIN, drop_retired
 from trainers.config import TrainConfig
-from trainers.defaults import default_config
 from trainers.export import read_metadata
+from trainers.presets import default_config
 
 ROOT = Path(__file__).resolve().parents[1]
 RELEASES = sorted((ROOT / "results" / "policies").glob("*/config.yaml"))

@@ -10,6 +10,8 @@
     marl-arms eval model.pt                        # an fk_supervised model file is detected by its format tag
     marl-arms export RUN_DIR [--out policy.onnx]
     marl-arms compare [--quick] ...                # = python scripts/compare.py
+    marl-arms config show TRAINER [--task T] [--config FILE] [--set k=v ...] [--json]   # a resolved config
+    marl-arms config reference                     # docs/configuration.md, from the code
 
 Bad inputs (a missing path, a file holding pickled code, a truncated file, a checkpoint of another trainer) print
 ``error: <path>: <reason>`` and exit with status 2; nothing from such a file is executed.
@@ -24,6 +26,7 @@ import sys
 from pathlib import Path
 
 import torch
+import yaml
 
 from marl_arms.config import ACTION_MODES, TARGETS, TASKS, EnvConfig
 from marl_arms.control.controllers import REFERENCES, LoadedController, reference_controller
@@ -32,10 +35,12 @@ from marl_arms.evaluation.gif import render_gif
 from marl_arms.evaluation.metrics import jsonable
 from marl_arms.evaluation.referee import evaluate_loaded
 from trainers.compare import main as compare_main
-from trainers.config import TrainConfig
+from trainers.config import TrainConfig, apply_overrides
 from trainers.export import env_dims, export_onnx, max_abs_difference
 from trainers.loading import FACTORIES, load_controller
 from trainers.policy import load_run
+from trainers.presets import default_config, resolve_file
+from trainers.registry import TRAINERS
 from trainers.runner import atomic_write_text
 
 
@@ -81,6 +86,33 @@ def _export_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", help="output .onnx file or folder (default: the run folder)")
 
 
+def _config_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("config", help="print a resolved train config, or the configuration reference")
+    actions = p.add_subparsers(dest="action", required=True)
+    show = actions.add_parser("show", help="the resolved config of a trainer's preset on a task (as a run gets it)")
+    show.add_argument("trainer", choices=TRAINERS)
+    show.add_argument("--task", choices=TASKS, default="reach", help="task (default reach)")
+    show.add_argument("--config", metavar="FILE", help="a partial config file layered over the preset")
+    show.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                      help="override a value, e.g. --set runner.algorithm.learning_rate=3e-4 (repeatable)")
+    show.add_argument("--json", action="store_true", help="JSON instead of YAML")
+    actions.add_parser("reference", help="every config key with its default and meaning (Markdown)")
+
+
+def run_config(args: argparse.Namespace) -> int:
+    """``marl-arms config show|reference``."""
+    if args.action == "reference":
+        from trainers.config_reference import markdown  # parses the config classes' source: only here
+
+        print(markdown(), end="")
+        return 0
+    values = (resolve_file(args.config, args.trainer, args.task) if args.config
+              else default_config(args.trainer, args.task))
+    config = TrainConfig.from_dict(apply_overrides(values, args.overrides)).to_dict()
+    print(json.dumps(config, indent=1) if args.json else yaml.safe_dump(config, sort_keys=False), end="")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``marl-arms`` argument parser (``compare`` passes its arguments through)."""
     parser = argparse.ArgumentParser(prog="marl-arms", description=__doc__,
@@ -88,6 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     _eval_parser(sub)
     _export_parser(sub)
+    _config_parser(sub)
     sub.add_parser("compare", help="MAPPO vs IPPO vs joint over seeds (see scripts/compare.py --help)",
                    add_help=False)
     return parser
@@ -178,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         return compare_main(argv[1:])
     args = build_parser().parse_args(argv)
     try:
-        return run_eval(args) if args.command == "eval" else run_export(args)
+        return {"eval": run_eval, "export": run_export, "config": run_config}[args.command](args)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -18,7 +18,7 @@ policy alone and behind the safety filter. The output folder (``results/compare/
 
 ``quick`` mode (for tests) uses 2 seeds, 16 envs, 2 iterations, 20-step episodes and 4 evaluation episodes,
 without ``torch.compile`` (compiling would take longer than the runs); the full mode is ≥ 5 seeds of the
-default budget (see the README for its run time).
+default budget (its run time: docs/results/index.md, the headline comparison).
 """
 
 from __future__ import annotations
@@ -37,9 +37,9 @@ from marl_arms.control.controllers import ik_reference, with_task
 from marl_arms.evaluation.metrics import jsonable
 from marl_arms.safety.filter import DEFAULT_MARGIN
 from trainers.config import TRAINERS, TrainConfig, apply_overrides
-from trainers.defaults import default_config
 from trainers.jobs import CURVES, FILTERED, Job, LocalLauncher, RayLauncher, evaluate_both, refresh_curves, run_job
 from trainers.loading import from_fk_model
+from trainers.presets import default_config
 from trainers.release import median_row, release_row
 from trainers.runner import atomic_write_text
 
@@ -80,7 +80,7 @@ class CompareSettings:
     eval_seed: int = 10_000
     """First evaluation seed (all runs meet the same episodes)."""
     safety_margin: float = DEFAULT_MARGIN
-    """Clearance (m) the safety filter keeps above D in the filtered evaluation."""
+    """Clearance (m) the safety filter keeps above D in the evaluation behind it (``--safety-margin``)."""
     device: str = "cpu"
     """Training device."""
     overrides: list[str] = field(default_factory=list)

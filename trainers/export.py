@@ -2,9 +2,10 @@
 
 The exported graph is rsl-rl's deterministic actor (``MLPModel.as_onnx``: observation normaliser, MLP, mean of the
 Gaussian) with a dynamic batch axis: input ``obs`` of shape (B, D), output ``actions`` of shape (B, A), where the rows
-are laid out as the trainer lays them out (MAPPO/IPPO: B = 2E agent-rows, D = 38 + 2, A = 7; joint: B = E, D = 2 · 38,
-A = 14). The trainer's name and the run's resolved config are stored in the model's ``metadata_props``
-(``marl_arms.trainer``, ``marl_arms.config``), so ``marl-arms eval --onnx policy.onnx`` needs nothing else.
+are laid out as the trainer lays them out (the multi-agent trainers: B = 2E agent-rows, D = 38 + 2, A = 7; joint:
+B = E, D = 2 · 38, A = 14; D on the default env, :func:`marl_arms.envs.simulator.observation_dim`). The trainer's
+name and the run's resolved config are stored in the model's ``metadata_props`` (``marl_arms.trainer``,
+``marl_arms.config``), so ``marl-arms eval --onnx policy.onnx`` needs nothing else.
 """
 
 from __future__ import annotations
@@ -102,7 +103,7 @@ def onnx_controller(path: str | Path, trainer: str) -> Controller:
 
     Args:
         path: The ``.onnx`` file.
-        trainer: ``mappo``, ``ippo`` or ``joint`` (how rows are laid out).
+        trainer: The trainer's name (``mappo``, ``ippo``, ``joint``, ...: how rows are laid out).
 
     Returns:
         ``controller(obs (E, 2, 38), state (E, 37)) -> actions (E, 2, 7)``.

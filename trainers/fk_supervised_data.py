@@ -4,9 +4,9 @@ Step 2 of the paper: each pair ``((C1, C2), (A1, A2))`` is drawn as joint angles
 (both arms independently) and the end-effector coordinates ``C_k`` by forward kinematics. Here ``C_k`` is in the
 **world** frame, each arm placed by :meth:`marl_arms.config.EnvConfig.resolved_base_poses`, so the network sees the
 same targets the environment gives. Like the paper, the angles are **not** filtered for collisions by default
-(``filter_collisions=False``): about 17 % of the default layout's random pairs collide, so some targets are only
-reachable by colliding configurations or by a different, free solution. ``filter_collisions=True`` keeps only
-collision-free source angles (the environment's own target distribution).
+(``filter_collisions=False``): a share of the default layout's random pairs collide (docs/results/index.md, the
+paper's method), so some targets are only reachable by colliding configurations or by a different, free solution.
+``filter_collisions=True`` keeps only collision-free source angles (the environment's own target distribution).
 
 :class:`DualArmGeometry` evaluates a batch of predicted angles against the targets: end-effector distances,
 clearance and self distances (the torch capsule kernel :mod:`marl_arms.robot.segment_distance`, checked against coal in

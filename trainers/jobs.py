@@ -58,14 +58,14 @@ class Job:
     """One run of the comparison.
 
     Attributes:
-        trainer: ``mappo``, ``ippo``, ``joint`` or ``mappo_lagrangian``.
+        trainer: The trainer's name (``mappo``, ``ippo``, ``joint``, ``mappo_lagrangian``, ...).
         seed: The run's seed.
         config: The resolved train config as a plain dict (``TrainConfig.to_dict()``).
         run_dir: The run folder.
         eval_episodes: Evaluation episodes on the coal ParallelEnv.
         eval_seed: First evaluation seed (every job meets the same episodes).
         row_copy: Where a second copy of ``row.json`` goes (None: none).
-        safety_margin: Clearance (m) the safety filter keeps above D in the filtered evaluation.
+        safety_margin: Clearance (m) the safety filter keeps above D in the evaluation behind it (``--safety-margin``).
     """
 
     trainer: str
@@ -217,7 +217,7 @@ class LocalLauncher:
     """Runs jobs in ``jobs`` local processes (1: one after the other in this process).
 
     Args:
-        jobs: Number of processes (>= 1). On a 2-core machine 1 is fastest: each training uses both cores.
+        jobs: Number of processes (>= 1). 1 is fastest where one training already uses every core.
     """
 
     def __init__(self, jobs: int = 1) -> None:

@@ -23,7 +23,8 @@ def make_vec_env(env: BatchedDualArmEnv) -> JointVecEnv:
 
 
 def policy_observations(obs: np.ndarray | torch.Tensor, state: np.ndarray | torch.Tensor) -> TensorDict:
-    """The actor's input for ParallelEnv observations: ``{"policy": both observations}`` (E, 2 · 37), batch size E.
+    """The actor's input for ParallelEnv observations: ``{"policy": both observations}``, shape (E, 2 · O) with
+    O = 38 on the default env (:func:`marl_arms.envs.simulator.observation_dim`), batch size E.
 
     ``state`` is unused.
     """

@@ -16,10 +16,10 @@ import torch
 
 from marl_arms.config import EnvConfig
 from marl_arms.control.controllers import LoadedController, one_shot_controller, with_task
-from marl_arms.envs.simulator import observation_dim, state_dim
 from trainers.export import onnx_controller, read_metadata
 from trainers.fk_supervised import MODEL_FORMAT, load_fk_policy
 from trainers.policy import deployed, load_run, make_controller
+from trainers.registry import critic_inputs
 from trainers.runner import safe_load_checkpoint
 
 
@@ -36,14 +36,6 @@ def from_fk_model(path: str | Path, task: str | None = None, device: str = "cpu"
         raise ValueError(f"{path}: not a loadable fk_supervised model ({type(exc).__name__}: {exc})") from exc
     config = with_task(policy.env_config, task)
     return LoadedController("fk_supervised", one_shot_controller(lambda t, q: policy(t), config), config, str(path))
-
-
-def critic_inputs(config: EnvConfig) -> dict[str, int]:
-    """Width of the critic's input per trainer on ``config``'s env: tells a MAPPO checkpoint from an IPPO one (same
-    actor)."""
-    obs, state = observation_dim(config), state_dim(config)
-    return {"mappo": state + obs + 2, "ippo": obs + 2, "joint": 2 * obs, "mappo_lagrangian": state + obs + 2,
-            "ippo_lagrangian": obs + 2, "mappo_shield": state + obs + 2}
 
 
 def check_trainer(checkpoint: Path, data: dict, trainer: str, config: EnvConfig) -> None:

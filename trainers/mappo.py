@@ -1,9 +1,10 @@
 """MAPPO: decentralised actors, a centralised critic on the global state (Yu et al., 2022).
 
 Both arms are agent-rows of one batch. The actor (one network shared by both arms) sees the agent's local
-observation (in its own base frame) + agent one-hot; the critic sees the agent-specific global state (the global
-state + the actor's input). Observation
-normalisation (``obs_normalization``) is on for both models; large batches (4096 envs × 2 agents × 24 steps) and
+observation (in its own base frame) + agent one-hot, 38 + 2 = 40 inputs on the default env; the critic sees the
+agent-specific global state (the global state + the actor's input), 37 + 40 = 77 inputs (the pose and
+joint-motion options of the env add slots to both). Observation normalisation (``obs_normalization``) is on for both
+models; large batches (``num_envs`` × 2 agents × ``num_steps_per_env``: 1,024 × 2 × 24 in the default configs) and
 5 epochs follow the paper's recipe. rsl-rl's ``PPO`` and ``MLPModel`` do the learning.
 """
 
@@ -30,11 +31,13 @@ def policy_observations(obs: np.ndarray | torch.Tensor, state: np.ndarray | torc
     """The actor's input for ParallelEnv observations, laid out as :class:`MultiAgentVecEnv` lays it out.
 
     Args:
-        obs: Per-agent observations. Shape: (E, 2, 37).
-        state: Global states. Shape: (E, 37).
+        obs: Per-agent observations. Shape: (E, 2, O), O = 38 on the default env
+            (:func:`marl_arms.envs.simulator.observation_dim`).
+        state: Global states (unused: the actor sees the local observation only). Shape: (E, S), S = 37 on the
+            default env.
 
     Returns:
-        ``{"policy": local observation + one-hot}`` with batch size 2E (env-major rows).
+        ``{"policy": local observation + one-hot}``, shape (2E, O + 2) (env-major rows).
     """
     obs = torch.as_tensor(obs, dtype=torch.float32)
     e = obs.shape[0]

@@ -1,8 +1,9 @@
 """MAPPO with shield distillation: MAPPO's actors and centralised critic, trained with the safety filter in the loop
-and a supervised term that pulls the actor's mean action towards what the filter makes of it.
+and a supervised term that pulls the actor's mean action towards the shield targets (what the safety filter makes of
+that action).
 
 The env side is MAPPO's (:class:`trainers.rsl_rl_env.MultiAgentVecEnv` with the global-state critic, whose
-``shield`` answers the filter's targets); the algorithm is :class:`trainers.ppo_shield.PPOShieldDistillation`.
+``shield`` gives the shield targets); the algorithm is :class:`trainers.ppo_shield.PPOShieldDistillation`.
 """
 
 from __future__ import annotations

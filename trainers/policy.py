@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import torch
@@ -16,17 +14,8 @@ from marl_arms.control.residual import base_controller, residual_controller
 from marl_arms.envs.simulator import observation_dim, state_dim
 from marl_arms.evaluation.episodes import Controller
 from trainers.config import TrainConfig
+from trainers.registry import spec, trainer_module
 from trainers.runner import latest_checkpoint, safe_load_checkpoint
-
-ACTION_DIMS = {"mappo": 7, "ippo": 7, "joint": 14, "mappo_lagrangian": 7, "ippo_lagrangian": 7,
-               "mappo_shield": 7}
-
-
-def trainer_module(name: str) -> ModuleType:
-    """``trainers.mappo``, ``trainers.ippo`` or ``trainers.joint``."""
-    if name not in ACTION_DIMS:
-        raise ValueError(f"trainer must be one of {sorted(ACTION_DIMS)}, got {name!r}")
-    return importlib.import_module(f"trainers.{name}")
 
 
 def build_actor(config: TrainConfig) -> MLPModel:
@@ -36,7 +25,7 @@ def build_actor(config: TrainConfig) -> MLPModel:
     dummy = module.policy_observations(np.zeros((1, 2, observation_dim(env))), np.zeros((1, state_dim(env))))
     actor_class, actor_cfg = resolve_class(dict(config.runner["actor"]))
     obs_groups = {"actor": list(config.runner["obs_groups"]["actor"])}
-    return actor_class(dummy, obs_groups, "actor", ACTION_DIMS[config.trainer], **actor_cfg)
+    return actor_class(dummy, obs_groups, "actor", spec(config.trainer).action_dim, **actor_cfg)
 
 
 def make_controller(actor: MLPModel, trainer: str, device: str = "cpu") -> Controller:
@@ -57,10 +46,10 @@ def deployed(controller: Controller, config: TrainConfig) -> Controller:
     """The controller a run deploys: the actor's, or with ``residual_base`` the classical controller plus the actor's
     residual (:func:`marl_arms.control.residual.residual_controller`, a fresh base per call: one stream of episodes
     each)."""
-    if config.residual_base is None:
+    if config.residual is None:
         return controller
-    return residual_controller(base_controller(config.residual_base, config.env_config()), controller,
-                               config.residual_scale)
+    return residual_controller(base_controller(config.residual.base, config.env_config()), controller,
+                               config.residual.scale)
 
 
 def resolve_checkpoint(path: str | Path) -> tuple[Path, Path]:

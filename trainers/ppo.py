@@ -1,12 +1,12 @@
 """rsl-rl-lib's ``PPO`` with a faster mini-batch gather on CPU (``class_name: trainers.ppo:PPO``).
 
 Why a subclass: rsl-rl 5.5's ``RolloutStorage.mini_batch_generator`` gathers every mini-batch with advanced indexing
-(``tensor[idx]``, ``aten::index``). On this project's CPU that is about 3x slower than ``index_select`` for the same
-rows (0.71 ms against 0.22 ms for 12,288 of 49,152 rows of the 77-wide critic input), and the main job gathers 20
-mini-batches of 9 tensors per iteration: 110 ms of a 660 ms update under bf16 (``torch.profiler``, 2026-12-16).
-:class:`IndexSelectRolloutStorage` draws the same permutation from the same generator and yields the same rows in
-the same order, so the update is unchanged (a test checks it equal to rsl-rl's to the last bit); the clipped
-surrogate, GAE, the adaptive learning rate and the runner stay rsl-rl's.
+(``tensor[idx]``, ``aten::index``), which on CPU is several times slower than ``index_select`` for the same rows, and
+an update gathers ``num_learning_epochs × num_mini_batches`` mini-batches of every rollout tensor, a sizeable share of
+a CPU update (the profile and timings: docs/results/learning-throughput.md). :class:`IndexSelectRolloutStorage`
+draws the same permutation from the same generator and yields the same rows in the same order, so the update is
+unchanged (a test checks it equal to rsl-rl's to the last bit); the clipped surrogate, GAE, the adaptive learning
+rate and the runner stay rsl-rl's.
 
 The other CPU levers need no code here: ``use_mixed_precision`` (rsl-rl's bf16 autocast of the update, fp32 master
 weights, optimiser state and normalisers) and the runner's ``torch_compile_mode`` are rsl-rl config keys.

@@ -4,8 +4,7 @@ MAPPO-Lagrangian (Gu et al., "Safe multi-agent reinforcement learning for multi-
 Intelligence 2023) for this project's agent-row batches (``class_name: trainers.ppo_lagrangian:PPOLagrangian``):
 
 * **cost**: every env-step's shared safety cost ``c_t`` (``extras["costs"]``, :mod:`marl_arms.envs.costs`: 1 when a
-  distance is below D + ``cost_margin``, or with ``env.cost_shape: hinge`` a ramp from 0 there to 1 at D), the same
-  value for both agents of an env;
+  distance is below D + ``cost_margin``, else 0), the same value for both agents of an env;
 * **cost critic**: a copy of the critic made at construction (same inputs: the centralised state under MAPPO, the
   local observation under IPPO; same architecture and normaliser), regressed on the cost returns with rsl-rl's
   clipped value loss, over the same epochs and mini-batches, with its own Adam at the actor's learning rate;
@@ -14,16 +13,16 @@ Intelligence 2023) for this project's agent-row batches (``class_name: trainers.
   do): when a batch holds almost no cost, scaling to unit variance would turn the cost critic's noise into a full-size
   advantage;
 * **actor**: rsl-rl's clipped surrogate on ``(A − λ·A_c) / (1 + λ)``, standardised again over the batch. Without
-  that last step the policy gradient shrinks as ``1 / (1 + λ)`` while the entropy bonus does not: at λ ≈ 9 (a reach
-  run with cost limit 0.05, 2026-12-16) the action std grew from 0.6 to 6.3 and the final error stalled at 22 mm.
-  Standardised, λ only weighs cost against reward;
+  that last step the policy gradient shrinks as ``1 / (1 + λ)`` while the entropy bonus does not, so at a large λ the
+  entropy bonus takes over, the action std grows and the policy stops learning the task (the run that showed it:
+  docs/results/crossing-and-constrained-mappo.md, "Constrained MAPPO on the reach task"). Standardised, λ only weighs
+  cost against reward;
 * **λ ≥ 0**: dual ascent once per iteration, ``λ ← max(0, λ + lagrangian_lr · (J_c − cost_limit))``, with ``J_c``
   the mean cost of the episodes that ended during the rollout (steps near contact per episode), optionally capped at
   ``lagrangian_max`` (OmniSafe's ``lagrangian_upper_bound``). Why a cap: the dual ascent sees the *stochastic*
-  training policy, whose exploration noise keeps near-contact steps above a tight limit (at limit 0.05 a 13-minute
-  reach run's training episodes cost 0.1-0.6 to the end, the deterministic policy 0.14 on 10,000 episodes), so λ
-  rises all run (to 12-14) and the reward's share of the standardised advantage falls to ``1 / (1 + λ)``: the final
-  error grew from 0.9 to 2.4 mm median.
+  training policy, whose exploration noise keeps its near-contact steps above a tight limit that the deterministic
+  policy may already meet, so λ rises all run and the reward's share of the standardised advantage falls to
+  ``1 / (1 + λ)``, at the cost of accuracy (the runs with and without a cap: the same page).
 
 Why ``lagrangian_lr`` is large (0.05 by default): the published rates (1e-7 to 1e-5 with λ₀ 0.78) leave λ
 practically constant over a run, i.e. a fixed penalty. At 0.05, an episode cost 10 above the limit raises λ by 0.5

@@ -1,26 +1,28 @@
 """PPO with shield distillation: the policy learns to do by itself what the safety filter makes of its actions.
 
-Shielded training (the main job: the safety filter in the loop, a penalty on the motion it takes away) leaves a
-policy that is collision-free and accurate *behind* the filter, but touches the other arm in 2-3 % of its episodes on
-its own: the penalty is a reward like any other, traded against accuracy. Shield distillation adds a supervised
+Training with the safety filter in the loop (the batched env passes every step's actions through it, and
+``safety_filter_weight`` penalises the motion it takes away) leaves a policy that is collision-free and accurate
+*behind* the filter, but that still touches the other arm on its own (docs/results/shield-distillation.md): the
+penalty is a reward like any other, traded against accuracy. Shield distillation adds a supervised
 signal (``class_name: trainers.ppo_shield:PPOShieldDistillation``), in the spirit of DAgger (Ross et al., 2011):
 
-* **targets**: at every rollout step, the filter is asked what it would make of the actor's *mean* action (the
-  deterministic policy that is deployed) at the current state (:meth:`trainers.rsl_rl_env.MultiAgentVecEnv.shield`,
-  nothing is stepped; the env then steps the sampled action through the same filter as before). Where it changes the
-  mean, the filtered action is stored as the row's target (with task-space actions, the task-space action that asks
-  for the filter's joint step);
+* **shield targets**: at every rollout step, the safety filter is asked what it would make of the actor's *mean*
+  action (the deterministic policy that is deployed) at the current state
+  (:meth:`trainers.rsl_rl_env.MultiAgentVecEnv.shield`, nothing is stepped; the env then steps the sampled action
+  through the safety filter in the loop as before), asked to keep ``shield_margin`` above D (growing to
+  ``shield_margin_fast`` at full speed; None: the loop's ``safety_filter_margin``). Where it changes the mean, the
+  filtered action is stored as the row's shield target (with task-space actions, the task-space action that asks for
+  the filter's joint step);
 * **distillation**: rsl-rl's PPO loss plus ``distill_coef`` times the mean, over all rows of the rollout, of the
-  squared distance between the actor's mean and the target (zero on the rows the filter leaves alone). rsl-rl's
+  squared distance between the actor's mean and the shield target (zero on the rows the filter leaves alone). rsl-rl's
   ``PPO.update`` has no hook for an extra loss term, so the term's gradient is added just before each of its
-  optimiser steps (a ``torch.optim`` step pre-hook), on all shielded rows of the rollout at once (they are few: the
-  expectation of the mini-batch's share), and the actor's combined gradient is clipped again to ``max_grad_norm``.
-  Thus PPO's own Adam takes one step on the sum. A separate optimiser for the term is what *not* to do: Adam's steps
-  have the learning rate's size whatever the gradient's, so a few steps per iteration on a few hundred rows jerk the
-  whole policy (tried, 5 steps per iteration, seed 0: 50.8 mm mean final error alone, 77 % within 10 mm, though
-  only 0.1 % of the episodes touched the other arm).
-  The states are those the shielded policy visits, i.e. the deployed policy's own states once it has learnt the
-  targets (DAgger's point).
+  optimiser steps (a ``torch.optim`` step pre-hook), on all rows of the rollout with a shield target at once (they
+  are few: the expectation of the mini-batch's share), and the actor's combined gradient is clipped again to
+  ``max_grad_norm``. Thus PPO's own Adam takes one step on the sum. A separate optimiser for the term is what *not*
+  to do: Adam's steps have the learning rate's size whatever the gradient's, so a few steps per iteration on a few
+  hundred rows jerk the whole policy (it kept the contacts down and lost the accuracy: docs/not-adopted.md).
+  The states are those the policy visits behind the safety filter in the loop, i.e. the deployed policy's own
+  states once it has learnt the targets (DAgger's point).
 
 Rows the filter leaves alone get no distillation loss: there the policy is PPO's alone. The clipped surrogate, GAE,
 mini-batching and the runner stay rsl-rl's.
@@ -59,7 +61,7 @@ def check_distillation(distill_coef: float, shield_margin: float | None = None,
 
 
 class ShieldRolloutStorage(IndexSelectRolloutStorage):
-    """The rollout plus each row's shield target and whether it has one. Shapes: (T, N, A), (T, N)."""
+    """The rollout plus each row's shield target and whether it has one (``shielded``). Shapes: (T, N, A), (T, N)."""
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
@@ -75,7 +77,7 @@ class ShieldRolloutStorage(IndexSelectRolloutStorage):
         super().add_transition(transition)
 
     def shielded_rows(self) -> tuple[TensorDict, torch.Tensor]:
-        """The observations and targets of the rows with a target. Shapes: (R, ...), (R, A)."""
+        """The observations and shield targets of the rows with a shield target. Shapes: (R, ...), (R, A)."""
         idx = torch.nonzero(self.shielded.flatten()).flatten()
         return (gather_rows(self.observations.flatten(0, 1), idx),
                 self.shield_targets.flatten(0, 1).index_select(0, idx))
@@ -88,9 +90,11 @@ class PPOShieldDistillation(PPO):
         actor, critic, storage: As rsl-rl's ``PPO``.
         distill_coef: Weight of the distillation term in the PPO loss (0: plain PPO; the targets are still recorded
             and the term reported).
-        shield_margin: Clearance above D the targets keep (m); None: the in-the-loop filter's margin. A larger one
-            teaches the policy a buffer that its own imitation error cannot use up.
-        shield_margin_fast: Clearance above D the targets keep when the actor's mean action asks for full speed (m):
+        shield_margin: Clearance above D the shield targets keep (m); None: ``safety_filter_margin``, the margin of
+            the safety filter in the loop. A larger one teaches the policy a buffer that its own imitation error
+            cannot use up.
+        shield_margin_fast: Clearance above D the shield targets keep when the actor's mean action asks for full
+            speed (m):
             the margin then grows linearly from ``shield_margin`` at rest
             (:func:`marl_arms.safety.safe_motion.speed_margin`), so the buffer is widest where a step sweeps the links
             farthest and narrow where the arms settle at close targets. None (default): ``shield_margin`` at every
@@ -128,13 +132,14 @@ class PPOShieldDistillation(PPO):
         """
         if not hasattr(env, "shield") or getattr(getattr(env, "env", None), "safety_filter_margin", None) is None:
             raise ValueError("trainers.ppo_shield:PPOShieldDistillation needs the safety filter in the training loop "
-                             "(train_safety_filter: true)")
+                             "(safety_filter.in_loop: true)")
         alg = PPO.construct_algorithm(obs, env, cfg, device)
         alg.shield = env.shield
         return alg
 
     def act(self, obs: TensorDict) -> torch.Tensor:
-        """rsl-rl's sampled action; beside it, the filter's answer to the actor's mean action."""
+        """rsl-rl's sampled action; beside it, the shield target: the safety filter's answer to the actor's mean
+        action."""
         actions = super().act(obs)
         with torch.no_grad():
             mean = self.actor.output_mean.detach()
@@ -143,9 +148,9 @@ class PPOShieldDistillation(PPO):
         return actions
 
     def distillation_loss(self, obs: TensorDict, targets: torch.Tensor) -> torch.Tensor:
-        """The term: the shielded rows' squared distance to their targets (mean over joints), summed and divided by
-        the rollout's row count, i.e. the mean over all rows with zeros where the filter did nothing. Shapes: targets
-        (R, A); scalar."""
+        """The term: the squared distance of the rows with a shield target to their targets (mean over joints),
+        summed and divided by the rollout's row count, i.e. the mean over all rows with zeros where the filter did
+        nothing. Shapes: targets (R, A); scalar."""
         rows = self.storage.num_envs * self.storage.num_transitions_per_env
         return (self._raw_actor(obs) - targets).pow(2).mean(-1).sum() / rows
 
@@ -160,7 +165,8 @@ class PPOShieldDistillation(PPO):
         self._distill_losses.append(loss.item())
 
     def update(self) -> dict[str, float]:
-        """rsl-rl's PPO update with the distillation term; adds ``distill`` (its mean) and ``shielded_share``."""
+        """rsl-rl's PPO update with the distillation term; adds ``distill`` (its mean) and ``shielded_share`` (the
+        share of rows with a shield target)."""
         obs, targets = self.storage.shielded_rows()
         self._rows = (obs, targets) if len(targets) else None
         self._distill_losses.clear()

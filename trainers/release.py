@@ -2,9 +2,9 @@
 
 A release holds what ``marl-arms eval`` and the ONNX runtime need and nothing else: the final checkpoint without
 optimizer state (actor, critic(s) and their normalisers, the iteration, λ for a constrained run), the run's
-``config.yaml`` and ``eval.json`` (the figures the README quotes), the ONNX export of the actor, and ``smoke.json``:
-the metrics of the first :data:`SMOKE_EPISODES` evaluation episodes, which a test recomputes from the release to the
-last digit (same episodes, same deterministic policy).
+``config.yaml`` and ``eval.json`` (the figures docs/results/index.md quotes), the ONNX export of the actor, and
+``smoke.json``: the metrics of the first :data:`SMOKE_EPISODES` evaluation episodes, which a test recomputes from the
+release to the last digit (same episodes, same deterministic policy).
 
     python scripts/release_policy.py RUN_DIR NAME        # -> results/policies/NAME/
 
@@ -49,9 +49,9 @@ def cpu_vendor() -> str:
 
 def float_kernel_kind(capability: str | None = None, vendor: str | None = None) -> str:
     """The kind of float kernels that decides a release's smoke figures: torch's ``get_cpu_capability()`` (``AVX2``,
-    ``AVX512``), except that an AVX-512 CPU that is not Intel's counts as ``AVX2``. Measured: an AMD EPYC with AVX-512
-    (2026-12-20) gives the AVX2 machine's (also an AMD EPYC) figures to the last digit and not the Intel AVX-512
-    machine's, most likely because MKL takes its AVX2 kernels on AMD CPUs.
+    ``AVX512``), except that an AVX-512 CPU that is not Intel's counts as ``AVX2``: such a CPU reproduces an AVX2
+    machine's figures to the last digit, not an Intel AVX-512 machine's, most likely because MKL takes its AVX2
+    kernels on CPUs that are not Intel's (the machines: docs/notebook/machines.md).
 
     Args:
         capability: torch's CPU capability; None: this machine's.
@@ -65,7 +65,7 @@ def float_kernel_kind(capability: str | None = None, vendor: str | None = None) 
 def smoke_file(folder: str | Path, kind: str | None = None) -> Path:
     """Where a release keeps the smoke figures of one CPU kind: ``smoke_<kind>.json`` (``kind``:
     :func:`float_kernel_kind`, ``AVX2`` or ``AVX512``; None: this machine's). The last digits of the figures depend on
-    the CPU's float kernels (AVX2 and Intel's AVX-512 differ by ~1e-6 relative, and a closed-loop episode can amplify
+    the CPU's float kernels (AVX2 and Intel's AVX-512 round differently, and a closed-loop episode can amplify
     that), so each kind has its own file; ``smoke.json`` holds the figures of the machine that made the release."""
     return Path(folder) / f"smoke_{kind or float_kernel_kind()}.json"
 
@@ -126,7 +126,7 @@ def release(run_dir: str | Path, out_dir: str | Path) -> Path:
         shutil.copyfile(run_dir / name, out_dir / name)
     config, actor, _ = load_run(out_dir)
     export_onnx(actor, config, out_dir / "policy.onnx")
-    smoke = smoke_metrics(out_dir, config.eval_seed)
+    smoke = smoke_metrics(out_dir, config.eval.seed)
     for path in (out_dir / "smoke.json", smoke_file(out_dir)):
         atomic_write_text(json.dumps(smoke, indent=2, allow_nan=False), path)
     return out_dir

@@ -21,8 +21,8 @@ safety cost (:mod:`marl_arms.envs.costs`; both agents of an env get the same), w
 collision rate, the mean safety cost (``Metrics/cost``), the clearance and, with the safety filter in the loop, the
 share of env-steps it changed (``Metrics/safety_filter_rate``).
 
-``shield(actions)`` asks the in-the-loop safety filter what it would make of any actions at the current state, in
-the adapter's row layout, without stepping: the targets of shield distillation (:mod:`trainers.ppo_shield`).
+``shield(actions)`` asks the safety filter in the loop what it would make of any actions at the current state, in
+the adapter's row layout, without stepping: the shield targets of shield distillation (:mod:`trainers.ppo_shield`).
 
 ``OnPolicyRunner.learn(init_at_random_ep_len=True)`` assigns independent random values to ``episode_length_buf``;
 the multi-agent adapter maps that buffer onto the envs (arm 0's row of each env wins), so both agents of an env stay
@@ -78,7 +78,7 @@ def step_log(env: BatchedDualArmEnv, step: BatchedStep) -> dict[str, torch.Tenso
     log["Metrics/collision_rate"] = info["collision"].to(env.dtype).mean()
     log["Metrics/cost"] = info["cost"].mean()
     log["Metrics/clearance_mean_m"] = info["clearance"].mean()
-    if "safety_filter_slowdown" in info:  # share of env-steps the in-the-loop safety filter changed
+    if "safety_filter_slowdown" in info:  # share of env-steps the safety filter in the loop changed
         log["Metrics/safety_filter_rate"] = (info["safety_filter_slowdown"] > 0).any(1).to(env.dtype).mean()
     if "replay_buffer" in info:  # failure replay: failed episodes waiting to be played again
         log["Metrics/replay_buffer"] = torch.tensor(float(info["replay_buffer"]))
@@ -121,12 +121,12 @@ class _BatchedVecEnv(VecEnv):
 
     def shield(self, actions: torch.Tensor, margin: float | None = None,
                fast_margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """What the in-the-loop safety filter makes of ``actions`` at the current state; nothing is stepped.
+        """What the safety filter in the loop makes of ``actions`` at the current state; nothing is stepped.
 
         Args:
             actions: Actions in this adapter's row layout (any finite values; the env clips them to [-1, 1]).
                 Shape: (num_envs, num_actions).
-            margin: Clearance to keep above D (m); None: the in-the-loop filter's.
+            margin: Clearance to keep above D (m); None: the env's ``safety_filter_margin``.
             fast_margin: Clearance to keep at full speed (m); None: ``margin`` at every speed
                 (:meth:`marl_arms.envs.batched_env.BatchedDualArmEnv.shield_actions`).
 
@@ -142,7 +142,7 @@ class _BatchedVecEnv(VecEnv):
         env = self.env
         if env.safety_filter_margin is None:
             raise ValueError("shield() needs the safety filter in the loop: build the env with safety_filter_margin "
-                             "(train_safety_filter: true)")
+                             "(safety_filter.in_loop: true)")
         self._check_row_actions(actions)
         for value in (margin, fast_margin):
             if value is not None:

@@ -153,19 +153,19 @@ def build_runner(config: TrainConfig, run_dir: Path | None, device: str, seed: i
     """The batched env, its rsl-rl adapter and the runner for ``config``."""
     env = BatchedDualArmEnv(config.env_config(), config.num_envs, device=device,
                             collision_backend=config.collision_backend, seed=seed, compile=config.compile_env,
-                            close_start_share=config.close_start_share,
-                            close_start_clearance=config.close_start_clearance,
-                            safety_filter_margin=config.safety_filter_margin if config.train_safety_filter else None,
-                            safety_filter_weight=config.safety_filter_weight)
+                            close_start_share=config.reset.close_start_share,
+                            close_start_clearance=config.reset.close_start_clearance,
+                            safety_filter_margin=config.in_loop_margin,
+                            safety_filter_weight=config.safety_filter.weight)
     make_vec_env = trainer_module(config.trainer).make_vec_env
-    if config.residual_base is None:
+    if config.residual is None:
         vec_env = make_vec_env(env)
     else:  # the trainer's adapter, its actions residuals on the classical controller (multi-agent trainers only)
-        vec_env = make_vec_env(env, (base_controller(config.residual_base, config.env_config()), config.residual_scale))
+        vec_env = make_vec_env(env, (base_controller(config.residual.base, config.env_config()), config.residual.scale))
     runner_cfg = json.loads(json.dumps(config.runner))  # rsl-rl mutates its config: hand it a deep copy
     runner_cfg.setdefault("run_name", run_dir.name if run_dir else None)
     runner = SafeOnPolicyRunner(vec_env, runner_cfg, log_dir=str(run_dir) if run_dir else None, device=device)
-    if config.residual_base is not None and config.residual_zero_init:
+    if config.residual is not None and config.residual.zero_init:
         zero_action_head(runner.alg.actor)  # the first policy is the base controller itself
     return runner
 
@@ -221,16 +221,16 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evalua
                 runner.logger.writer.close()
             print(f"[marl_arms] {stop}; stopped after {config.time_limit_minutes:g} min", flush=True)
     train_seconds = time.time() - start
-    if rank != 0 or not evaluate_after or config.eval_episodes == 0:
+    if rank != 0 or not evaluate_after or config.eval.episodes == 0:
         return {}
     controller = make_controller(runner.get_inference_policy(device="cpu"), config.trainer)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # the evaluation's batches are small: one thread is ~3x faster than fighting over two
     try:
-        metrics = evaluate(deployed(controller, config), config.env_config(), config.eval_episodes, config.eval_seed)
-        filtered = (evaluate_with_filter(deployed(controller, config), config.env_config(), config.eval_episodes,
-                                         config.eval_seed, config.safety_filter_margin)
-                    if config.eval_safety_filter or config.train_safety_filter else None)
+        metrics = evaluate(deployed(controller, config), config.env_config(), config.eval.episodes, config.eval.seed)
+        filtered = (evaluate_with_filter(deployed(controller, config), config.env_config(), config.eval.episodes,
+                                         config.eval.seed, config.safety_filter.margin)
+                    if config.eval.safety_filter or config.safety_filter.in_loop else None)
     finally:
         torch.set_num_threads(threads)
     metrics.update(trainer=config.trainer, seed=config.seed, iterations=done + iterations_run,
@@ -238,7 +238,7 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False, evalua
     print("[marl_arms] the policy alone, coal ParallelEnv:\n" + format_table(metrics), flush=True)
     if filtered is not None:
         metrics["with_safety_filter"] = filtered
-        how = "it was trained with" if config.train_safety_filter else "(marl_arms.safety.filter)"
+        how = "it was trained with" if config.safety_filter.in_loop else "(marl_arms.safety.filter)"
         print(f"[marl_arms] the policy behind the safety filter {how}:\n" + format_table(filtered), flush=True)
     atomic_write_text(json.dumps(jsonable(metrics), indent=2, allow_nan=False), run_dir / "eval.json")
     return metrics

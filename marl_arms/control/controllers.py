@@ -124,7 +124,7 @@ def ik_reference(config: EnvConfig | None = None, task: str | None = None, colli
 
 TRACKERS = {"tracker": {}, "tracker_no_feedforward": {"feedforward": False}, "tracker_plain": {"limit_gain": 0.0}}
 """The classical tracker's reference variants by name: the default, without feed-forward, and without the joint-limit
-weights (the plain DLS step of the tracker before 2026-12-17)."""
+weights (a plain DLS step, the tracker's first version)."""
 
 
 def tracker_reference(config: EnvConfig | None = None, task: str | None = None, kind: str = "tracker"

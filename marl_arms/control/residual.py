@@ -1,12 +1,12 @@
 """Residual control: a learned policy's action added to a classical controller's (residual policy learning).
 
 A residual controller sends ``clip(base(obs, state) + scale · residual(obs, state), -1, 1)``: the classical
-controller does what it does well (the resolved-rate tracker of :mod:`marl_arms.control.tracker` follows a trajectory to
-a fraction of a millimetre on most episodes), and the learned residual only has to correct where it fails (near the
-other arm, near a joint limit). This is residual policy learning (Silver et al., "Residual Policy Learning", 2018;
-Johannink et al., "Residual Reinforcement Learning for Robot Control", ICRA 2019). ``scale`` bounds the residual's
-share of the action: at 0.5 a residual of 1 moves a joint half as fast as the speed limit allows, and an imprecise
-residual costs half the error it would cost alone.
+controller does what it does well (the resolved-rate tracker of :mod:`marl_arms.control.tracker` follows a smooth
+trajectory closely, docs/results/task-space-pose-tracking.md), and the learned residual only has to correct where it
+fails (near the other arm, near a joint limit). This is residual policy learning (Silver et al., "Residual Policy
+Learning", 2018; Johannink et al., "Residual Reinforcement Learning for Robot Control", ICRA 2019). ``scale`` bounds
+the residual's share of the action: at 0.5 a residual of 1 moves a joint half as fast as the speed limit allows, and
+an imprecise residual costs half the error it would cost alone.
 
 The same composition serves training (:class:`trainers.rsl_rl_env.ResidualVecEnv` adds the base action of each
 env's current state before the batched env steps) and evaluation (:func:`residual_controller` around the trained

@@ -11,20 +11,20 @@ target of the previous step (remembered; at an episode's first step, the hand's 
 that step is the action, a weighted least-norm step (Chan & Dubey, IEEE Trans. Robot. Autom. 1995): a joint that the
 plain step moves towards its nearer limit weighs ``1 + limit_gain · |∂H/∂q_i|``, with ``H`` the joint-limit
 performance criterion of :func:`limit_weights`, so that the redundant joints take over before it gets there; solved a
-second time without the joints that the first solution pushes past a limit (they stop there, the others make up the
-rest: 2.47 → 1.98 mm RMS on 200 track episodes). Under ``action_mode="task"`` the
-tracker sends the twist of the plain step, in the arm's base frame: ``Δp`` and the turn ``J_ω Δq`` it brings
-(holding the hand's orientation instead drives the joints into their limits over a trajectory, since position
-targets leave the orientation free), with no elbow term (sending the step's null-space part as one made it worse:
-3.55 against 2.43 mm RMS on 200 episodes). Either goes through the env's own
-speed limit: an action too large for it is scaled down as a whole (its direction kept). On a static target the
-feed-forward term is zero after the first step.
+second time without the joints that the first solution pushes past a limit (they stop there, and the others make up
+the part of the task step the clip would otherwise take away). Under ``action_mode="task"`` the tracker sends the
+twist of the plain step, in the arm's base frame: ``Δp`` and the turn ``J_ω Δq`` it brings (holding the hand's
+orientation instead drives the joints into their limits over a trajectory, since position targets leave the
+orientation free), with no elbow term (the step's null-space part sent as one tracks worse). Either goes through the
+env's own speed limit: an action too large for it is scaled down as a whole (its direction kept). On a static target
+the feed-forward term is zero after the first step. What each of these choices does to the tracking error is in
+docs/results/task-space-pose-tracking.md.
 
 With ``target: pose`` the same law runs on the rotations too (``⊖`` the rotation error of
 :mod:`marl_arms.robot.orientation`; the target rotations are recovered from the observed rotation errors and the hand's
-FK), and the joint step solves the full 6-D DLS on ``(Δp, 0.1 m · Δφ)`` (a radian weighs like 10 cm: unweighted,
-the rotation rows starve the position ones, 12.2 against 3.2 mm RMS on 200 episodes); under ``action_mode="task"`` the
-twist is ``(Δp, Δφ)`` itself.
+FK), and the joint step solves the full 6-D DLS on ``(Δp, 0.1 m · Δφ)`` (:data:`ROTATION_LEVER`: a radian weighs like
+10 cm; unweighted, the rotation rows starve the position ones); under ``action_mode="task"`` the twist is
+``(Δp, Δφ)`` itself.
 """
 
 from __future__ import annotations

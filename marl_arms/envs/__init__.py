@@ -1,11 +1,14 @@
 """The environments: one simulation, two implementations proved equal step by step.
 
 ======================  =============================================================================
-``simulator``           one env in numpy: state, transition, ρ0, the observation/state layout
+``layout_spec``         the observation and state layout both envs use (slots, dims, the affine map)
+``simulator``           one env in numpy: state, transition, ρ0
 ``parallel_env``        the PettingZoo ParallelEnv on it, with coal distances (the referee); the env card
 ``pettingzoo_api``      ``parallel_env``, ``raw_env`` (AEC), ``env`` (AEC with PettingZoo's wrappers)
 ``gym_env``             a single-agent Gymnasium view (one agent drives both arms)
-``batched_env``         N envs as torch tensors, CPU or CUDA (training); equal to the ParallelEnv
+``batched_env``         N envs as torch tensors, CPU or CUDA (training); equal to the ParallelEnv. It composes
+                        ``batched_sampler`` (ρ0, close starts), ``batched_actions`` (delta / absolute / task),
+                        ``batched_shield`` (the safety filter in the loop), ``batched_observations``
 ``tasks``               targets and starts of reach, cross and track (ρ0)
 ``rewards``             reward terms as small pure functions (numpy or torch); ``fast_rewards`` compiled
 ``costs``               the shared safety cost of constrained training

@@ -89,8 +89,9 @@ weighted term of the agent's own (:func:`reward_terms` collects them).
 **Task ``cross``.** The mid-plane bisects the two shoulder origins (``y = 0`` in the default layout, normal from
 arm 0 towards arm 1). Each arm's target end effector lies at least ``cross_margin`` (0.1 m) past it, on the other
 arm's side, and each arm starts with its end effector at least ``cross_margin`` on its own side. Straight joint-space
-motion from start to target collides in 46.8 % of 1,000 such episodes (``reach``: 10.9 %;
-``scripts/bench_env.py``, ``naive_motion_collision_share_cross``).
+motion from start to target collides far more often than in ``reach``
+(:func:`marl_arms.evaluation.layout_stats.naive_motion_collision_share`, ``python -m benchmarks.bench_env``; the
+shares are in docs/environment.md).
 
 **infos[agent]**: ``q`` (rad), ``ee_pos``, ``target_pos`` (world, m), ``target_euler`` (Z-Y-X, rad), ``pos_error``
 (m), ``clearance`` (m), ``collision`` (clearance < D), ``self_distance`` (m), ``self_collision``,

@@ -101,8 +101,9 @@ def joint_pos_limits(s: StepQuantities, margin: float) -> Array:
     Isaac Lab's ``joint_pos_limits`` with soft limits ``margin`` inside the hard ones. Zero in the interior.
 
     A policy that only sees its end-effector error can let its redundant joints drift towards a limit, where the arm
-    can no longer move freely. (On ``track`` it cut the joint clips from 73 to 6 per episode but did not improve the
-    tracking, whose far-off episodes are near contact with the other arm; see the README.) Shape: (..., 2).
+    can no longer move freely. (Not in the defaults: on ``track`` it keeps the joints off their limits but does not
+    improve the tracking, whose far-off episodes come from near contact with the other arm;
+    docs/results/task-space-pose-tracking.md.) Shape: (..., 2).
     """
     if s.q is None:
         raise ValueError("reward term joint_pos_limits needs the joint angles (StepQuantities.q)")

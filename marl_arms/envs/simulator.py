@@ -3,6 +3,7 @@
 This is the physics part behind :class:`marl_arms.envs.parallel_env.DualArmParallelEnv`, kept free of the PettingZoo
 API. An episode is fully described by an :class:`Episode`: the start configuration and the joint configuration that
 generates the target at every step (constant for ``reach``), so the batched env can be started from the same one.
+The observation and state layouts are :mod:`marl_arms.envs.layout_spec`'s (its names stay importable from here).
 """
 
 from __future__ import annotations
@@ -14,10 +15,38 @@ import numba
 import numpy as np
 import torch
 
-from marl_arms.backend import Array
 from marl_arms.config import STATIC_TASKS, EnvConfig
 from marl_arms.control.task_space import TaskSpaceMap
 from marl_arms.envs.fast_rewards import CompiledRewardTerms
+from marl_arms.envs.layout_spec import (  # noqa: F401 - the slots this module does not use: re-exported
+    AFFINE_OBS_DIM,
+    CLEARANCE_SLOT,
+    ERROR_SLOT,
+    FINE_ERROR_RADIUS,
+    FINE_ORIENT_RADIUS,
+    JOINT_MOTION_SLOTS,
+    NEAR_CONTACT_SCALE,
+    OBS_DIM,
+    OBSERVATION_INDEX,
+    POSE_SLOTS,
+    POSITION_SLOTS,
+    SEPARATION_SLOT,
+    STATE_CLEARANCE,
+    STATE_DIM,
+    STATE_ERRORS,
+    STATE_HANDS,
+    STATE_JOINTS,
+    STATE_SEPARATION,
+    STATE_TARGETS,
+    STATE_TIME_LEFT,
+    VECTOR_SLOTS,
+    fine_error,
+    joint_motion_slots,
+    near_contact,
+    observation_dim,
+    observation_map,
+    state_dim,
+)
 from marl_arms.envs.rewards import RewardTerms, StepQuantities
 from marl_arms.envs.tasks import (
     mid_plane,
@@ -32,130 +61,8 @@ from marl_arms.robot.fast_fk import DualArmFK
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
 from marl_arms.robot.orientation import rotation_error
 
-AFFINE_OBS_DIM = 34
-"""Observation slots that are an affine map of the state (see :func:`observation_map`)."""
-OBS_DIM = 38
-STATE_DIM = 37
-FINE_ERROR_RADIUS = 0.01
-"""Radius of the magnified own error (m): observation slots 34-36 hold ``e / max(|e|, r)``."""
 SIDE_BATCH = 64
 """Configurations one round of the per-arm side sampling of the ``cross`` task draws."""
-NEAR_CONTACT_SCALE = 0.02
-"""Width of the magnified clearance (m): observation slot 37 holds ``clip((clearance - D) / w, -1, 1)``."""
-POSE_SLOTS = 6
-"""Extra slots of ``target: pose``: the observation's 38-43 (own rotation error in the own base frame, then magnified),
-the state's 37-42 (both arms' rotation errors, world frame)."""
-FINE_ORIENT_RADIUS = 0.05
-"""Radius of the magnified rotation error (rad): observation slots 41-43 hold ``e / max(|e|, r)``."""
-
-
-JOINT_MOTION_SLOTS = 14
-"""Extra slots of ``observe_joint_motion``, after the pose slots: the observation's own then the other arm's joint
-velocities over the last step (rad/s), the state's arm 0's then arm 1's."""
-
-
-def joint_motion_slots(config: EnvConfig) -> tuple[int, int]:
-    """Where the ``observe_joint_motion`` slots start: ``(in the observation, in the state)``."""
-    pose = POSE_SLOTS if config.target == "pose" else 0
-    return OBS_DIM + pose, STATE_DIM + pose
-
-
-def observation_dim(config: EnvConfig) -> int:
-    """Length of an agent's observation: 38, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``."""
-    return joint_motion_slots(config)[0] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0)
-
-
-def state_dim(config: EnvConfig) -> int:
-    """Length of the global state: 37, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``."""
-    return joint_motion_slots(config)[1] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0)
-
-
-def _observation_index() -> np.ndarray:
-    """Where each affine observation slot of each agent is read from the state vector. Shape: (2, 34)."""
-    index = np.zeros((2, AFFINE_OBS_DIM), dtype=np.int64)
-    for i, j in ((0, 1), (1, 0)):
-        index[i] = np.concatenate([
-            np.arange(7) + 7 * i, np.arange(7) + 7 * j,  # joints
-            np.arange(3) + 14 + 3 * i, np.arange(3) + 14 + 3 * j,  # targets
-            np.arange(3) + 20 + 3 * i, np.arange(3) + 26 + 3 * i,  # own end effector, own error
-            np.arange(3) + 20 + 3 * j, [32, 33],  # other end effector, clearance, time left
-            np.arange(3) + 34,  # separation direction (towards the other arm)
-        ])
-    return index
-
-
-OBSERVATION_INDEX = _observation_index()
-"""Where agent i's observation slots come from in the global state (world frame): ``state[OBSERVATION_INDEX[i]]``."""
-
-POSITION_SLOTS = (14, 17, 20, 26)
-"""First index of each 3-D point of an observation (targets, own and other end effector)."""
-ERROR_SLOT = 23
-"""First index of the own error target - end effector in an observation."""
-VECTOR_SLOTS = (ERROR_SLOT,)
-"""First index of each 3-D direction of an observation (the own error)."""
-CLEARANCE_SLOT = 29
-"""Index of the signed inter-arm clearance in an observation."""
-SEPARATION_SLOT = 31
-"""First index of the separation direction; the state holds it from arm 0 to arm 1, so arm 1 sees it reversed."""
-
-
-def observation_map(base_poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Agent observations as an affine map of the global state: ``obs[i] = matrix[i] @ state + offset[i]``.
-
-    The map gathers :data:`OBSERVATION_INDEX` and expresses every point and direction in arm i's own base frame
-    (``R_i^T (p - t_i)`` and ``R_i^T e``), so that reaching looks the same to both arms whatever the layout; the
-    separation direction is turned to point from arm i towards the other arm.
-
-    Args:
-        base_poses: Base poses of the two arms in the world. Shape: (2, 4, 4).
-
-    Returns:
-        ``(matrix, offset)``. Shapes: (2, 34, 37), (2, 34).
-    """
-    matrix, offset = np.zeros((2, AFFINE_OBS_DIM, STATE_DIM)), np.zeros((2, AFFINE_OBS_DIM))
-    for i in range(2):
-        matrix[i, np.arange(AFFINE_OBS_DIM), OBSERVATION_INDEX[i]] = 1.0
-        rot_t = base_poses[i, :3, :3].T
-        for slot in POSITION_SLOTS + VECTOR_SLOTS:
-            rows = slice(slot, slot + 3)
-            matrix[i, rows] = 0.0
-            matrix[i, rows][:, OBSERVATION_INDEX[i, rows]] = rot_t  # a view: rows of slot, columns of its source
-            if slot in POSITION_SLOTS:
-                offset[i, rows] = -rot_t @ base_poses[i, :3, 3]
-        rows = slice(SEPARATION_SLOT, SEPARATION_SLOT + 3)  # towards the other arm
-        matrix[i, rows] = 0.0
-        matrix[i, rows][:, OBSERVATION_INDEX[i, rows]] = rot_t if i == 0 else -rot_t
-    return matrix, offset
-
-
-def fine_error(error: Array, radius: float = FINE_ERROR_RADIUS) -> Array:
-    """The own error magnified near the target: ``e / max(|e|, radius)`` — ``e / radius`` within ``radius`` of the
-    target, the unit direction beyond (numpy or torch). Keeps millimetres visible after observation normalisation.
-
-    Args:
-        error: Error vectors target - end effector (m). Shape: (..., 3).
-
-    Returns:
-        Shape: (..., 3), entries in [-1, 1].
-    """
-    norm = ((error * error).sum(-1) ** 0.5)[..., None]
-    return error / norm.clip(min=radius)
-
-
-def near_contact(clearance: Array, threshold: float, scale: float = NEAR_CONTACT_SCALE) -> Array:
-    """The clearance magnified near the collision threshold: ``clip((clearance - D) / scale, -1, 1)`` (numpy or
-    torch): -1 at ``scale`` inside D, 0 at D, 1 from ``scale`` beyond D on. Keeps millimetres of clearance visible
-    after observation normalisation, where the raw clearance (spread over decimetres) hides them.
-
-    Args:
-        clearance: Signed inter-arm clearance (m). Shape: (...,).
-        threshold: The collision threshold D (m).
-        scale: Width of the linear zone (m).
-
-    Returns:
-        Shape: (...,), entries in [-1, 1].
-    """
-    return ((clearance - threshold) / scale).clip(-1.0, 1.0)
 
 
 @numba.njit(cache=True)
@@ -182,16 +89,16 @@ def _views(q, frames, target, target_next, clearance, time_left, separation, ee,
             ee[arm, k] = frames[arm, 7, k, 3]
             diff = target[arm, k] - ee[arm, k]
             acc += diff * diff
-            state[14 + 3 * arm + k] = target_next[arm, k]
-            state[20 + 3 * arm + k] = ee[arm, k]
-            state[26 + 3 * arm + k] = target_next[arm, k] - ee[arm, k]
+            state[STATE_TARGETS + 3 * arm + k] = target_next[arm, k]
+            state[STATE_HANDS + 3 * arm + k] = ee[arm, k]
+            state[STATE_ERRORS + 3 * arm + k] = target_next[arm, k] - ee[arm, k]
         pos_error[arm] = np.sqrt(acc)
         for j in range(7):
-            state[7 * arm + j] = q[arm, j]
-    state[32] = clearance
-    state[33] = time_left
+            state[STATE_JOINTS + 7 * arm + j] = q[arm, j]
+    state[STATE_CLEARANCE] = clearance
+    state[STATE_TIME_LEFT] = time_left
     for k in range(3):
-        state[34 + k] = separation[k]
+        state[STATE_SEPARATION + k] = separation[k]
 
 
 @numba.njit(cache=True)

@@ -3,7 +3,7 @@ success and collision rates, with the paper's accuracy metric beside them.
 
 ==================  ==============================================================================
 ``episodes``        deterministic episodes on the coal ParallelEnv and their metrics
-``batched``         the same metrics on the batched env, for 10-100x more episodes per minute
+``batched``         the same metrics on the batched env, for many more episodes per minute
 ``referee``         the referee's entry point for a loaded controller
 ``metrics``         millimetres, success and collision rates, the paper's cosine metric
 ``rendering``       matplotlib drawing of the arms; ``gif``: whole episodes as animated GIFs

@@ -1,11 +1,11 @@
-"""Evaluation of a controller on the batched env: the coal evaluation's metrics on 10-100x more episodes per minute.
+"""Evaluation of a controller on the batched env: the coal evaluation's metrics on many more episodes per minute.
 
 The coal ParallelEnv (:mod:`marl_arms.evaluation.episodes`) is the referee: every result table is its. But a contact
-rate of 1e-4 per episode is a count of about one in its 10,000 episodes, mostly noise, and the referee needs ~25 s per
-1,000 episodes on this project's CPU. :class:`~marl_arms.envs.batched_env.BatchedDualArmEnv` is the same environment
+rate of 1e-4 per episode is a count of about one in 10,000 episodes, mostly noise, and the referee steps one
+ParallelEnv per episode through coal. :class:`~marl_arms.envs.batched_env.BatchedDualArmEnv` is the same environment
 (transitions proved equal to the ParallelEnv's, float64 to 1e-9) stepped as tensors, so the same controller can be
-run on 100,000 or 1,000,000 episodes in minutes, and a rare event's rate measured with an interval that says
-something (:func:`marl_arms.evaluation.metrics.binomial_upper_bound`).
+run on 100,000 or 1,000,000 episodes, and a rare event's rate measured with an interval that says something
+(:func:`marl_arms.evaluation.metrics.binomial_upper_bound`). The timings of both are in docs/evaluation.md.
 
 The episodes are the batched env's own draws from ρ0 (the distribution of the ParallelEnv's, not its episodes: batch
 ``k`` of ``batch_size`` envs is drawn from the env's generator seeded ``seed + k``), so the figures agree with the
@@ -72,7 +72,7 @@ def play(controller: Controller, env: BatchedDualArmEnv) -> Iterator[tuple[int, 
 
     Args:
         controller: ``controller(obs (N, 2, 38), state (N, 37)) -> actions (N, 2, 7)`` (numpy).
-        env: A batched env without the in-loop filter, freshly reset (or started with ``reset_to``).
+        env: A batched env without the safety filter in the loop, freshly reset (or started with ``reset_to``).
 
     Yields:
         ``(t, info, q, ee, target)`` after each step ``t = 1 .. max_steps``: the step's ``info``, the joints (N, 2, 7),
@@ -123,7 +123,7 @@ def evaluate_batched(controller: Controller, config: EnvConfig, episodes: int = 
         config: The env config.
         episodes: Number of episodes (>= 1).
         seed: Seed of the first batch's draw (batch ``k`` draws from ``seed + k``).
-        batch_size: Episodes run at once (>= 1; memory grows with it, ~10,000 is fast on a CPU).
+        batch_size: Episodes run at once (>= 1; memory grows with it).
         dtype: ``torch.float64`` (default: the referee's precision) or ``torch.float32``.
         level: Confidence of the contact rates' upper bounds.
         referee_episodes: Play the coal evaluation's episodes of seeds ``seed .. seed + episodes - 1`` (the same

@@ -1,32 +1,36 @@
 """Animated GIFs of whole evaluation episodes (both arms, targets, the clearance; the paper's colours).
 
 Frames come from :class:`marl_arms.evaluation.rendering.ArmRenderer` (arm_0 magenta, arm_1 orange, each with its target
-cross; the reference poses blue, dashed; the torso grey; the closest link pair dotted: green above D, red below; each
-arm's error and the clearance in the title). The episodes are the first ones of the evaluation (same seeds), played
-one after the other from step 0, with an ``episode k/n`` caption.
+cross; the reference poses blue, dashed; the torso grey; the closest link pair dotted: green above D, red below; a
+header with the ``episode k/n`` label, the step, each arm's error and the clearance; the legend below). The episodes
+are the first ones of the evaluation (same seeds), played one after the other from step 0. Frames are
+:data:`GIF_SIZE` pixels square by default.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-from PIL import Image, ImageDraw
+from PIL import Image
 
 from marl_arms.config import EnvConfig
 from marl_arms.evaluation.episodes import Controller, run_episodes
 
-
-def caption(image: np.ndarray, text: str) -> Image.Image:
-    """``image`` (H, W, 3) uint8 with ``text`` in its top-left corner."""
-    frame = Image.fromarray(image)
-    ImageDraw.Draw(frame).text((8, 6), text, fill=(0, 0, 0))
-    return frame
+GIF_SIZE = 640
+"""Default frame width and height of a GIF (px): 10 pt header text, legend and axes readable at full size."""
 
 
 def record_frames(controller: Controller, config: EnvConfig, episodes: int, seed: int, stride: int = 1,
-                  size: int = 360) -> list[Image.Image]:
+                  size: int = GIF_SIZE) -> list[Image.Image]:
     """Runs ``episodes`` episodes and draws every ``stride``-th step of each (first and last always).
+
+    Args:
+        controller: As for :func:`marl_arms.evaluation.episodes.evaluate`.
+        config: The env config.
+        episodes: Number of episodes (the evaluation's first ones).
+        seed: Seed of the first episode.
+        stride: Draw every ``stride``-th step.
+        size: Frame width and height (px).
 
     Returns:
         The frames, episode after episode.
@@ -40,7 +44,7 @@ def record_frames(controller: Controller, config: EnvConfig, episodes: int, seed
         if t % stride and t not in (0, config.max_steps):
             return
         for k, env in enumerate(envs[:episodes]):
-            frames[k].append(caption(renderer.draw(env.sim), f"episode {k + 1}/{episodes}"))
+            frames[k].append(Image.fromarray(renderer.draw(env.sim, f"episode {k + 1}/{episodes}")))
 
     try:
         run_episodes(controller, config, episodes, seed, batch=episodes, on_frame=on_frame)
@@ -60,8 +64,8 @@ def write_gif(frames: list[Image.Image], path: str | Path, fps: float = 10.0) ->
 
 
 def render_gif(controller: Controller, config: EnvConfig, path: str | Path, episodes: int = 3, seed: int = 10_000,
-               stride: int = 2, fps: float = 10.0) -> Path:
-    """Draws ``episodes`` whole evaluation episodes into an animated GIF at ``path``."""
+               stride: int = 2, fps: float = 10.0, size: int = GIF_SIZE) -> Path:
+    """Draws ``episodes`` whole evaluation episodes into an animated GIF at ``path`` (frames ``size`` px square)."""
     if episodes < 1:
         raise ValueError(f"--render-episodes must be >= 1, got {episodes}")
-    return write_gif(record_frames(controller, config, episodes, seed, stride), path, fps)
+    return write_gif(record_frames(controller, config, episodes, seed, stride, size), path, fps)

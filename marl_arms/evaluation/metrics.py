@@ -51,9 +51,10 @@ def bootstrap_mean_ci(values: np.ndarray, level: float = 0.95, resamples: int = 
                       ) -> tuple[float, float]:
     """Percentile-bootstrap confidence interval of the mean of ``values`` over the evaluation episodes.
 
-    A mean final error is dominated by its far-off tail (a few per cent of the episodes hold most of it), so two
-    runs' means differ by more than their medians suggest; this interval says by how much the episodes alone let a
-    mean move. Pass per-episode *differences* of two controllers on the same seeded episodes for a paired interval.
+    A mean final error is dominated by its far-off tail (a few far-off episodes can hold most of it, see
+    docs/results/reach.md, "Where the main job's mean error comes from"), so two runs' means differ by more than
+    their medians suggest; this interval says by how much the episodes alone let a mean move. Pass per-episode
+    *differences* of two controllers on the same seeded episodes for a paired interval.
 
     Args:
         values: One value per episode. Shape: (n,).

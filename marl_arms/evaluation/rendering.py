@@ -4,7 +4,9 @@ Each arm has its own colour: arm_0 magenta, arm_1 orange (current links, drawn a
 cross of the same colour). The reference pose that generates each target is blue, as in the paper (dark blue for
 arm_0, light blue for arm_1), drawn thin and dashed. The torso (the line between the shoulders and a spine below
 it) and each arm's base are grey. The closest pair of link points is joined by a dotted line (green above D, red
-below), and the title gives the step, each arm's position error and the clearance.
+below). A header above the plot gives an optional label (left; the GIF's ``episode k/n``), the step (right), each
+arm's position error and the clearance; the legend sits below the plot, two entries per row. Fonts scale with the
+image size (:data:`FONT_POINTS_PER_PIXEL`), so header, plot and legend keep their places at any size.
 """
 
 from __future__ import annotations
@@ -20,6 +22,12 @@ CURRENT_COLOURS = ("#d01c8b", "#f28e2b")
 REFERENCE_COLOURS = ("#1f3fbf", "#6baed6")
 """Reference pose of arm_0 (dark blue) and arm_1 (light blue)."""
 TORSO_COLOUR = "#7f7f7f"
+FONT_POINTS_PER_PIXEL = 1 / 64
+"""Header font size (points) per pixel of image width: 10 pt at 640 px (the tick labels and legend are smaller)."""
+AXES_BOX = (0.0, 0.09, 1.0, 0.8)
+"""The 3-D plot's rectangle in figure coordinates (left, bottom, width, height): the header above, the legend below."""
+HEADER_ROWS = (0.985, 0.95, 0.915)
+"""Top of each header line in figure coordinates: label and step, the errors, the clearance."""
 
 
 def closest_points(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -50,8 +58,15 @@ class ArmRenderer:
         self._plt = plt
         self.config = config
         self.human = human
+        self.font = size * FONT_POINTS_PER_PIXEL
         self.fig = plt.figure(figsize=(size / 100, size / 100), dpi=100)
-        self.ax = self.fig.add_subplot(projection="3d")
+        self.ax = self.fig.add_axes(AXES_BOX, projection="3d")
+        top, errors, clearance = HEADER_ROWS
+        text = {"fontsize": self.font, "va": "top"}
+        self._label = self.fig.text(0.02, top, "", ha="left", **text)
+        self._step = self.fig.text(0.98, top, "", ha="right", **text)
+        self._errors = self.fig.text(0.5, errors, "", ha="center", **text)
+        self._clearance = self.fig.text(0.5, clearance, "", ha="center", **text)
 
     def _draw_arm(self, frames: np.ndarray, colour: str, width: float, style: str = "-", alpha: float = 1.0,
                   label: str | None = None) -> None:
@@ -74,8 +89,17 @@ class ArmRenderer:
         i, j = pairs[int(np.argmin(dists))]
         return closest_points(starts[0, i], ends[0, i], starts[1, j], ends[1, j])
 
-    def draw(self, sim) -> np.ndarray:
-        """Draws the current state. Returns an RGB image. Shape: (H, W, 3), uint8."""
+    def _draw_header(self, label: str, t: int, error_mm: np.ndarray, clearance: float) -> None:
+        d = self.config.collision_threshold
+        self._label.set_text(label)
+        self._step.set_text(f"step {t}/{self.config.max_steps}")
+        self._errors.set_text(f"error arm_0 {error_mm[0]:.1f} mm, arm_1 {error_mm[1]:.1f} mm")
+        self._clearance.set_text(f"clearance {clearance * 1000:.1f} mm (D = {d * 1000:.0f} mm)")
+        self._clearance.set_color("red" if clearance < d else "black")
+
+    def draw(self, sim, label: str = "") -> np.ndarray:
+        """Draws the current state, with ``label`` at the header's left. Returns an RGB image. Shape: (H, W, 3),
+        uint8."""
         ax = self.ax
         ax.cla()
         t = sim.t
@@ -91,18 +115,17 @@ class ArmRenderer:
         colour = "red" if sim.clearance < self.config.collision_threshold else "green"
         ax.plot(*np.stack([a, b]).T, color=colour, linestyle=":", linewidth=2)
         error = np.linalg.norm(sim.target_pos[t] - frames[:, -1, :3, 3], axis=-1) * 1000
-        ax.set_title(f"step {t}/{self.config.max_steps}   error arm_0 {error[0]:.1f} mm, arm_1 {error[1]:.1f} mm\n"
-                     f"clearance {sim.clearance * 1000:.1f} mm (D = {self.config.collision_threshold * 1000:.0f} mm)",
-                     fontsize=8)
+        self._draw_header(label, t, error, float(sim.clearance))
         for old in self.fig.legends:
             old.remove()
-        self.fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=4, fontsize=7, frameon=False)
-        ax.set_xlim(-0.6, 0.6)
-        ax.set_ylim(-0.6, 0.6)
-        ax.set_zlim(-0.6, 0.6)
-        ax.set_xlabel("x")
-        ax.set_ylabel("y")
-        ax.set_zlabel("z")
+        self.fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=0.9 * self.font,
+                        frameon=False, borderaxespad=0.3, columnspacing=1.5)
+        ticks = (-0.5, 0.0, 0.5)
+        for name in "xyz":
+            getattr(ax, f"set_{name}lim")(-0.6, 0.6)
+            getattr(ax, f"set_{name}ticks")(ticks)
+            getattr(ax, f"set_{name}label")(f"{name} (m)", fontsize=0.9 * self.font, labelpad=-0.2 * self.font)
+        ax.tick_params(axis="both", labelsize=0.8 * self.font, pad=0)
         self.fig.canvas.draw()
         image = np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
         if self.human:

@@ -8,5 +8,6 @@
 ``orientation``        orientation errors of pose targets
 ``collision``          the capsule model and signed distances with coal (the referee)
 ``segment_distance``   closed-form capsule distances in torch, proved equal to coal (the accelerator)
+``geometry``           FK + distances of a batch of configurations, torch or coal backend (env, filter, IK)
 =====================  ==============================================================================
 """

@@ -5,8 +5,9 @@ The arm's base frame (Table 1) has ``x_0`` along the hanging upper arm, ``y_0`` 
 ``y_0`` forward and ``z_0`` outward (``-y``); the left arm (``arm_1``) is the right one turned 180° about the vertical,
 a proper rotation (det +1), so coal and every rotation formula stay valid. Both shoulders are then turned inward
 about the vertical by ``yaw`` so that the work areas intersect. The left arm is thus not the right one's mirror image
-and the two work areas differ: in the default layout the right arm's reach targets lie past the mid-plane about five
-times as often as the left arm's (:func:`marl_arms.evaluation.layout_stats.target_sides`).
+and the two work areas differ: in the default layout the right arm's reach targets lie past the mid-plane, in the
+space the arms share, far more often than the left arm's (:func:`marl_arms.evaluation.layout_stats.target_sides`;
+the shares are in docs/environment.md).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@
 ``filter``          :class:`SafetyFilter`, the filter around any controller (the deployment layer)
 ==================  ============================================================================
 
-The same projection runs in the batched env's loop (``train_safety_filter``) and gives shield distillation its
+The same projection runs in the batched env's loop (``safety_filter.in_loop``) and gives shield distillation its
 targets (``trainers.ppo_shield``).
 """
 

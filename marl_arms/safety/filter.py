@@ -7,8 +7,9 @@ arm or both slowed; one arm backing off so that the other can pass; and last bot
 candidate whose inter-arm clearance and both self distances stay at least ``D + margin``. Where the arms are already
 closer than that, it keeps the first candidate that does not bring them closer. Standing still always qualifies, so
 an episode that starts collision-free never goes below D. The choice is :func:`marl_arms.safety.safe_motion.safe_step`,
-which the batched env also uses for shielded training. The filter's distances are the batched env's torch capsule
-kernels, equal to coal's within 1e-6 m (``tests/envs/test_batched_env.py``), far inside the margin.
+which the batched env also uses for shielded training. The filter's distances are the torch capsule kernels of
+:class:`marl_arms.robot.geometry.DualArmGeometry` (the batched env's), equal to coal's far inside the margin
+(``tests/robot/test_geometry.py``).
 
 This is a shield in its simplest form: a verified layer between a learned policy and the robot. The evaluation
 reports how often it stepped in (``safety_filter_interventions``: the share of env-steps it changed). It does not
@@ -25,8 +26,8 @@ import torch
 from marl_arms.config import EnvConfig
 from marl_arms.control.controllers import actions_towards
 from marl_arms.control.task_space import TaskSpaceMap, task_actions
-from marl_arms.envs.batched_env import BatchedDualArmEnv
 from marl_arms.evaluation.episodes import Controller, evaluate
+from marl_arms.robot.geometry import DualArmGeometry
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
 from marl_arms.safety.safe_motion import (
     DEFAULT_LEVELS,
@@ -52,7 +53,7 @@ class SafetyFilter:
                  levels: tuple[float, ...] = DEFAULT_LEVELS) -> None:
         check_safety_filter(margin, tuple(levels))
         self.config, self.margin = config, float(margin)
-        self._geometry = BatchedDualArmEnv(config, 1, dtype=torch.float64).geometry
+        self._geometry = DualArmGeometry.from_config(config, torch.float64)
         self._pairs = speed_pairs(levels)  # (C, 2): (1, 1) first, (0, 0) last
         self._lo, self._hi = np.asarray(JOINT_LOWER), np.asarray(JOINT_UPPER)
         self._mid, self._half = 0.5 * (self._hi + self._lo), 0.5 * (self._hi - self._lo)

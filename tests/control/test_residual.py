@@ -14,9 +14,9 @@ from marl_arms.envs.batched_env import BatchedDualArmEnv
 from marl_arms.envs.parallel_env import AGENTS, DualArmParallelEnv
 from marl_arms.evaluation.episodes import evaluate
 from trainers.config import TrainConfig
-from trainers.defaults import default_config
 from trainers.loading import load_controller
 from trainers.policy import load_run, make_controller
+from trainers.presets import default_config
 from trainers.rsl_rl_env import MultiAgentVecEnv, ResidualVecEnv, agent_rows_to_env, env_to_agent_rows
 from trainers.train import build_runner, train
 

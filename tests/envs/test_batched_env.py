@@ -7,13 +7,11 @@ import pytest
 import torch
 
 from marl_arms.config import EnvConfig, default_rewards
-from marl_arms.control.ik import geometric_jacobian
 from marl_arms.envs.batched_env import BatchedDualArmEnv
+from marl_arms.envs.layout_spec import OBS_DIM, SEPARATION_SLOT, STATE_DIM
 from marl_arms.envs.parallel_env import DualArmParallelEnv
-from marl_arms.envs.simulator import OBS_DIM, SEPARATION_SLOT, STATE_DIM
 from marl_arms.envs.tasks import is_collision_free, mid_plane, past_mid_plane
-from marl_arms.robot.collision import CoalCollisionChecker
-from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
+from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER
 
 MAX_STEPS, NUM_ENVS, EPISODES = 20, 3, 2
 SEPARATION = {"obs": np.arange(SEPARATION_SLOT, SEPARATION_SLOT + 3), "state": np.arange(STATE_DIM - 3, STATE_DIM)}
@@ -121,34 +119,6 @@ def _check_equal(task: str, action_mode: str, dtype: torch.dtype, tol: float, ba
             assert step.truncated.tolist() == [r["done"][k] for r in ref]
             assert not step.terminated.any()
         assert (env.t == 0).all()  # auto-reset
-
-
-def test_torch_fk_equals_forward_kinematics() -> None:
-    env = BatchedDualArmEnv(None, 4, dtype=torch.float64)
-    q = torch.as_tensor(JOINT_LOWER + np.random.default_rng(0).random((500, 2, 7)) * (JOINT_UPPER - JOINT_LOWER))
-    frames = forward_kinematics(q, torch.as_tensor(env.base_poses))
-    origins = env.fk.origins(q)
-    for k, o in enumerate(origins):
-        torch.testing.assert_close(o.permute(2, 1, 0), frames[:, :, k, :3, 3], atol=1e-12, rtol=0)
-    torch.testing.assert_close(env.fk.hand_rotation(q), frames[:, :, -1, :3, :3], atol=1e-12, rtol=0)
-    torch.testing.assert_close(env.fk.jacobian(q), geometric_jacobian(frames), atol=1e-12, rtol=0)
-
-
-def test_torch_and_coal_backends_agree_on_10000_configurations() -> None:
-    torch_env = BatchedDualArmEnv(None, 2, dtype=torch.float64, collision_backend="torch")
-    coal_env = BatchedDualArmEnv(None, 2, dtype=torch.float64, collision_backend="coal")
-    rng = np.random.default_rng(2)
-    q = JOINT_LOWER + rng.random((10_000, 2, 7)) * (JOINT_UPPER - JOINT_LOWER)
-    q[:500, 1] = q[:500, 0]  # both arms in the same joint pose (mirrored links, many near-parallel pairs)
-    q[500:1000, :, 3:] = 0.0  # straight wrists and elbows: collinear links within an arm
-    q_t = torch.as_tensor(q)
-    for ours, theirs in zip(torch_env.geometry(q_t), coal_env.geometry(q_t)):
-        torch.testing.assert_close(ours, theirs, atol=1e-6, rtol=0)
-    clearance = torch_env.geometry(q_t)[1]
-    assert (clearance < 0).any() and (clearance > 0.05).any()
-    checker = CoalCollisionChecker(EnvConfig().link_radii)  # and both against the reference checker itself
-    frames = forward_kinematics(q[:200], EnvConfig().resolved_base_poses())
-    np.testing.assert_allclose(clearance[:200].numpy(), [checker.distances(f).clearance for f in frames], atol=1e-6)
 
 
 @pytest.mark.parametrize("task", ["reach", "cross", "track"])

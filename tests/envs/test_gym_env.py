@@ -9,8 +9,8 @@ from gymnasium.utils.env_checker import check_env
 
 import marl_arms  # noqa: F401 - registers the id
 from marl_arms.envs.gym_env import ENV_ID
+from marl_arms.envs.layout_spec import STATE_DIM
 from marl_arms.envs.parallel_env import reward_terms
-from marl_arms.envs.simulator import STATE_DIM
 
 
 def test_registered_and_passes_check_env():

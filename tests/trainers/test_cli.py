@@ -20,9 +20,9 @@ from tensordict import TensorDict
 
 from trainers.cli import main
 from trainers.config import TrainConfig
-from trainers.defaults import default_config
-from trainers.loading import critic_inputs
 from trainers.policy import build_actor
+from trainers.presets import default_config
+from trainers.registry import critic_inputs
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -1,30 +1,122 @@
-"""configs/*.yaml mirror the embedded defaults, and bad config values are errors naming the key."""
+"""The presets of ``configs/`` over the base config, ``marl-arms config``, and bad config values as errors naming the
+key."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
 import yaml
 
 from marl_arms.config import TASKS, EnvConfig
-from trainers.config import TRAINERS, TrainConfig, apply_overrides
-from trainers.defaults import default_config
+from trainers.cli import main as cli_main
+from trainers.config import TrainConfig, apply_overrides
+from trainers.config_reference import markdown
+from trainers.presets import CONFIGS, default_config, layer, load_overlay, overlay_files, preset_files, resolve_file
+from trainers.registry import REGISTRY, TRAINERS
 
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_the_dataclass_defaults_are_the_base_preset():
+    assert TrainConfig().to_dict() == TrainConfig.from_dict(default_config("mappo", "reach")).to_dict()
 
 
 @pytest.mark.parametrize("trainer", TRAINERS)
 @pytest.mark.parametrize("task", TASKS)
-def test_yaml_equals_embedded_default(trainer, task):
-    name = trainer if task == "reach" else f"{trainer}_{task}"
-    from_file = TrainConfig.from_yaml(str(CONFIGS / f"{name}.yaml"))
-    assert from_file.to_dict() == TrainConfig.from_dict(default_config(trainer, task)).to_dict()
+def test_every_preset_resolves_to_its_trainer_task_and_registry_row(trainer: str, task: str):
+    values = default_config(trainer, task)
+    assert (values["trainer"], values["env"]["task"]) == (trainer, task)
+    assert values["runner"]["obs_groups"] == REGISTRY[trainer].obs_groups
+    assert values["runner"]["algorithm"]["class_name"] == REGISTRY[trainer].algorithm
+    TrainConfig.from_dict(values)
 
 
-def test_env_yaml_equals_env_defaults():
-    values = yaml.safe_load((CONFIGS / "env.yaml").read_text())
-    assert EnvConfig.from_dict(values).to_dict() == EnvConfig().to_dict()
+def _leaves(values: dict, path: tuple = ()) -> list[tuple[tuple, object]]:
+    out = []
+    for key, value in values.items():
+        out += _leaves(value, (*path, key)) if isinstance(value, dict) and (*path, key) != ("env", "rewards") else [
+            ((*path, key), value)]
+    return out
+
+
+def _at(values: dict, path: tuple) -> object:
+    for key in path:
+        values = values.get(key, {}) if isinstance(values, dict) else {}
+    return values
+
+
+def _without(values: dict, path: tuple) -> dict:
+    out = dict(values)
+    if len(path) == 1:
+        out.pop(path[0])
+    else:
+        out[path[0]] = _without(out[path[0]], path[1:])
+    return out
+
+
+def test_every_key_of_a_preset_file_changes_some_preset(monkeypatch):
+    """A file states only what differs: without any one of its keys, some trainer's preset on some task changes."""
+    everything = {(t, k): default_config(t, k) for t in TRAINERS for k in TASKS}
+    real = load_overlay
+    for path in preset_files():
+        for leaf, _ in _leaves(real(path)):
+            if leaf in (("trainer",), ("env", "task")):
+                continue
+            monkeypatch.setattr("trainers.presets.load_overlay",
+                                lambda p, leaf=leaf, path=path: _without(real(p), leaf) if p == path else real(p))
+            assert any(default_config(t, k) != v for (t, k), v in everything.items()), f"{path.name}: {leaf}"
+    monkeypatch.undo()
+
+
+def test_every_preset_file_is_used():
+    used = {p for trainer in TRAINERS for task in TASKS for p in overlay_files(trainer, task)}
+    assert used == set(preset_files())
+
+
+def test_layering_merges_mappings_and_replaces_the_rest_and_the_reward_terms():
+    base = {"a": {"x": 1, "y": [1, 2]}, "env": {"rewards": {"t": {"weight": 1.0}}, "dt": 0.05}}
+    out = layer(base, {"a": {"y": [3]}, "env": {"rewards": {"u": {"weight": 2.0}}}})
+    assert out == {"a": {"x": 1, "y": [3]}, "env": {"rewards": {"u": {"weight": 2.0}}, "dt": 0.05}}
+    assert base["a"]["y"] == [1, 2]  # the base is left unchanged
+
+
+def test_a_partial_config_file_is_layered_over_the_preset_of_its_trainer_and_task(tmp_path: Path):
+    own = tmp_path / "mine.yaml"
+    own.write_text("trainer: ippo\nenv: {task: cross}\nrunner: {algorithm: {learning_rate: 0.0003}}\n")
+    values = resolve_file(own)
+    expected = default_config("ippo", "cross")
+    expected["runner"]["algorithm"]["learning_rate"] = 0.0003
+    assert values == expected
+    with pytest.raises(ValueError, match="--trainer joint conflicts with trainer 'ippo'"):
+        resolve_file(own, trainer="joint")
+    (tmp_path / "list.yaml").write_text("- 1\n")
+    with pytest.raises(ValueError, match="must hold a mapping"):
+        resolve_file(tmp_path / "list.yaml")
+
+
+def test_a_whole_run_config_resolves_to_itself(tmp_path: Path):
+    whole = tmp_path / "config.yaml"
+    values = default_config("mappo_lagrangian", "track")
+    whole.write_text(yaml.safe_dump(values))
+    assert resolve_file(whole) == values
+
+
+def test_config_show_prints_the_resolved_preset(capsys):
+    assert cli_main(["config", "show", "mappo_shield", "--task", "cross", "--json", "--set", "seed=3"]) == 0
+    shown = json.loads(capsys.readouterr().out)
+    expected = TrainConfig.from_dict({**default_config("mappo_shield", "cross"), "seed": 3}).to_dict()
+    assert shown == expected
+    assert cli_main(["config", "show", "ippo", "--set", "bogus=1"]) == 2
+    assert "unknown train config key" in capsys.readouterr().err
+
+
+def test_the_configuration_reference_is_generated_from_the_code():
+    """``docs/configuration.md`` is ``marl-arms config reference``: regenerate it after changing a config field."""
+    assert (ROOT / "docs" / "configuration.md").read_text(encoding="utf-8") == markdown()
+    for key in ("reset.close_start_share", "env.observe_joint_motion", "safety_filter.margin"):
+        assert f"| `{key}` |" in markdown()
 
 
 @pytest.mark.parametrize("override,message", [
@@ -49,7 +141,7 @@ def test_env_yaml_equals_env_defaults():
     ("runner.algorithm.stall_error=0.02", "runner.algorithm.stall_error=0.02: this option was retired"),
     ("runner.algorithm.entropy_coef_final=0.002", "runner.algorithm.entropy_coef_final=0.002: this option was retired"),
     ("safety_filter_margin=0.2", r"safety filter margin must be a number in \[0, 0.1\] m, got 0.2"),
-    ("safety_filter_weight=inf", "safety_filter_weight must be of type float"),
+    ("safety_filter_weight=inf", "safety_filter.weight must be of type float"),
     ("unfiltered_share=0.25", "unfiltered_share=0.25: this option was retired"),
     ("torch_threads=-1", "torch_threads must be >= 0.*-1"),
     ("compile_env=maybe", "compile_env must be of type bool"),
@@ -114,27 +206,27 @@ def test_the_main_job_trains_the_config_of_its_rows():
         f"main_zen3_seed{seed}" for seed in (0, 1, 4)] + ["main_zen3_seed0_rerun"]
     for record in near:
         default, ran = default_and_record("mappo_shield", "reach", record)
-        assert ran == default and ran["close_start_clearance"] == 0.04
+        assert ran == default and ran["reset"]["close_start_clearance"] == 0.04
     fast = [f"main_fast02_seed{seed}" for seed in (0, 1, 2, 3)] + [
         f"main_fast02_{machine}_seed{seed}" for machine in ("avx2", "amd512") for seed in (0, 1)]
     for record in fast:
         default, ran = default_and_record("mappo_shield", "reach", record)
-        default["close_start_clearance"] = 0.1
+        default["reset"]["close_start_clearance"] = 0.1
         assert ran == default and ran["runner"]["algorithm"]["shield_margin_fast"] == 0.02
     jv = [f"main_jv_seed{seed}" for seed in (0, 1, 2, 3)] + [f"shield_reach_jointvel_seed{seed}" for seed in (0, 1)]
     for record in jv:
         default, ran = default_and_record("mappo_shield", "reach", record)
         default["runner"]["algorithm"]["shield_margin_fast"] = None
-        default["close_start_clearance"] = 0.1
+        default["reset"]["close_start_clearance"] = 0.1
         assert ran == default and ran["env"]["observe_joint_motion"] is True
     for seed in (0, 1, 2, 3):
         default, ran = default_and_record("mappo_shield", "reach", f"shield_reach_ent005_seed{seed}")
         default["env"]["observe_joint_motion"] = False
         default["runner"]["algorithm"]["shield_margin_fast"] = None
-        default["close_start_clearance"] = 0.1
+        default["reset"]["close_start_clearance"] = 0.1
         assert ran == default
     assert default_config("mappo", "reach")["env"]["observe_joint_motion"] is False
-    assert default_config("mappo", "reach")["close_start_clearance"] == 0.1
+    assert default_config("mappo", "reach")["reset"]["close_start_clearance"] == 0.1
     assert default_config("mappo_shield", "cross")["env"]["observe_joint_motion"] is False
     assert default_config("mappo", "reach")["runner"]["algorithm"]["entropy_coef"] == 0.002
     assert default_config("mappo_shield", "track")["runner"]["algorithm"]["entropy_coef"] == 0.002
@@ -180,3 +272,25 @@ def test_the_contact_lever_rows_ran_the_main_job_with_their_changes():
                 assert default["runner"]["algorithm"][key] == before
                 default["runner"]["algorithm"][key] = value
             assert ran == default
+
+
+def test_the_flat_keys_of_older_configs_load_into_their_sub_configs():
+    nested = default_config("mappo_shield", "track")
+    flat = {k: v for k, v in nested.items() if k not in ("reset", "safety_filter", "residual", "eval")}
+    flat.update(close_start_share=0.0, close_start_clearance=0.1, train_safety_filter=True,
+                safety_filter_margin=0.003, safety_filter_weight=-5.0, residual_base=None, residual_scale=0.5,
+                residual_zero_init=False, eval_episodes=1000, eval_seed=10_000, eval_safety_filter=True)
+    assert TrainConfig.from_dict(flat).to_dict() == TrainConfig.from_dict(nested).to_dict()
+    tracked = TrainConfig.from_dict({**flat, "residual_base": "tracker", "residual_scale": 0.3})
+    assert (tracked.residual.base, tracked.residual.scale, tracked.residual.zero_init) == ("tracker", 0.3, False)
+
+
+def test_residual_settings_need_a_residual_and_a_null_residual_takes_a_set():
+    with pytest.raises(ValueError, match="residual_scale=0.3 needs a residual base: set residual.base"):
+        TrainConfig.from_dict({**default_config("mappo", "track"), "residual_scale": 0.3})
+    values = apply_overrides(default_config("mappo", "track"), ["residual.base=tracker"])
+    assert TrainConfig.from_dict(values).residual.scale == 0.5
+    with pytest.raises(ValueError, match="unknown residual key"):
+        TrainConfig.from_dict(apply_overrides(default_config("mappo", "track"), ["residual.bogus=1"]))
+    with pytest.raises(ValueError, match="reset must be a mapping"):
+        TrainConfig.from_dict({**default_config(), "reset": 3})

@@ -7,7 +7,7 @@ import pytest
 
 from marl_arms.evaluation.episodes import evaluate
 from trainers.config import TrainConfig, apply_overrides
-from trainers.defaults import default_config
+from trainers.presets import default_config
 from trainers.train import train
 
 
@@ -25,6 +25,6 @@ def test_mappo_learns_to_reduce_the_position_error(tmp_path, mixed_precision):
     trained = train(config, tmp_path)
     rng = np.random.default_rng(0)
     random_policy = evaluate(lambda obs, state: rng.uniform(-1, 1, (obs.shape[0], 2, 7)), config.env_config(),
-                             episodes=40, seed=config.eval_seed)
+                             episodes=40, seed=config.eval.seed)
     assert trained["pos_error_mm_mean"] < 0.6 * random_policy["pos_error_mm_mean"], (
         trained["pos_error_mm_mean"], random_policy["pos_error_mm_mean"])

@@ -28,12 +28,12 @@ def test_rows_use_their_agents_network():
 
 def test_trains_with_the_runner(tmp_path):
     from marl_arms.envs.batched_env import BatchedDualArmEnv
-    from trainers.defaults import default_runner
     from trainers.mappo import make_vec_env
+    from trainers.presets import default_config
     from trainers.runner import SafeOnPolicyRunner
 
     env = make_vec_env(BatchedDualArmEnv({"max_steps": 10}, 8))
-    cfg = default_runner("mappo")
+    cfg = default_config("mappo")["runner"]
     cfg["num_steps_per_env"] = 4
     cfg["actor"].update(class_name="trainers.models:PerAgentMLPModel", hidden_dims=[16, 16])
     cfg["critic"]["hidden_dims"] = [16, 16]

@@ -9,9 +9,9 @@ from tensordict import TensorDict
 
 from marl_arms.evaluation.episodes import evaluate
 from trainers.config import TrainConfig, apply_overrides
-from trainers.defaults import default_config
 from trainers.policy import build_actor, make_controller
 from trainers.ppo import PPO, IndexSelectRolloutStorage
+from trainers.presets import default_config
 from trainers.runner import latest_checkpoint, safe_load_checkpoint
 from trainers.train import build_runner, seed_everything, train
 
@@ -77,5 +77,5 @@ def test_bf16_checkpoint_loads_and_evaluates_in_fp32(tmp_path):
     assert all(v.dtype in (torch.float32, torch.int64) for v in checkpoint["actor_state_dict"].values())
     actor = build_actor(config)
     actor.load_state_dict(checkpoint["actor_state_dict"])
-    metrics = evaluate(make_controller(actor, "mappo"), config.env_config(), episodes=4, seed=config.eval_seed)
+    metrics = evaluate(make_controller(actor, "mappo"), config.env_config(), episodes=4, seed=config.eval.seed)
     assert metrics["episodes"] == 4 and metrics["pos_error_mm_mean"] > 0

@@ -9,8 +9,8 @@ from tensordict import TensorDict
 from marl_arms.envs.simulator import OBS_DIM, STATE_DIM
 from trainers.cli import main as cli_main
 from trainers.config import TrainConfig, apply_overrides
-from trainers.defaults import default_config
 from trainers.ppo_lagrangian import PPOLagrangian, dual_ascent
+from trainers.presets import default_config
 from trainers.train import build_runner, seed_everything, train
 
 TINY = ["num_envs=16", "runner.num_steps_per_env=8", "runner.actor.hidden_dims=[32, 32]",

@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from trainers.config import TrainConfig, apply_overrides
-from trainers.defaults import default_config
 from trainers.ppo_shield import PPOShieldDistillation
+from trainers.presets import default_config
 from trainers.train import build_runner, seed_everything
 
 TINY = ["num_envs=16", "runner.num_steps_per_env=8", "runner.actor.hidden_dims=[32, 32]",
@@ -145,7 +145,7 @@ def test_a_fast_margin_needs_speed_actions():
 
 
 def test_needs_the_filter_in_the_training_loop():
-    with pytest.raises(ValueError, match="train_safety_filter: true"):
+    with pytest.raises(ValueError, match="safety_filter.in_loop: true"):
         tiny_runner("train_safety_filter=false", "safety_filter_weight=0.0")
 
 
@@ -167,11 +167,9 @@ def test_distils_task_space_actions_in_task_space():
 def test_the_mappo_shield_trainer_distils_on_every_task():
     for task in ("reach", "cross", "track"):
         config = TrainConfig.from_dict(default_config("mappo_shield", task))
-        assert config.train_safety_filter and config.runner["algorithm"]["class_name"].endswith("PPOShieldDistillation")
+        assert config.safety_filter.in_loop
+        assert config.runner["algorithm"]["class_name"].endswith("PPOShieldDistillation")
         # 10 mm targets on reach and track; the filter's own 3 mm on cross, where passing needs the closeness
         assert config.runner["algorithm"]["shield_margin"] == (None if task == "cross" else 0.01)
         # on reach the margin grows to 20 mm at full speed; one margin elsewhere
         assert config.runner["algorithm"]["shield_margin_fast"] == (0.02 if task == "reach" else None)
-
-
-

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from trainers.config import TrainConfig, apply_overrides
-from trainers.defaults import default_config
+from trainers.presets import default_config
 from trainers.release import DROPPED, float_kernel_kind, median_row, release, smoke_file, smoke_metrics
 from trainers.runner import safe_load_checkpoint
 from trainers.train import train
@@ -26,7 +26,7 @@ def test_release_packs_a_run_without_optimizer_state(tmp_path: Path) -> None:
     assert {"config.yaml", "eval.json", "policy.onnx", "smoke.json"} <= {p.name for p in out.iterdir()}
     (checkpoint,) = out.glob("model_*.pt")
     assert not set(DROPPED) & set(safe_load_checkpoint(checkpoint))
-    assert json.loads((out / "smoke.json").read_text()) == smoke_metrics(out, config.eval_seed)
+    assert json.loads((out / "smoke.json").read_text()) == smoke_metrics(out, config.eval.seed)
     assert smoke_file(out).read_text() == (out / "smoke.json").read_text()
 
 
@@ -59,7 +59,7 @@ def test_committed_release_reproduces_its_smoke_figures(folder: Path) -> None:
     expected = smoke_file(folder)
     if not expected.is_file():
         pytest.skip(f"{folder.name}: no smoke figures recorded for a {expected.stem[6:]} CPU")
-    got, want = _flat(smoke_metrics(folder, config.eval_seed)), _flat(json.loads(expected.read_text()))
+    got, want = _flat(smoke_metrics(folder, config.eval.seed)), _flat(json.loads(expected.read_text()))
     assert got.keys() == want.keys()
     for key, value in want.items():
         assert got[key] == (pytest.approx(value, rel=1e-3, abs=1e-9) if isinstance(value, float) else value), key

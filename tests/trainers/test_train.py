@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from trainers.config import TrainConfig, apply_overrides
-from trainers.defaults import default_config
+from trainers.presets import default_config
 from trainers.runner import SafeOnPolicyRunner, latest_checkpoint, safe_load_checkpoint
 from trainers.train import build_runner, native_bf16, resolve_precision, train
 
@@ -51,7 +51,7 @@ def test_trainer_smoke_run(trainer, tmp_path):
 def test_the_main_job_is_mappo_with_shield_distillation():
     from scripts import train_marl as script
     config = script.resolve_config(script.parse_args([]))
-    assert config.trainer == "mappo_shield" and config.train_safety_filter
+    assert config.trainer == "mappo_shield" and config.safety_filter.in_loop
     assert config.runner["algorithm"]["class_name"] == "trainers.ppo_shield:PPOShieldDistillation"
 
 
@@ -134,7 +134,7 @@ def test_close_start_curriculum_reaches_the_training_env():
     values = apply_overrides(default_config(), ["num_envs=8", "close_start_share=0.5", "close_start_clearance=0.08"])
     env = build_runner(TrainConfig.from_dict(values), None, "cpu", 0).env.env
     assert (env.close_start_share, env.close_start_clearance) == (0.5, 0.08)
-    assert default_config(task="track")["close_start_share"] == 0.0  # the track task starts on its trajectory
+    assert default_config(task="track")["reset"]["close_start_share"] == 0.0  # the track task starts on its trajectory
 
 
 def test_safety_filter_reaches_the_training_env():
