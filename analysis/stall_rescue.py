@@ -1,7 +1,7 @@
 """Are a policy's failed episodes traps or stalls? Hand each one over from where it ended.
 
     python -m analysis.stall_rescue RUN_DIR [--episodes 1000] [--seed 10000] [--steps STEPS] [--json FILE]
-    python -m analysis.stall_rescue --markdown FILE.json [FILE.json ...]   # the README's table of such files
+    python -m analysis.stall_rescue --markdown FILE.json [FILE.json ...]   # the docs' table of such files
 
 Runs the same seeded coal ParallelEnv episodes as ``marl-arms eval``, takes every failed one (an arm ends more than
 ``success_threshold``, 10 mm, off) and measures, for its lagging arms:

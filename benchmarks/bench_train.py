@@ -51,8 +51,9 @@ import torch
 
 from marl_arms.config import TASKS
 from marl_arms.envs.batched_env import reuse_freed_memory
-from trainers.config import TRAINERS, TrainConfig, apply_overrides
+from trainers.config import TrainConfig, apply_overrides
 from trainers.presets import default_config
+from trainers.registry import TRAINERS
 from trainers.train import build_runner, resolve_precision, seed_everything
 
 TIME_LIMIT_S = 780.0
@@ -167,7 +168,7 @@ def precision(config: TrainConfig) -> str:
 
 
 def resolved_config(overrides: list[str], args: argparse.Namespace) -> TrainConfig:
-    """The config of a variant as the main job runs it on ``config.device``: the embedded defaults of ``--trainer`` and
+    """The config of a variant as the main job runs it on ``config.device``: the preset of ``--trainer`` and
     ``--task``, the ``--set`` and the variant's overrides, then the trainer's bf16 fallback
     (:func:`trainers.train.resolve_precision`; its note is not printed, :func:`precision` names the result)."""
     defaults = default_config(args.trainer, args.task)

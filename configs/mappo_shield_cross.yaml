@@ -4,5 +4,5 @@ env:
   task: cross
 runner:
   algorithm:
-    shield_margin: null       # the shield targets keep the filter's own margin (safety_filter_margin)
+    shield_margin: null       # the shield targets keep the filter's own margin (safety_filter.margin)
 # Why: docs/results/shield-distillation.md "A wider margin for the targets"

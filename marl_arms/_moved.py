@@ -46,6 +46,9 @@ MOVED = {
 }
 """Old module name -> new module name."""
 
+MOVED_UP = {"marl_arms.rsl_rl_env": "trainers.rsl_rl_env"}
+"""Old module names that left the environment library (importing them is an error that names the new place)."""
+
 
 class _Alias(importlib.abc.Loader):
     """Loads an old name as the module of its new name."""
@@ -53,17 +56,22 @@ class _Alias(importlib.abc.Loader):
     def __init__(self, target: str) -> None:
         self.target = target
 
-    def create_module(self, spec: importlib.machinery.ModuleSpec) -> ModuleType:
-        return importlib.import_module(self.target)
+    def create_module(self, spec: importlib.machinery.ModuleSpec) -> ModuleType | None:
+        """Python's default module (replaced in :meth:`exec_module`, so the new module's own spec stays intact)."""
+        return None
 
     def exec_module(self, module: ModuleType) -> None:
-        """Nothing to run: the new module is imported already."""
+        """Hands out the new module under the old name."""
+        sys.modules[module.__name__] = importlib.import_module(self.target)
 
 
 class MovedModuleFinder(importlib.abc.MetaPathFinder):
     """Finds the old names of :data:`MOVED`."""
 
     def find_spec(self, fullname: str, path=None, target=None) -> importlib.machinery.ModuleSpec | None:
+        if fullname in MOVED_UP:
+            raise ImportError(f"{fullname} moved to {MOVED_UP[fullname]} (the environment library does not import "
+                              "rsl-rl): import it from there", name=fullname)
         if fullname not in MOVED:
             return None
         return importlib.util.spec_from_loader(fullname, _Alias(MOVED[fullname]))
@@ -73,3 +81,12 @@ def install() -> None:
     """Puts the finder on ``sys.meta_path`` once."""
     if not any(isinstance(f, MovedModuleFinder) for f in sys.meta_path):
         sys.meta_path.append(MovedModuleFinder())
+
+
+def alias_clashing_names(package: ModuleType) -> None:
+    """Registers the old module names that are also attributes of ``package`` (``marl_arms.parallel_env`` is the
+    PettingZoo factory and was a module): imported later, the old module would replace the attribute."""
+    for old, new in MOVED.items():
+        parent, name = old.rsplit(".", 1)
+        if parent == package.__name__ and hasattr(package, name) and old not in sys.modules:
+            sys.modules[old] = importlib.import_module(new)

@@ -27,6 +27,12 @@ RETIRED_ALGORITHM = {
 }
 """Retired ``runner.algorithm`` keys -> their off-value."""
 
+COMPANIONS = {"close_target_clearance": "close_target_share", "replay_capacity": "replay_share",
+              "stall_progress": "stall_error", "stall_clearance": "stall_error", "guide_coef": "stall_error",
+              "entropy_decay_updates": "entropy_coef_final"}
+"""Retired settings of a retired switch: any value was inert while the switch was off, so any value is accepted
+then."""
+
 RETIRED_REWARD_TERMS = ("partner_position_error_l2", "partner_position_error_tanh")
 """Retired reward terms (their off-value is their absence, or a weight of 0)."""
 
@@ -43,10 +49,13 @@ def drop_retired(values: dict[str, Any], retired: dict[str, Any], where: str) ->
         ValueError: naming the key and its value when a retired key holds another value.
     """
     out = dict(values)
+    switch_off = {key: retired.get(key) == out.get(key, retired.get(key)) for key in set(COMPANIONS.values())}
     for key, off in retired.items():
         if key not in out:
             continue
         value = out.pop(key)
+        if switch_off.get(COMPANIONS.get(key, ""), False):
+            continue  # a setting of a switch that is off: inert
         if value != off or isinstance(value, bool) != isinstance(off, bool):
             raise ValueError(f"{where}{key}={value!r}: this option was retired (measured and not adopted, see "
                              f"{NOT_ADOPTED}); only its off-value {off!r} is still accepted")
@@ -59,7 +68,8 @@ def drop_retired_rewards(rewards: dict[str, Any]) -> dict[str, Any]:
     for name in RETIRED_REWARD_TERMS:
         if name in out:
             spec = out.pop(name)
-            if not isinstance(spec, dict) or spec.get("weight", 0) != 0:
+            weight = spec.get("weight") if isinstance(spec, dict) else None
+            if isinstance(weight, bool) or not isinstance(weight, (int, float)) or weight != 0:
                 raise ValueError(f"env.rewards.{name}={spec!r}: this reward term was retired (measured and not "
                                  f"adopted, see {NOT_ADOPTED}); only a weight of 0 is still accepted")
     return out

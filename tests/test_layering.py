@@ -78,3 +78,14 @@ def test_the_documented_imports_work() -> None:
 def test_python_m_marl_arms_runs_the_console_script() -> None:
     out = subprocess.run([sys.executable, "-m", "marl_arms", "eval", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "--kind" in out.stdout
+
+
+def test_importing_old_names_keeps_the_documented_factory_and_the_new_modules_spec() -> None:
+    import marl_arms
+
+    importlib.import_module("marl_arms.parallel_env")
+    importlib.import_module("marl_arms.kinematics")
+    assert callable(marl_arms.parallel_env) and not isinstance(marl_arms.parallel_env, type(marl_arms))
+    assert importlib.import_module("marl_arms.robot.kinematics").__spec__.name == "marl_arms.robot.kinematics"
+    with pytest.raises(ImportError, match="moved to trainers.rsl_rl_env"):
+        importlib.import_module("marl_arms.rsl_rl_env")

@@ -60,3 +60,9 @@ def test_every_run_record_loads_or_names_the_retired_option_it_ran_with() -> Non
             assert "this option was retired" in str(exc) or "this reward term was retired" in str(exc), path
             refused += 1
     assert 0 < refused < 40  # the stall-guidance, replay, close-target, ... records
+
+
+def test_a_setting_of_a_retired_switch_that_is_off_is_inert_at_any_value() -> None:
+    assert drop_retired({"replay_share": 0.0, "replay_capacity": 64}, RETIRED_TRAIN, "") == {}
+    with pytest.raises(ValueError, match="replay_share=0.5"):
+        drop_retired({"replay_share": 0.5, "replay_capacity": 64}, RETIRED_TRAIN, "")

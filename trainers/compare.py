@@ -36,10 +36,11 @@ from marl_arms.config import TASKS
 from marl_arms.control.controllers import ik_reference, with_task
 from marl_arms.evaluation.metrics import jsonable
 from marl_arms.safety.filter import DEFAULT_MARGIN
-from trainers.config import TRAINERS, TrainConfig, apply_overrides
+from trainers.config import TrainConfig, apply_overrides
 from trainers.jobs import CURVES, FILTERED, Job, LocalLauncher, RayLauncher, evaluate_both, refresh_curves, run_job
 from trainers.loading import from_fk_model
 from trainers.presets import default_config
+from trainers.registry import TRAINERS
 from trainers.release import median_row, release_row
 from trainers.runner import atomic_write_text
 
@@ -117,7 +118,8 @@ class CompareSettings:
 def run_config(settings: CompareSettings, trainer: str, seed: int) -> TrainConfig:
     """The resolved config of one run (the default config of ``trainer`` with the shared budget)."""
     values = default_config(trainer, settings.task)
-    values.update(seed=seed, device=settings.device, eval_episodes=0)
+    values.update(seed=seed, device=settings.device)
+    values["eval"]["episodes"] = 0
     if settings.num_envs is not None:
         values["num_envs"] = settings.num_envs
     values["time_limit_minutes"] = 0.0  # the same env-step budget for every run, however fast the machine is

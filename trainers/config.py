@@ -24,8 +24,9 @@ from marl_arms.config import EnvConfig
 from marl_arms.control.residual import check_residual
 from marl_arms.envs.batched_env import check_close_starts, check_training_filter
 from marl_arms.retired import RETIRED_ALGORITHM, RETIRED_TRAIN, drop_retired, drop_retired_env
+from marl_arms.robot.geometry import check_backend
 from marl_arms.safety.safe_motion import check_safety_filter
-from trainers.registry import CENTRAL, PPO, TRAINERS
+from trainers.registry import CENTRAL, PPO, spec
 
 RUNNER_KEYS = {"num_steps_per_env", "save_interval", "obs_groups", "logger", "check_for_nan", "algorithm", "actor",
                "critic", "run_name", "torch_compile_mode"}
@@ -190,10 +191,8 @@ class TrainConfig:
 
     def validate(self) -> None:
         """Raises ``ValueError`` naming the first bad value."""
-        if self.trainer not in TRAINERS:
-            raise ValueError(f"trainer must be one of {list(TRAINERS)}, got {self.trainer!r}")
-        if self.collision_backend not in ("torch", "coal"):
-            raise ValueError(f"collision_backend must be 'torch' or 'coal', got {self.collision_backend!r}")
+        row = spec(self.trainer)
+        check_backend(self.collision_backend)
         for key in ("num_envs", "iterations"):
             if getattr(self, key) < 1:
                 raise ValueError(f"{key} must be >= 1, got {getattr(self, key)!r}")
@@ -210,8 +209,14 @@ class TrainConfig:
                 raise ValueError(f"residual.base={self.residual.base!r} needs a multi-agent trainer (one agent per "
                                  "arm), got trainer='joint'; set residual: null")
         check_safety_filter(self.safety_filter.margin)
+        if self.safety_filter.weight and not self.safety_filter.in_loop:
+            raise ValueError(f"safety_filter.weight={self.safety_filter.weight!r} needs the safety filter in the loop: "
+                             "set safety_filter.in_loop: true, or safety_filter.weight: 0")
         check_training_filter(self.in_loop_margin, self.safety_filter.weight)
         validate_runner(self.runner)
+        if self.runner.get("obs_groups") != row.obs_groups:
+            raise ValueError(f"runner.obs_groups of trainer {self.trainer!r} must be {row.obs_groups} (what the "
+                             f"trainer is, trainers/registry.py), got {self.runner.get('obs_groups')!r}")
         self._check_shield_distillation()
 
     def _check_shield_distillation(self) -> None:
@@ -283,6 +288,9 @@ def nest_flat_keys(values: dict[str, Any]) -> dict[str, Any]:
     """
     out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in values.items()}
     flat = {key: out.pop(key) for key in list(out) if key in FLAT_KEYS}
+    for section in {FLAT_KEYS[key][0] for key in flat}:
+        if not isinstance(out.get(section), (dict, type(None))):
+            raise ValueError(f"{section} must be a mapping of its settings, got {out[section]!r}")
     if "residual_base" in flat:
         base = flat.pop("residual_base")
         out["residual"] = None if base is None else {**(out.get("residual") or {}), "base": base}
@@ -301,6 +309,9 @@ def _section(name: str, values: Any) -> Any:
     cls = SECTIONS[name]
     if values is None and name == "residual":
         return None
+    if name == "residual" and isinstance(values, dict) and values.get("base") is None:
+        raise ValueError(f"residual needs its base (e.g. residual.base: tracker), got {values!r}; residual: null "
+                         "turns residual learning off")
     if not isinstance(values, dict):
         raise ValueError(f"{name} must be a mapping of {sorted(f.name for f in dataclasses.fields(cls))}, got "
                          f"{values!r}")

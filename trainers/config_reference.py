@@ -2,7 +2,7 @@
 
 The text of each key is the docstring under its field in :class:`trainers.config.TrainConfig` and
 :class:`marl_arms.config.EnvConfig`, its default the base preset's, so the reference cannot drift from the code
-(``tests/trainers/test_config_reference.py`` keeps the committed page equal to :func:`markdown`).
+(``tests/trainers/test_configs.py`` keeps the committed page equal to :func:`markdown`).
 
     marl-arms config reference > docs/configuration.md
 """

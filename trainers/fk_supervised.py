@@ -44,7 +44,7 @@ from torch import nn
 
 from marl_arms.config import EnvConfig
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
-from trainers.fk_supervised_data import BatchGeometry, DualArmGeometry, FKDataset, make_dataset
+from trainers.fk_supervised_data import BatchGeometry, FKDataset, FKTargetGeometry, make_dataset
 
 VARIANTS = ("faithful", "improved")
 MODEL_FORMAT = "marl_arms.fk_supervised/1"
@@ -232,7 +232,7 @@ class MetricAccumulator:
         return out
 
 
-def evaluate(model: FKNet, data: FKDataset, geometry: DualArmGeometry, config: FKSupervisedConfig
+def evaluate(model: FKNet, data: FKDataset, geometry: FKTargetGeometry, config: FKSupervisedConfig
              ) -> dict[str, float]:
     """Metrics of ``model`` on ``data`` (no gradients).
 
@@ -279,7 +279,7 @@ def _scheduler(optimizer: torch.optim.Optimizer, config: FKSupervisedConfig, ste
     return torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
 
 
-def train_epoch(model: FKNet, data: FKDataset, geometry: DualArmGeometry, config: FKSupervisedConfig,
+def train_epoch(model: FKNet, data: FKDataset, geometry: FKTargetGeometry, config: FKSupervisedConfig,
                 optimizer: torch.optim.Optimizer, scheduler, generator: torch.Generator) -> dict[str, float]:
     """One shuffled pass over ``data``; returns the metrics aggregated over its batches."""
     acc = MetricAccumulator()
@@ -310,7 +310,7 @@ def train(config: FKSupervisedConfig, callback: Callable[[dict[str, float], FKNe
         The trained model and its history.
     """
     torch.manual_seed(config.seed)
-    geometry = DualArmGeometry(config.env_config(), config.device)
+    geometry = FKTargetGeometry(config.env_config(), config.device)
     train_set = make_dataset(config.train_size, geometry, config.seed, config.filter_collisions)
     val_set = make_dataset(config.val_size, geometry, config.seed + 1, config.filter_collisions)
     model = build_model(config).to(config.device)

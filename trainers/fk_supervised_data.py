@@ -8,7 +8,7 @@ same targets the environment gives. Like the paper, the angles are **not** filte
 paper's method), so some targets are only reachable by colliding configurations or by a different, free solution.
 ``filter_collisions=True`` keeps only collision-free source angles (the environment's own target distribution).
 
-:class:`DualArmGeometry` evaluates a batch of predicted angles against the targets: end-effector distances,
+:class:`FKTargetGeometry` evaluates a batch of predicted angles against the targets: end-effector distances,
 clearance and self distances (the torch capsule kernel :mod:`marl_arms.robot.segment_distance`, checked against coal in
 its own tests), joint-limit violations and the paper's accuracy metric (Fig. 7): the mean over arms and samples of
 ``<r̂_achieved, r̂_target>`` where ``r`` is the end effector's radius vector **from its own arm's base origin**
@@ -69,7 +69,7 @@ class BatchGeometry:
         return self.collides | self.out_of_limits
 
 
-class DualArmGeometry:
+class FKTargetGeometry:
     """Base poses, joint limits and collision model of the two arms, as tensors.
 
     Args:
@@ -128,7 +128,7 @@ def radius_cosine(achieved: torch.Tensor, target: torch.Tensor, origins: torch.T
     return (a * b).sum(-1)
 
 
-def make_dataset(n: int, geometry: DualArmGeometry, seed: int, filter_collisions: bool = False,
+def make_dataset(n: int, geometry: FKTargetGeometry, seed: int, filter_collisions: bool = False,
                  chunk: int = 50_000) -> FKDataset:
     """Step 2: ``n`` pairs of uniform joint angles and their world end-effector coordinates.
 

@@ -78,10 +78,22 @@ class Job:
     safety_margin: float = DEFAULT_MARGIN
 
 
+def _normal(values: dict | None) -> dict | None:
+    """A stored config as the current code resolves it (the flat keys of older rows included); as stored when it no
+    longer loads (a retired option), so that it matches nothing."""
+    if not isinstance(values, dict):
+        return values
+    try:
+        return jsonable(TrainConfig.from_dict(values).to_dict())
+    except ValueError:
+        return values
+
+
 def _finished_row(job: Job) -> Path | None:
     """The first of the run folder's ``row.json`` and ``job.row_copy`` that holds a row of ``job.config``."""
     for path in (Path(job.run_dir) / ROW_FILE, Path(job.row_copy) if job.row_copy else None):
-        if path is not None and path.is_file() and json.loads(path.read_text()).get("config") == jsonable(job.config):
+        if path is not None and path.is_file() and (
+                _normal(json.loads(path.read_text()).get("config")) == _normal(jsonable(job.config))):
             return path
     return None
 
@@ -103,7 +115,8 @@ def job_state(job: Job) -> str:
     if _finished_row(job) is not None:
         return "done"
     if config_path.is_file() and latest_checkpoint(run_dir) is not None:
-        if yaml.safe_load(config_path.read_text()) not in (job.config, fp32_fallback(job.config)):
+        stored = _normal(yaml.safe_load(config_path.read_text()))
+        if stored not in (_normal(job.config), _normal(fp32_fallback(job.config))):
             raise ValueError(f"{run_dir}: holds a run of another config; use another --out or remove it")
         return "resume"
     return "new"

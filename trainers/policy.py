@@ -43,9 +43,9 @@ def make_controller(actor: MLPModel, trainer: str, device: str = "cpu") -> Contr
 
 
 def deployed(controller: Controller, config: TrainConfig) -> Controller:
-    """The controller a run deploys: the actor's, or with ``residual_base`` the classical controller plus the actor's
-    residual (:func:`marl_arms.control.residual.residual_controller`, a fresh base per call: one stream of episodes
-    each)."""
+    """The controller a run deploys: the actor's, or with a ``residual`` sub-config the classical controller plus the
+    actor's residual (:func:`marl_arms.control.residual.residual_controller`, a fresh base per call: one stream of
+    episodes each)."""
     if config.residual is None:
         return controller
     return residual_controller(base_controller(config.residual.base, config.env_config()), controller,

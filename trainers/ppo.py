@@ -92,27 +92,8 @@ class PPO(RslRlPPO):
     def __init__(self, actor: MLPModel, critic: MLPModel, storage: RolloutStorage, **kwargs) -> None:
         check_number("entropy_coef", kwargs.get("entropy_coef", 0.01))
         super().__init__(actor, critic, self.storage_class.like(storage), **kwargs)
-        self.updates_done = 0
-        """PPO updates so far (saved in checkpoints beside rsl-rl's iteration count)."""
 
     @staticmethod
     def check_config(spec: dict) -> None:
         """Checks the ``entropy_coef`` of an ``algorithm`` config dict (when a train config is validated)."""
         check_number("entropy_coef", spec.get("entropy_coef", 0.01))
-
-    def update(self) -> dict[str, float]:
-        """rsl-rl's update; counts it."""
-        losses = super().update()
-        self.updates_done += 1
-        return losses
-
-    def save(self) -> dict:
-        saved = super().save()
-        saved["updates_done"] = self.updates_done
-        return saved
-
-    def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
-        resumed = super().load(loaded_dict, load_cfg, strict)
-        if resumed:
-            self.updates_done = int(loaded_dict.get("updates_done", loaded_dict.get("iter", 0)))
-        return resumed

@@ -1,7 +1,7 @@
 """PPO with shield distillation: the policy learns to do by itself what the safety filter makes of its actions.
 
 Training with the safety filter in the loop (the batched env passes every step's actions through it, and
-``safety_filter_weight`` penalises the motion it takes away) leaves a policy that is collision-free and accurate
+``safety_filter.weight`` penalises the motion it takes away) leaves a policy that is collision-free and accurate
 *behind* the filter, but that still touches the other arm on its own (docs/results/shield-distillation.md): the
 penalty is a reward like any other, traded against accuracy. Shield distillation adds a supervised
 signal (``class_name: trainers.ppo_shield:PPOShieldDistillation``), in the spirit of DAgger (Ross et al., 2011):
@@ -10,7 +10,7 @@ signal (``class_name: trainers.ppo_shield:PPOShieldDistillation``), in the spiri
   action (the deterministic policy that is deployed) at the current state
   (:meth:`trainers.rsl_rl_env.MultiAgentVecEnv.shield`, nothing is stepped; the env then steps the sampled action
   through the safety filter in the loop as before), asked to keep ``shield_margin`` above D (growing to
-  ``shield_margin_fast`` at full speed; None: the loop's ``safety_filter_margin``). Where it changes the mean, the
+  ``shield_margin_fast`` at full speed; None: the loop's ``safety_filter.margin``). Where it changes the mean, the
   filtered action is stored as the row's shield target (with task-space actions, the task-space action that asks for
   the filter's joint step);
 * **distillation**: rsl-rl's PPO loss plus ``distill_coef`` times the mean, over all rows of the rollout, of the
@@ -90,7 +90,7 @@ class PPOShieldDistillation(PPO):
         actor, critic, storage: As rsl-rl's ``PPO``.
         distill_coef: Weight of the distillation term in the PPO loss (0: plain PPO; the targets are still recorded
             and the term reported).
-        shield_margin: Clearance above D the shield targets keep (m); None: ``safety_filter_margin``, the margin of
+        shield_margin: Clearance above D the shield targets keep (m); None: ``safety_filter.margin``, the margin of
             the safety filter in the loop. A larger one teaches the policy a buffer that its own imitation error
             cannot use up.
         shield_margin_fast: Clearance above D the shield targets keep when the actor's mean action asks for full
@@ -113,7 +113,7 @@ class PPOShieldDistillation(PPO):
         self.distill_coef, self.shield_margin, self.shield_margin_fast = distill_coef, shield_margin, shield_margin_fast
         self.shield: Shield | None = None
         """Set by :meth:`construct_algorithm` to the env's ``shield``."""
-        self._rows: tuple[TensorDict, torch.Tensor, torch.Tensor] | None = None  # shielded rows, during an update
+        self._rows: tuple[TensorDict, torch.Tensor] | None = None  # shielded rows, during an update
         self._distill_losses: list[float] = []
         self.optimizer.register_step_pre_hook(lambda *_: self._add_distillation_gradient())
 

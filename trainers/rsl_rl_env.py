@@ -80,8 +80,6 @@ def step_log(env: BatchedDualArmEnv, step: BatchedStep) -> dict[str, torch.Tenso
     log["Metrics/clearance_mean_m"] = info["clearance"].mean()
     if "safety_filter_slowdown" in info:  # share of env-steps the safety filter in the loop changed
         log["Metrics/safety_filter_rate"] = (info["safety_filter_slowdown"] > 0).any(1).to(env.dtype).mean()
-    if "replay_buffer" in info:  # failure replay: failed episodes waiting to be played again
-        log["Metrics/replay_buffer"] = torch.tensor(float(info["replay_buffer"]))
     if bool(step.truncated.any()):  # the error at the last step of the episodes that just ended
         log["Metrics/final_pos_error_mm"] = 1000.0 * info["pos_error"][step.truncated].mean()
     return log

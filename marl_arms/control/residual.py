@@ -35,15 +35,15 @@ def check_residual(base: str | None, scale: float) -> None:
     """Raises ``ValueError`` naming a bad residual setting: ``base`` None or one of :data:`RESIDUAL_BASES`,
     ``scale`` a finite number > 0."""
     if base is not None and base not in RESIDUAL_BASES:
-        raise ValueError(f"residual_base must be null or one of {list(RESIDUAL_BASES)}, got {base!r}")
+        raise ValueError(f"residual.base must be one of {list(RESIDUAL_BASES)} (or residual: null), got {base!r}")
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale <= 0:
-        raise ValueError(f"residual_scale must be a finite number > 0, got {scale!r}")
+        raise ValueError(f"residual.scale must be a finite number > 0, got {scale!r}")
 
 
 def base_controller(base: str, config: EnvConfig) -> Controller:
     """A fresh base controller ``base`` for ``config``'s env (its own memory: one per stream of episodes)."""
     if base not in RESIDUAL_BASES:
-        raise ValueError(f"residual_base must be one of {list(RESIDUAL_BASES)}, got {base!r}")
+        raise ValueError(f"residual.base must be one of {list(RESIDUAL_BASES)}, got {base!r}")
     return RESIDUAL_BASES[base](config)
 
 

@@ -55,15 +55,15 @@ def test_an_unscaled_residual_changes_what_the_env_does() -> None:
 @pytest.mark.parametrize("base, scale", [("pid", 0.5), (3, 0.5), ("tracker", 0.0), ("tracker", -1.0),
                                          ("tracker", float("nan")), ("tracker", True)])
 def test_bad_residual_settings_are_clear_errors(base, scale) -> None:
-    with pytest.raises(ValueError, match="residual_"):
+    with pytest.raises(ValueError, match=r"residual\.(base|scale)"):
         check_residual(base, scale)
 
 
 def test_bad_residual_train_configs_are_clear_errors() -> None:
     values = default_config("mappo_shield", "track")
-    with pytest.raises(ValueError, match="residual_base must be null or one of"):
+    with pytest.raises(ValueError, match=r"residual.base must be one of \['tracker'\] \(or residual: null\)"):
         TrainConfig.from_dict({**values, "residual_base": "ik"})
-    with pytest.raises(ValueError, match="residual_scale"):
+    with pytest.raises(ValueError, match="residual.scale"):
         TrainConfig.from_dict({**values, "residual_base": "tracker", "residual_scale": 0})
     with pytest.raises(ValueError, match="multi-agent trainer"):
         TrainConfig.from_dict({**default_config("joint", "track"), "residual_base": "tracker"})

@@ -168,7 +168,7 @@ def test_overrides_parse_yaml_values():
 
 def test_a_filter_penalty_needs_the_filter_in_the_loop():
     values = apply_overrides(default_config(), ["train_safety_filter=false", "safety_filter_weight=-2"])
-    with pytest.raises(ValueError, match="safety_filter_weight=-2 needs the filter in the loop"):
+    with pytest.raises(ValueError, match="safety_filter.weight=-2 needs the safety filter in the loop"):
         TrainConfig.from_dict(values)
 
 
@@ -291,6 +291,29 @@ def test_residual_settings_need_a_residual_and_a_null_residual_takes_a_set():
     values = apply_overrides(default_config("mappo", "track"), ["residual.base=tracker"])
     assert TrainConfig.from_dict(values).residual.scale == 0.5
     with pytest.raises(ValueError, match="unknown residual key"):
-        TrainConfig.from_dict(apply_overrides(default_config("mappo", "track"), ["residual.bogus=1"]))
+        TrainConfig.from_dict(apply_overrides(default_config("mappo", "track"), ["residual.base=tracker",
+                                                                                 "residual.bogus=1"]))
     with pytest.raises(ValueError, match="reset must be a mapping"):
         TrainConfig.from_dict({**default_config(), "reset": 3})
+
+
+def test_a_residual_sub_key_without_a_base_is_an_error_not_a_silent_tracker():
+    for override in ("residual.scale=0.3", "residual.zero_init=true"):
+        with pytest.raises(ValueError, match="residual needs its base"):
+            TrainConfig.from_dict(apply_overrides(default_config("mappo", "track"), [override]))
+
+
+def test_a_section_that_is_not_a_mapping_is_a_clear_error():
+    with pytest.raises(ValueError, match="safety_filter must be a mapping"):
+        TrainConfig.from_dict({**default_config(), "safety_filter": True, "safety_filter_margin": 0.003})
+
+
+def test_obs_groups_are_the_trainers_own():
+    with pytest.raises(ValueError, match="runner.obs_groups of trainer 'ippo' must be"):
+        TrainConfig.from_dict({**default_config("ippo"), "runner": default_config("mappo")["runner"]})
+
+
+def test_a_penalty_without_the_filter_in_the_loop_names_the_sub_config_keys():
+    with pytest.raises(ValueError, match="safety_filter.weight=-5.0 needs the safety filter in the loop: set "
+                                         "safety_filter.in_loop: true, or safety_filter.weight: 0"):
+        TrainConfig.from_dict(apply_overrides(default_config(), ["safety_filter.in_loop=false"]))

@@ -22,7 +22,7 @@ from trainers.fk_supervised import (
     save_model,
     train,
 )
-from trainers.fk_supervised_data import DualArmGeometry, make_dataset, radius_cosine
+from trainers.fk_supervised_data import FKTargetGeometry, make_dataset, radius_cosine
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = {"train_size": 2000, "val_size": 500, "hidden_layers": 2, "hidden_units": 32, "batch_size": 100,
@@ -42,7 +42,7 @@ def _predicted_and_true(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 def test_paper_loss_equals_metric_from_parallel_env() -> None:
     env_config = EnvConfig()
     config = FKSupervisedConfig.from_dict({"variant": "faithful"})
-    geometry = DualArmGeometry(env_config, dtype=torch.float64)
+    geometry = FKTargetGeometry(env_config, dtype=torch.float64)
     pred_q, true_q = _predicted_and_true(40, seed=0)
     targets = end_effector_position(torch.as_tensor(true_q), geometry.base_poses)
     geom = geometry.evaluate(torch.as_tensor(pred_q), targets)
@@ -66,7 +66,7 @@ def test_paper_loss_equals_metric_from_parallel_env() -> None:
 
 def test_constant_fine_has_zero_gradient() -> None:
     config = FKSupervisedConfig.from_dict({})
-    geometry = DualArmGeometry(EnvConfig(), dtype=torch.float64)
+    geometry = FKTargetGeometry(EnvConfig(), dtype=torch.float64)
     pred_q, true_q = _predicted_and_true(16, seed=1)
     targets = end_effector_position(torch.as_tensor(true_q), geometry.base_poses)
     q = torch.as_tensor(pred_q).requires_grad_(True)
@@ -78,7 +78,7 @@ def test_constant_fine_has_zero_gradient() -> None:
 
 
 def test_dataset_is_step_two() -> None:
-    geometry = DualArmGeometry(EnvConfig(), dtype=torch.float64)
+    geometry = FKTargetGeometry(EnvConfig(), dtype=torch.float64)
     data = make_dataset(300, geometry, seed=3, chunk=128)
     assert data.targets.shape == (300, 2, 3) and data.q.shape == (300, 2, 7)
     assert bool(((data.q >= geometry.lower) & (data.q <= geometry.upper)).all())
