@@ -7,6 +7,7 @@
     marl-arms eval RUN --batched --referee-episodes  # the coal evaluation's episodes, stepped on the batched env
     marl-arms eval --kind ik [--task ...]          # the IK reference (ik_plain: without the clearance repair)
     marl-arms eval --kind tracker --task track [--action-mode task]   # the classical tracker
+    marl-arms eval --kind planner [--planner-time 1.0]   # IK goals + an OMPL path (pip install -e ".[planner]")
     marl-arms eval model.pt                        # an fk_supervised model file is detected by its format tag
     marl-arms export RUN_DIR [--out policy.onnx]
     marl-arms compare [--quick] ...                # = python scripts/compare.py
@@ -30,6 +31,7 @@ import yaml
 
 from marl_arms.config import ACTION_MODES, TARGETS, TASKS, EnvConfig
 from marl_arms.control.controllers import REFERENCES, LoadedController, reference_controller
+from marl_arms.control.planner import PlanningController, format_planner, silence_exit_messages
 from marl_arms.evaluation.episodes import format_table
 from marl_arms.evaluation.gif import render_gif
 from marl_arms.evaluation.metrics import jsonable
@@ -62,8 +64,10 @@ def _eval_parser(sub: argparse._SubParsersAction) -> None:
                    help="clearance the safety filter keeps above D, m (default 0.003)")
     p.add_argument("--kind", choices=sorted([*FACTORIES, *REFERENCES]),
                    help="controller kind (default: detected from the path); ik, ik_plain, tracker, "
-                        "tracker_no_feedforward and tracker_plain (no joint-limit weights) are classical references "
-                        "that need no path")
+                        "tracker_no_feedforward, tracker_plain (no joint-limit weights) and planner (IK goals and an "
+                        "OMPL RRT-Connect path, docs/planner.md) are classical references that need no path")
+    p.add_argument("--planner-time", type=float, metavar="SECONDS",
+                   help="with --kind planner: RRT-Connect's time per episode (default 1.0)")
     p.add_argument("--action-mode", choices=ACTION_MODES,
                    help="action mode of a classical reference's env (default delta); a trained run keeps its own")
     p.add_argument("--target", choices=TARGETS,
@@ -132,8 +136,11 @@ def resolve_controller(args: argparse.Namespace) -> LoadedController:
     Raises:
         ValueError: for a missing or bad path, or contradicting arguments.
     """
+    if args.planner_time is not None and args.kind != "planner":
+        raise ValueError("--planner-time is for --kind planner")
     if args.kind in REFERENCES:
-        return reference_controller(args.kind, args.task, args.action_mode, args.target)
+        options = {"time_budget": args.planner_time} if args.planner_time is not None else {}
+        return reference_controller(args.kind, args.task, args.action_mode, args.target, options)
     if args.action_mode or args.target:
         raise ValueError(f"--action-mode and --target are for the classical references {list(REFERENCES)}; a "
                          "trained controller runs in the env it was trained for")
@@ -175,6 +182,9 @@ def run_eval(args: argparse.Namespace) -> int:
     loaded = with_horizon(resolve_controller(args), args.max_steps)
     metrics = evaluate_loaded(loaded, args.episodes, args.seed, args.safety_margin if args.safety_filter else None,
                               args.batched, args.referee_episodes)
+    if isinstance(loaded.controller, PlanningController):
+        silence_exit_messages()
+        metrics["planner"] = loaded.controller.summary(loaded.env_config.max_steps)
     behind = " behind the safety filter" if args.safety_filter else ""
     seeds = f"seeds {args.seed}..{args.seed + args.episodes - 1}"
     where = (f"the coal evaluation's episodes ({seeds}) on the batched env (float64, torch capsule distances)"
@@ -183,6 +193,8 @@ def run_eval(args: argparse.Namespace) -> int:
              f"{args.seed}" if args.batched else f"{seeds}, coal ParallelEnv")
     print(f"{loaded.name} ({loaded.source or 'reference'}){behind} on {metrics['task']}, {where}")
     print(format_table(metrics))
+    if "planner" in metrics:
+        print(format_planner(metrics["planner"]))
     if args.json:
         atomic_write_text(json.dumps(jsonable(metrics), indent=2, allow_nan=False), args.json)
         print(f"wrote {args.json}")

@@ -4,7 +4,8 @@
 ``ik``              batched damped-least-squares IK and the analytic Jacobian
 ``task_space``      task-space actions (end-effector twist + elbow) mapped to joint steps
 ``tracker``         the classical resolved-rate tracker with the trajectory's velocity fed forward
-``controllers``     controllers for the evaluation that need no training (IK reference, tracker)
+``planner``         IK goals and a collision-free joint-space path with OMPL (optional extra ``planner``)
+``controllers``     controllers for the evaluation that need no training (IK reference, tracker, planner)
 ``residual``        a learned action added to a classical controller's
 ==================  ===========================================================================
 """

@@ -70,6 +70,29 @@ def actions_towards(q_target: np.ndarray, q: np.ndarray, config: EnvConfig) -> n
     return np.clip((q_target - q) / (config.max_joint_speed * config.dt), -1.0, 1.0)
 
 
+def split_state(state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The targets ``l_{t+1}`` (E, 2, 3) and joint angles (E, 2, 7) in a batch of states (E, 37)."""
+    return state[:, 14:20].reshape(-1, 2, 3), state[:, 0:14].reshape(-1, 2, 7)
+
+
+def moved_rows(cache: dict, targets: np.ndarray, tolerance: float) -> tuple[np.ndarray, bool]:
+    """Rows whose target moved since the last call (a new episode in ``reach``); remembers ``targets`` in ``cache``.
+
+    Args:
+        cache: The controller's memory (its ``targets`` entry is read and replaced).
+        targets: This step's targets. Shape: (E, 2, 3).
+        tolerance: Target change (m) that counts as a move.
+
+    Returns:
+        ``(moved (E,) bool, fresh)``; ``fresh``: the batch is new (first call or another size), every row moved.
+    """
+    last = cache.get("targets")
+    fresh = last is None or last.shape != targets.shape
+    moved = np.ones(len(targets), bool) if fresh else np.abs(targets - last).max(axis=(1, 2)) > tolerance
+    cache["targets"] = targets.copy()
+    return moved, fresh
+
+
 def one_shot_controller(solver: OneShotSolver, config: EnvConfig, tolerance: float = 1e-9) -> Controller:
     """Wraps a targets -> q solver as a step controller (re-solving only rows whose target moved).
 
@@ -83,15 +106,12 @@ def one_shot_controller(solver: OneShotSolver, config: EnvConfig, tolerance: flo
         if config.action_mode == "task" else None
 
     def controller(obs: np.ndarray, state: np.ndarray) -> np.ndarray:
-        targets, q = state[:, 14:20].reshape(-1, 2, 3), state[:, 0:14].reshape(-1, 2, 7)
-        last = cache.get("targets")
-        if last is None or last.shape != targets.shape:
-            cache["q_target"], moved = np.zeros_like(q), np.ones(len(q), bool)
-        else:
-            moved = np.abs(targets - last).max(axis=(1, 2)) > tolerance
+        targets, q = split_state(state)
+        moved, fresh = moved_rows(cache, targets, tolerance)
+        if fresh:
+            cache["q_target"] = np.zeros_like(q)
         if moved.any():
             cache["q_target"][moved] = solver(targets[moved], q[moved])
-        cache["targets"] = targets.copy()
         actions = actions_towards(cache["q_target"], q, config)
         if task_space is None:
             return actions
@@ -136,17 +156,23 @@ def tracker_reference(config: EnvConfig | None = None, task: str | None = None, 
 
 
 def reference_controller(kind: str, task: str | None = None, action_mode: str | None = None,
-                         target: str | None = None) -> LoadedController:
-    """A classical reference by name (:data:`REFERENCES`: ``ik``, ``ik_plain`` or one of :data:`TRACKERS`), on the
-    default env with ``task``, ``action_mode`` and ``target`` (None: the defaults)."""
+                         target: str | None = None, options: dict | None = None) -> LoadedController:
+    """A classical reference by name (:data:`REFERENCES`: ``ik``, ``ik_plain``, one of :data:`TRACKERS` or
+    ``planner``), on the default env with ``task``, ``action_mode`` and ``target`` (None: the defaults); ``options``
+    go to the planner (:func:`marl_arms.control.planner.planner_reference`, e.g. ``time_budget``)."""
     given = {"action_mode": action_mode, "target": target}
     config = EnvConfig.from_dict({k: v for k, v in given.items() if v is not None})
     if kind in ("ik", "ik_plain"):
         return ik_reference(config, task, collision_aware=kind == "ik")
     if kind in TRACKERS:
         return tracker_reference(config, task, kind)
+    if kind == "planner":
+        from marl_arms.control.planner import planner_reference  # it builds on this module
+
+        return planner_reference(config, task, **(options or {}))
     raise ValueError(f"unknown reference controller {kind!r}; known: {list(REFERENCES)}")
 
 
-REFERENCES = ("ik", "ik_plain", *TRACKERS)
-"""The classical controllers that need no file (``marl-arms eval --kind ...``)."""
+REFERENCES = ("ik", "ik_plain", *TRACKERS, "planner")
+"""The classical controllers that need no file (``marl-arms eval --kind ...``; ``planner`` needs the ``planner``
+extra, OMPL)."""
