@@ -317,3 +317,9 @@ def test_a_penalty_without_the_filter_in_the_loop_names_the_sub_config_keys():
     with pytest.raises(ValueError, match="safety_filter.weight=-5.0 needs the safety filter in the loop: set "
                                          "safety_filter.in_loop: true, or safety_filter.weight: 0"):
         TrainConfig.from_dict(apply_overrides(default_config(), ["safety_filter.in_loop=false"]))
+
+
+def test_a_missing_config_file_is_a_clear_error(tmp_path: Path):
+    with pytest.raises(ValueError, match="no such config file"):
+        resolve_file(tmp_path / "absent.yaml")
+    assert cli_main(["config", "show", "mappo", "--config", str(tmp_path / "absent.yaml")]) == 2
