@@ -6,6 +6,7 @@ success and collision rates, with the paper's accuracy metric beside them.
 ``batched``         the same metrics on the batched env, for many more episodes per minute
 ``referee``         the referee's entry point for a loaded controller
 ``metrics``         millimetres, success and collision rates, the paper's cosine metric
+``effort``          energy, effort, peak torque share and time to rest of an executed motion (dynamics)
 ``rendering``       matplotlib drawing of the arms; ``gif``: whole episodes as animated GIFs
 ``layout_stats``    how often naive joint-space motion collides in the shared work area
 ==================  ==============================================================================

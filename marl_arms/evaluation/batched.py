@@ -14,7 +14,9 @@ episodes instead (the ParallelEnv's draws at seeds ``seed, seed + 1, ...``, star
 :meth:`~marl_arms.envs.batched_env.BatchedDualArmEnv.reset_to`) and gives its records, to float rounding
 (``tests/evaluation/test_batched_evaluation.py``), in a fraction of its time. Every metric is
 :func:`marl_arms.evaluation.episodes.summarise`'s, from the same :class:`~marl_arms.evaluation.episodes.EpisodeRecord`,
-plus the contact counts and their upper bounds.
+plus the contact counts and their upper bounds. The drive torques behind the energy and effort figures come from the
+torch twin of the referee's Pinocchio model (:class:`marl_arms.robot.torch_dynamics.TorchDualArmDynamics`, float64
+on the CPU whatever the env's dtype, equal to Pinocchio to 1e-9).
 """
 
 from __future__ import annotations
@@ -28,8 +30,18 @@ from marl_arms.config import EnvConfig
 from marl_arms.envs.batched_env import BatchedDualArmEnv
 from marl_arms.envs.parallel_env import DualArmParallelEnv
 from marl_arms.envs.simulator import Episode
-from marl_arms.evaluation.episodes import Controller, EpisodeRecord, concat_records, new_record, summarise
+from marl_arms.evaluation.episodes import (
+    Controller,
+    EpisodeRecord,
+    Torques,
+    concat_records,
+    new_record,
+    record_effort,
+    summarise,
+)
 from marl_arms.evaluation.metrics import binomial_upper_bound, paper_accuracy
+from marl_arms.robot.dynamics import DynamicsConfig
+from marl_arms.robot.torch_dynamics import TorchDualArmDynamics
 
 
 def _numpy(x: torch.Tensor) -> np.ndarray:
@@ -60,10 +72,14 @@ def _record_step(rec: EpisodeRecord, info: dict, q: torch.Tensor, ee: torch.Tens
     rec.steps_to_5mm[reached] = t
     rec.accuracy = paper_accuracy(_numpy(ee), _numpy(target), origins)
     rec.clips += _numpy(info["joints_clipped"])
-    q = _numpy(q)
-    rec.motion += np.abs(q - rec.last_q).sum(-1)
-    rec.last_q = q
+    rec.motion += np.abs(_numpy(q) - rec.last_q).sum(-1)
     _record_distances(rec, info["clearance"], info["self_distance"], d)
+
+
+def twin_torques(base_poses: np.ndarray, dynamics: DynamicsConfig | None = None) -> Torques:
+    """:data:`~marl_arms.evaluation.episodes.Torques` from the torch twin (float64, CPU), numpy in and out."""
+    twin = TorchDualArmDynamics(base_poses, dynamics, torch.float64)
+    return lambda *arrays: _numpy(twin.joint_torques(*(torch.from_numpy(np.ascontiguousarray(a)) for a in arrays)))
 
 
 def play(controller: Controller, env: BatchedDualArmEnv) -> Iterator[tuple[int, dict, torch.Tensor, torch.Tensor,
@@ -93,16 +109,21 @@ def play(controller: Controller, env: BatchedDualArmEnv) -> Iterator[tuple[int, 
         yield t, info, info["final_q"] if last else env.q, info["final_ee_pos"] if last else env.ee_pos, target
 
 
-def record_episodes(controller: Controller, env: BatchedDualArmEnv) -> EpisodeRecord:
+def record_episodes(controller: Controller, env: BatchedDualArmEnv, dynamics: DynamicsConfig | None = None
+                    ) -> EpisodeRecord:
     """The per-episode records of the N episodes ``env`` has just started, run to their end under ``controller``
-    (:func:`play`; the env has reset them all again at the end)."""
-    d = env.config.collision_threshold
+    (:func:`play`; the env has reset them all again at the end; ``dynamics``: the arms' inertia, friction and torque
+    limits, the defaults when None)."""
+    d, dt = env.config.collision_threshold, env.config.dt
     origins = env.base_poses[None, :, :3, 3]
+    torques = twin_torques(env.base_poses, dynamics)
+    limits = (dynamics or DynamicsConfig()).array("torque_limits")
     rec = new_record(env.num_envs)
     rec.last_q = _numpy(env.q)
     _record_distances(rec, env.clearance, env.self_distance, d)
     for t, info, q, ee, target in play(controller, env):
         _record_step(rec, info, q, ee, target, origins, t, d)
+        record_effort(rec, _numpy(q), torques, t, dt, limits)
     return rec
 
 
@@ -114,7 +135,7 @@ def referee_episodes_at(config: EnvConfig, seeds: range) -> list[Episode]:
 
 def evaluate_batched(controller: Controller, config: EnvConfig, episodes: int = 100_000, seed: int = 10_000,
                      batch_size: int = 10_000, dtype: torch.dtype = torch.float64, level: float = 0.95,
-                     referee_episodes: bool = False) -> dict:
+                     referee_episodes: bool = False, dynamics: DynamicsConfig | None = None) -> dict:
     """Evaluates ``controller`` on ``episodes`` ρ0 episodes of the batched env (torch backend, CPU).
 
     Args:
@@ -129,6 +150,7 @@ def evaluate_batched(controller: Controller, config: EnvConfig, episodes: int = 
         referee_episodes: Play the coal evaluation's episodes of seeds ``seed .. seed + episodes - 1`` (the same
             figures as :func:`marl_arms.evaluation.episodes.evaluate`, to float rounding) instead of the batched env's
             draws.
+        dynamics: The arms' inertia, friction and torque limits (the defaults when None).
 
     Returns:
         :func:`marl_arms.evaluation.episodes.summarise`'s metrics plus the episode counts ``collision_episodes`` (with
@@ -150,7 +172,7 @@ def evaluate_batched(controller: Controller, config: EnvConfig, episodes: int = 
         env = BatchedDualArmEnv(config, n, dtype=dtype, seed=seed + k)
         if referee_episodes:
             env.reset_to(referee_episodes_at(config, range(seed + start, seed + start + n)))
-        records.append(record_episodes(controller, env))
+        records.append(record_episodes(controller, env, dynamics))
     rec = concat_records(records)
     metrics = summarise(rec, config)
     counts = {"collision": rec.collided, "self_collision": rec.self_collided.any(-1),

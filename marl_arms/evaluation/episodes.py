@@ -3,6 +3,10 @@
 A *controller* maps a batch of observations to actions: ``controller(obs, state) -> actions`` with ``obs`` of shape
 (E, 2, 38), ``state`` of shape (E, 37) and ``actions`` of shape (E, 2, 7) (numpy). ``E`` ParallelEnvs run in lockstep,
 each episode seeded with ``seed + k``, so every controller meets the same targets.
+
+Every step's motion is also priced by the arms' dynamics (:mod:`marl_arms.robot.dynamics`, Pinocchio here, its torch
+twin in the batched evaluation): the drive torques of the executed joint trajectory and, from them, each arm's
+energy, effort, peak torque share, torque-limit steps and time to rest (:mod:`marl_arms.evaluation.effort`).
 """
 
 from __future__ import annotations
@@ -14,9 +18,13 @@ import numpy as np
 
 from marl_arms.config import EnvConfig
 from marl_arms.envs.parallel_env import AGENTS, DualArmParallelEnv
+from marl_arms.evaluation.effort import effort, mechanical_energy, moving, torque_share
 from marl_arms.evaluation.metrics import paper_accuracy, summarise_errors
+from marl_arms.robot.dynamics import DualArmDynamics, DynamicsConfig, finite_differences
 
 Controller = Callable[[np.ndarray, np.ndarray], np.ndarray]
+Torques = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+"""``torques(q, q̇, q̈, q̇_friction) -> τ``, all of shape (E, 2, 7) (e.g. :meth:`DualArmDynamics.joint_torques`)."""
 
 
 @dataclass
@@ -42,14 +50,31 @@ class EpisodeRecord:
     final_orient: np.ndarray
     """Geodesic angle to the target rotation at the last step (rad; zeros with position targets)."""
     squared_orient_sum: np.ndarray
+    last_qd: np.ndarray
+    """Joint velocities over the last step (rad/s). Shape: (E, 2, 7)."""
+    energy: np.ndarray
+    """Mechanical energy of the drives, ``Σ |τ q̇| dt`` (J)."""
+    effort: np.ndarray
+    """``Σ τ² dt`` (N² m² s)."""
+    peak_torque_share: np.ndarray
+    """Largest ``|τ_i| / τ_max,i`` of the episode."""
+    torque_limit_steps: np.ndarray
+    """Steps with some joint over its torque limit."""
+    torque_limit_steps_any: np.ndarray
+    """Steps with some joint of either arm over its torque limit. Shape: (E,)."""
+    time_to_rest: np.ndarray
+    """The last step in which the arm moved (0: it never did; :func:`marl_arms.evaluation.effort.time_to_rest`)."""
 
 
 def new_record(n: int) -> EpisodeRecord:
     """An empty record of ``n`` episodes (zeros; no step reached 5 mm yet, no clearance seen yet)."""
     zeros = np.zeros((n, 2))
-    return EpisodeRecord(zeros.copy(), zeros.copy(), zeros.copy(), np.full((n, 2), np.nan), zeros.copy(),
-                         np.zeros(n, bool), np.full(n, np.inf), np.zeros((n, 2), bool), zeros.copy(), zeros.copy(),
-                         np.zeros((n, 2, 7)), np.zeros(n), zeros.copy(), zeros.copy())
+    per_arm = ("final_error", "squared_error_sum", "max_error", "accuracy", "clips", "motion", "final_orient",
+               "squared_orient_sum", "energy", "effort", "peak_torque_share", "torque_limit_steps", "time_to_rest")
+    return EpisodeRecord(**{f: zeros.copy() for f in per_arm}, steps_to_5mm=np.full((n, 2), np.nan),
+                         collided=np.zeros(n, bool), min_clearance=np.full(n, np.inf),
+                         self_collided=np.zeros((n, 2), bool), last_q=np.zeros((n, 2, 7)), cost=np.zeros(n),
+                         last_qd=np.zeros((n, 2, 7)), torque_limit_steps_any=np.zeros(n))
 
 
 def _observe(envs: list[DualArmParallelEnv]) -> tuple[np.ndarray, np.ndarray]:
@@ -59,8 +84,12 @@ def _observe(envs: list[DualArmParallelEnv]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run_episodes(controller: Controller, config: EnvConfig, episodes: int, seed: int = 0,
-                 batch: int = 250, on_frame: Callable | None = None) -> EpisodeRecord:
-    """Runs ``episodes`` episodes and returns the raw per-episode records."""
+                 batch: int = 250, on_frame: Callable | None = None, dynamics: DynamicsConfig | None = None
+                 ) -> EpisodeRecord:
+    """Runs ``episodes`` episodes and returns the raw per-episode records (``dynamics``: the arms' inertia, friction
+    and torque limits, :class:`~marl_arms.robot.dynamics.DynamicsConfig`'s defaults when None)."""
+    model = DualArmDynamics(config.resolved_base_poses(), dynamics)
+    limits = model.config.array("torque_limits")
     records = []
     for start in range(0, episodes, batch):
         n = min(batch, episodes - start)
@@ -77,6 +106,7 @@ def run_episodes(controller: Controller, config: EnvConfig, episodes: int, seed:
             actions = np.asarray(controller(obs, state), dtype=np.float64)
             infos = [e.step({a: actions[k, i] for i, a in enumerate(AGENTS)})[4] for k, e in enumerate(envs)]
             _record_step(rec, envs, infos, t + 1)
+            record_effort(rec, np.stack([e.sim.q for e in envs]), model.joint_torques, t + 1, config.dt, limits)
             if on_frame is not None and start == 0:
                 on_frame(envs, t + 1)
         records.append(rec)
@@ -109,8 +139,35 @@ def _record_step(rec: EpisodeRecord, envs: list[DualArmParallelEnv], infos: list
     rec.clips += np.array([[info[a]["joints_clipped"] for a in AGENTS] for info in infos])
     q = np.stack([e.sim.q for e in envs])
     rec.motion += np.abs(q - rec.last_q).sum(-1)
-    rec.last_q = q
     _record_distances(rec, envs)
+
+
+def record_effort(rec: EpisodeRecord, q: np.ndarray, torques: Torques, t: int, dt: float, limits: np.ndarray
+                  ) -> None:
+    """Folds step ``t``'s drive torques into the record and moves ``rec.last_q``, ``rec.last_qd`` on to it.
+
+    ``q̇_t = (q_t − q_{t−1}) / dt``, ``q̈_t = (q̇_t − q̇_{t−1}) / dt``, ``τ_t = torques(q_{t−1}, q̇_{t−1}, q̈_t, q̇_t)``
+    (:meth:`marl_arms.robot.dynamics.DualArmDynamics.trajectory_torques`' scheme, one step at a time).
+
+    Args:
+        rec: The record, ``last_q`` and ``last_qd`` still those before the step.
+        q: The joints after the step (rad). Shape: (E, 2, 7).
+        torques: The drives' inverse dynamics (:data:`Torques`).
+        t: The step (1..max_steps).
+        dt: The env's step (s).
+        limits: Torque limits (N m). Shape: (7,).
+    """
+    qd, qdd = finite_differences(np.stack([rec.last_q, q]), dt, rec.last_qd)  # (1, E, 2, 7) each
+    tau = torques(rec.last_q, rec.last_qd, qdd[0], qd[0])[None]
+    rec.energy += mechanical_energy(tau, qd, dt)
+    rec.effort += effort(tau, dt)
+    share = torque_share(tau[0], limits)  # = peak_torque_share and over_limit of this one step, computed once
+    rec.peak_torque_share = np.maximum(rec.peak_torque_share, share.max(-1))
+    over = (share > 1.0).any(-1)
+    rec.torque_limit_steps += over
+    rec.torque_limit_steps_any += over.any(-1)
+    rec.time_to_rest[moving(qd[0])] = t
+    rec.last_q, rec.last_qd = q, qd[0]
 
 
 def concat_records(records: list[EpisodeRecord]) -> EpisodeRecord:
@@ -150,6 +207,21 @@ def _arm_metrics(rec: EpisodeRecord, arm: slice | int, task: str, max_steps: int
     return out
 
 
+def _effort_metrics(rec: EpisodeRecord, arm: int | None) -> dict[str, float]:
+    """Episode means of one arm's energy, effort, peak torque share, torque-limit steps and time to rest, or (``arm``
+    None) of the episode's: both arms' energy and effort summed, the larger peak, the steps with either arm over a
+    limit, the steps until both are at rest."""
+    if arm is None:
+        figures = (rec.energy.sum(-1), rec.effort.sum(-1), rec.peak_torque_share.max(-1), rec.torque_limit_steps_any,
+                   rec.time_to_rest.max(-1))
+    else:
+        figures = tuple(getattr(rec, f)[:, arm] for f in ("energy", "effort", "peak_torque_share",
+                                                          "torque_limit_steps", "time_to_rest"))
+    keys = ("energy_j_mean", "effort_mean", "peak_torque_share_mean", "torque_limit_steps_mean",
+            "time_to_rest_steps_mean")
+    return {k: float(v.mean()) for k, v in zip(keys, figures)}
+
+
 def summarise(rec: EpisodeRecord, config: EnvConfig) -> dict:
     """Turns raw records into the evaluation table (stable top-level keys plus ``per_arm``)."""
     both = slice(None)
@@ -163,15 +235,19 @@ def summarise(rec: EpisodeRecord, config: EnvConfig) -> dict:
     out["success_10mm_no_collision_rate"] = float((clean & (rec.final_error <= 0.01).all(-1)).mean())
     out["min_clearance_m"] = float(rec.min_clearance.min())
     out["motion_cost_rad_per_episode"] = float(rec.motion.sum(-1).mean())
+    out.update(_effort_metrics(rec, None))
     out["per_arm"] = {a: _arm_metrics(rec, i, config.task, config.max_steps, pose) for i, a in enumerate(AGENTS)}
     for a, i in zip(AGENTS, range(2)):
         out["per_arm"][a]["motion_cost_rad_per_episode"] = float(rec.motion[:, i].mean())
+        out["per_arm"][a].update(_effort_metrics(rec, i))
     return out
 
 
-def evaluate(controller: Controller, config: EnvConfig, episodes: int = 1000, seed: int = 10_000) -> dict:
-    """Evaluates ``controller`` on ``episodes`` seeded episodes of the coal ParallelEnv."""
-    return summarise(run_episodes(controller, config, episodes, seed), config)
+def evaluate(controller: Controller, config: EnvConfig, episodes: int = 1000, seed: int = 10_000,
+             dynamics: DynamicsConfig | None = None) -> dict:
+    """Evaluates ``controller`` on ``episodes`` seeded episodes of the coal ParallelEnv (``dynamics``: as for
+    :func:`run_episodes`)."""
+    return summarise(run_episodes(controller, config, episodes, seed, dynamics=dynamics), config)
 
 
 def format_table(metrics: dict) -> str:
@@ -194,6 +270,11 @@ def format_table(metrics: dict) -> str:
         ("self-collision rate", "self_collision_rate", "{:.2%}"),
         ("joint clips / episode", "joint_clips_per_episode", "{:.1f}"),
         ("motion cost (rad / episode)", "motion_cost_rad_per_episode", "{:.2f}"),
+        ("energy (J / episode)", "energy_j_mean", "{:.2f}"),
+        ("effort (N²m²s / episode)", "effort_mean", "{:.1f}"),
+        ("peak torque / limit", "peak_torque_share_mean", "{:.1%}"),
+        ("steps over a torque limit", "torque_limit_steps_mean", "{:.2f}"),
+        ("steps until at rest", "time_to_rest_steps_mean", "{:.1f}"),
         ("paper accuracy (cosine)", "paper_accuracy", "{:.4f}"),
     ]
     arms = list(metrics["per_arm"])

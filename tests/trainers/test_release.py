@@ -53,14 +53,15 @@ def test_release_needs_an_evaluated_run(tmp_path: Path) -> None:
 @pytest.mark.notebook
 @pytest.mark.parametrize("folder", RELEASES, ids=[p.name for p in RELEASES])
 def test_committed_release_reproduces_its_smoke_figures(folder: Path) -> None:
-    """The figures of this CPU kind (:func:`trainers.release.smoke_file`): counts exactly, figures to 1e-3 relative
-    (on one AVX2 machine they moved by up to 2e-5 between a lone run and the full suite: thread and kernel state)."""
+    """The recorded figures of this CPU kind (:func:`trainers.release.smoke_file`): counts exactly, figures to 1e-3
+    relative (on one AVX2 machine they moved by up to 2e-5 between a lone run and the full suite: thread and kernel
+    state)."""
     config = TrainConfig.from_yaml(str(folder / "config.yaml"))
     expected = smoke_file(folder)
     if not expected.is_file():
         pytest.skip(f"{folder.name}: no smoke figures recorded for a {expected.stem[6:]} CPU")
     got, want = _flat(smoke_metrics(folder, config.eval.seed)), _flat(json.loads(expected.read_text()))
-    assert got.keys() == want.keys()
+    assert want.keys() <= got.keys()  # figures added to the evaluation since the release are extra keys
     for key, value in want.items():
         assert got[key] == (pytest.approx(value, rel=1e-3, abs=1e-9) if isinstance(value, float) else value), key
 
