@@ -67,7 +67,8 @@ def _eval_parser(sub: argparse._SubParsersAction) -> None:
                         "tracker_no_feedforward, tracker_plain (no joint-limit weights) and planner (IK goals and an "
                         "OMPL RRT-Connect path, docs/planner.md) are classical references that need no path")
     p.add_argument("--planner-time", type=float, metavar="SECONDS",
-                   help="with --kind planner: RRT-Connect's time per episode (default 1.0)")
+                   help="with --kind planner: RRT-Connect's solve budget per episode (default 1.0); the planner "
+                        "block gives the share planned within 1 s, 10 s (those up to the budget) and the budget")
     p.add_argument("--action-mode", choices=ACTION_MODES,
                    help="action mode of a classical reference's env (default delta); a trained run keeps its own")
     p.add_argument("--target", choices=TARGETS,

@@ -1,4 +1,5 @@
-"""MAPPO vs IPPO vs the joint policy (and the IK / fk_supervised references) on one task and one env-step budget.
+"""MAPPO vs IPPO vs the joint policy (and the IK, planner and fk_supervised references) on one task and one env-step
+budget.
 
 Each trainer is trained over several seeds with :func:`trainers.train.train` (the same default config apart from
 the trainer, so the networks, PPO settings and ``num_envs × num_steps_per_env × iterations`` env-steps are equal),
@@ -33,7 +34,8 @@ import numpy as np
 from scipy import stats
 
 from marl_arms.config import TASKS
-from marl_arms.control.controllers import ik_reference, with_task
+from marl_arms.control.controllers import LoadedController, ik_reference, with_task
+from marl_arms.control.planner import planner_reference
 from marl_arms.evaluation.metrics import jsonable
 from marl_arms.safety.filter import DEFAULT_MARGIN
 from trainers.config import TrainConfig, apply_overrides
@@ -87,7 +89,8 @@ class CompareSettings:
     overrides: list[str] = field(default_factory=list)
     """``key=value`` config overrides applied to every run."""
     with_ik: bool = False
-    """Add the IK reference row."""
+    """Add the reference rows of the classical controllers: the IK reference and the OMPL planner (skipped, with a
+    message, without OMPL or on a moving-target task)."""
     fk_model: str | None = None
     """Add a row for this fk_supervised model file."""
     jobs: int = 1
@@ -150,12 +153,25 @@ def make_launcher(settings: CompareSettings) -> LocalLauncher | RayLauncher:
     return LocalLauncher(settings.jobs)
 
 
+def planner_row_controller(env, task: str) -> LoadedController | None:
+    """The planner reference for ``task``'s row, or None (after a one-line message saying why) without OMPL or on a
+    task the planner does not plan (it plans once per episode: static targets only)."""
+    try:
+        return planner_reference(with_task(env, task))
+    except ValueError as exc:  # OMPLMissingError is one: its message names pip install -e ".[planner]"
+        print(f"[compare] planner row skipped: {exc}", flush=True)
+        return None
+
+
 def reference_rows(settings: CompareSettings) -> list[dict]:
-    """Rows of the IK reference and the fk_supervised model (deterministic: evaluated once)."""
+    """Rows of the IK reference, the planner (with ``with_ik``) and the fk_supervised model (each evaluated once:
+    the IK reference is deterministic, the planner's figures vary a little with OMPL's random search)."""
     env = run_config(settings, settings.trainers[0] if settings.trainers else "mappo", 0).env_config()
     loaded = []
     if settings.with_ik:
         loaded.append(ik_reference(with_task(env, settings.task)))
+        planner = planner_row_controller(env, settings.task)
+        loaded += [planner] if planner is not None else []
     if settings.fk_model:
         loaded.append(from_fk_model(settings.fk_model, task=settings.task))
     rows = []
@@ -386,7 +402,8 @@ def parse_args(argv: list[str] | None = None):
     p.add_argument("--eval-episodes", type=int, help="default 1000; quick 4")
     p.add_argument("--device", default="cpu")
     p.add_argument("--set", dest="overrides", action="append", default=None, metavar="KEY=VALUE")
-    p.add_argument("--with-ik", action="store_true", help="add the IK reference row")
+    p.add_argument("--with-ik", action="store_true",
+                   help="add the classical reference rows: IK and the OMPL planner (pip install -e '.[planner]')")
     p.add_argument("--fk-model", help="add a row for this fk_supervised model file")
     p.add_argument("--out", help="results folder (default results/compare/<task>)")
     p.add_argument("--safety-margin", type=float, default=DEFAULT_MARGIN,

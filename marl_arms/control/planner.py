@@ -5,10 +5,13 @@ For each episode (the first step of a static task, ``reach`` or ``cross``) the c
 
 1. takes goal configurations of both arms from the collision-aware IK
    (:func:`marl_arms.control.controllers.ik_solver`, :func:`marl_arms.control.ik.solve_ik_pair`);
-2. plans a path from the start to the goals in the composite 14-D joint space with OMPL's RRT-Connect: a state is
-   valid when it is inside the joint limits and the inter-arm clearance and both self distances are at least
-   ``D + margin`` (:class:`marl_arms.robot.geometry.DualArmGeometry`, the torch capsule kernels, on one row); edges are
-   checked at ``resolution`` (a fraction of the space's extent) and the path is shortened by ``simplifySolution``;
+2. plans a path from the start to the goals in the composite 14-D joint space: a state is valid when it is inside
+   the joint limits and the inter-arm clearance and both self distances are at least ``D + margin``
+   (:class:`marl_arms.robot.geometry.DualArmGeometry`, the torch capsule kernels, on one row); edges are checked at
+   ``resolution`` (a fraction of the space's extent). When the straight segment from the start to the goal is valid
+   it is the path (the shortest one, no search, no randomness); otherwise OMPL's RRT-Connect searches for at most
+   ``time_budget`` seconds and the path is shortened by OMPL's path simplifier for at most ``simplify_time``
+   seconds (``atLeastOnce=False``: ``simplifySolution`` would always finish a first full round, whatever its time);
 3. time-parameterises the path under the speed limit ``s = max_joint_speed · dt``: the waypoints lie ``s`` apart
    along the path's largest-joint (L∞) arc length, so every joint moves at most ``s`` per step and, on a straight
    piece, the joint that moves most moves exactly ``s``. Both arms follow the one composite path, so they stay
@@ -22,6 +25,13 @@ needs valid end states. Every episode leaves an :class:`EpisodePlan` in :attr:`P
 
 OMPL is optional (``pip install -e ".[planner]"``): this module imports without it, building a planner raises
 :class:`OMPLMissingError`.
+
+Seeding: OMPL has one process-wide seed (``ompl.util.RNG.setSeed``), accepted only before OMPL creates its first
+random generator; every planner, sampler and simplifier then seeds its own generator from that one sequence, in the
+order they are created, and the bindings expose none of them (``setLocalSeed`` exists only on an ``RNG`` made in
+Python). :func:`import_ompl` sets :data:`OMPL_SEED` at the process's first use, so one process's sequence of searched
+episodes is reproducible as long as no search or simplification is cut by its time cap; an episode's own plan is not
+(it depends on the episodes planned before it in that process). Straight-segment episodes are exact and order-free.
 """
 
 from __future__ import annotations
@@ -48,6 +58,11 @@ from marl_arms.robot.geometry import DualArmGeometry
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER
 
 INSTALL_HINT = 'pip install -e ".[planner]"'
+OMPL_SEED = 45
+"""OMPL's process-wide seed, set at the process's first :func:`import_ompl` (if OMPL has not drawn a number yet)."""
+REPORTED_BUDGETS = (1.0, 10.0)
+"""Solve budgets (s) whose planned share the summary reports (those up to the run's ``time_budget``, and that)."""
+_seed_state: dict[str, int | None] = {}
 
 
 class OMPLMissingError(ImportError, ValueError):
@@ -64,8 +79,17 @@ def import_ompl() -> tuple:
         from ompl import base, geometric, util
     except ImportError as exc:
         raise OMPLMissingError(f"the planner needs OMPL >= 2.0.1, which is not installed: {INSTALL_HINT}") from exc
+    if "seed" not in _seed_state:
+        util.setLogLevel(util.LOG_NONE)  # a refused seed logs an error; getSeed says whether it was taken
+        util.RNG.setSeed(OMPL_SEED)
+        _seed_state["seed"] = OMPL_SEED if util.RNG.getSeed() == OMPL_SEED else None
     util.setLogLevel(util.LOG_ERROR)
     return base, geometric
+
+
+def ompl_seed() -> int | None:
+    """The process-wide OMPL seed :func:`import_ompl` set, or None (OMPL had drawn numbers before, or not imported)."""
+    return _seed_state.get("seed")
 
 
 def silence_exit_messages() -> None:
@@ -83,17 +107,17 @@ class PlannerSettings:
     """The planner's knobs (defaults here only).
 
     Attributes:
-        time_budget: RRT-Connect's time per episode (s), > 0.
+        time_budget: RRT-Connect's solve time per episode at most (s), > 0.
         margin: Clearance kept above D by every planned state (m), >= 0.
         resolution: Edge validity checking resolution, a fraction of the joint space's extent, in (0, 1].
-        simplify_time: Time for ``simplifySolution`` (s), > 0.
+        simplify_time: The path simplifier's time per episode at most (s), > 0 (its last step may overrun).
         ik_restarts: Restarts of the collision-aware IK that picks the goals.
     """
 
     time_budget: float = 1.0
     margin: float = 0.004
     resolution: float = 0.005
-    simplify_time: float = 0.2
+    simplify_time: float = 1.0
     ik_restarts: int = 16
 
     def __post_init__(self) -> None:
@@ -115,7 +139,11 @@ class EpisodePlan:
 
     Attributes:
         planned: An exact path was found within the time budget.
-        planning_ms: RRT-Connect plus simplification (ms).
+        planning_ms: Solve plus simplification (ms).
+        solve_ms: The straight-segment check plus RRT-Connect's search (ms; the time to a first exact path; the
+            OMPL problem's construction before the check is not counted).
+        simplify_ms: The path simplifier (ms; 0 for a straight segment or without a path).
+        direct: The straight segment from the start to the goal was valid (no search).
         ik_ms: This episode's share of the batched IK (ms).
         path_length: Length of the simplified path in the composite joint space (rad, Euclidean over 14 joints).
         steps: Env steps the executed path needs (0 without a plan).
@@ -126,6 +154,9 @@ class EpisodePlan:
 
     planned: bool
     planning_ms: float
+    solve_ms: float
+    simplify_ms: float
+    direct: bool
     ik_ms: float
     path_length: float
     steps: int
@@ -200,6 +231,11 @@ class PlanningController:
         ValueError: for a moving-target task or a non-``delta`` action mode.
     """
 
+    direct_first = True
+    """Take the straight segment when it is valid (a benchmark turns it off to compare searches on every episode)."""
+    simplify = True
+    """Shorten the searched path with OMPL's path simplifier."""
+
     def __init__(self, config: EnvConfig, settings: PlannerSettings | None = None) -> None:
         if config.task not in STATIC_TASKS:
             raise ValueError(f"the planner plans once per episode: task must be one of {list(STATIC_TASKS)}, "
@@ -243,35 +279,41 @@ class PlanningController:
         return plan.waypoints[min(self._t[k], plan.steps - 1)]
 
     def plan(self, start: np.ndarray, goal: np.ndarray, ik_ms: float = 0.0) -> EpisodePlan:
-        """Plans from ``start`` to ``goal`` (shapes (2, 7)) with RRT-Connect and time-parameterises the path."""
+        """Plans from ``start`` to ``goal`` (shapes (2, 7)) and time-parameterises the path."""
         margin = min(self.settings.margin, self.check.slack(start), self.check.slack(goal))
-        calls, tick = self.check.calls, time.perf_counter()
-        path = self._solve(start.reshape(-1), goal.reshape(-1), max(margin, 0.0)) if margin >= 0 else None
-        planning_ms = (time.perf_counter() - tick) * 1e3
+        calls = self.check.calls
+        if margin >= 0:
+            path, solve_ms, simplify_ms, direct = self._solve(start.reshape(-1), goal.reshape(-1), margin)
+        else:
+            path, solve_ms, simplify_ms, direct = None, 0.0, 0.0, False
+        timing = dict(planning_ms=solve_ms + simplify_ms, solve_ms=solve_ms, simplify_ms=simplify_ms, direct=direct,
+                      ik_ms=ik_ms)
         calls = self.check.calls - calls
         if path is None:
-            return EpisodePlan(False, planning_ms, ik_ms, float("nan"), 0, calls, margin, start[None].copy())
+            return EpisodePlan(False, **timing, path_length=float("nan"), steps=0, validity_calls=calls,
+                               margin=margin, waypoints=start[None].copy())
         waypoints = time_parameterise(path, self.max_step).reshape(-1, 2, 7)
         steps = len(waypoints)
         if steps == 0:  # the start is the goal
             waypoints = goal[None].copy()
         length = float(np.linalg.norm(np.diff(path, axis=0), axis=-1).sum())
-        return EpisodePlan(True, planning_ms, ik_ms, length, steps, calls, margin, waypoints)
+        return EpisodePlan(True, **timing, path_length=length, steps=steps, validity_calls=calls, margin=margin,
+                           waypoints=waypoints)
 
-    def _solve(self, start: np.ndarray, goal: np.ndarray, margin: float) -> np.ndarray | None:
-        """RRT-Connect and simplification; the path's states (K, 14), or None without an exact solution."""
-        ob, og = self.ob, self.og
+    def _setup(self, start: np.ndarray, goal: np.ndarray, margin: float) -> tuple:
+        """OMPL's ``SimpleSetup`` of one query (validity at ``D + margin``, the planner of :meth:`configure`, set
+        up) and its start and goal states."""
+        ob = self.ob
         space = ob.RealVectorStateSpace(14)
         bounds = ob.RealVectorBounds(14)
         for i, (lo, hi) in enumerate(zip(JOINT_LOWER_14, JOINT_UPPER_14)):
             bounds.setLow(i, float(lo))
             bounds.setHigh(i, float(hi))
         space.setBounds(bounds)
-        setup = og.SimpleSetup(space)
+        setup = self.og.SimpleSetup(space)
         self.check.bound = self.config.collision_threshold + margin
         setup.setStateValidityChecker(lambda s: self.check(np.fromiter((s[i] for i in range(14)), float, 14)))
-        info = setup.getSpaceInformation()
-        info.setStateValidityCheckingResolution(self.settings.resolution)
+        setup.getSpaceInformation().setStateValidityCheckingResolution(self.settings.resolution)
         ends = []
         for values in (start, goal):
             s = space.allocState()
@@ -279,35 +321,80 @@ class PlanningController:
                 s[i] = float(v)
             ends.append(s)
         setup.setStartAndGoalStates(*ends)
-        setup.setPlanner(og.RRTConnect(info))
+        self.configure(setup)
+        setup.setup()
+        return setup, ends
+
+    def configure(self, setup) -> None:
+        """Sets the search's planner on ``setup`` (RRT-Connect; a benchmark may override it, e.g. with an
+        optimization objective)."""
+        setup.setPlanner(self.og.RRTConnect(setup.getSpaceInformation()))
+
+    def simplify_path(self, setup, path) -> None:
+        """Shortens ``path`` in place for at most ``simplify_time`` (``atLeastOnce=False``: OMPL's
+        ``simplifySolution`` would finish a first full round of shortcuts and smoothing whatever its time)."""
+        setup.getPathSimplifier().simplify(path, self.settings.simplify_time, False)
+
+    def _solve(self, start: np.ndarray, goal: np.ndarray, margin: float
+               ) -> tuple[np.ndarray | None, float, float, bool]:
+        """The straight segment if it is valid, else RRT-Connect and simplification: ``(path (K, 14) or None without
+        an exact solution, solve ms, simplify ms, straight segment)``."""
+        setup, ends = self._setup(start, goal, margin)
+        tick = time.perf_counter()
+        if self.direct_first and setup.getSpaceInformation().checkMotion(*ends):
+            return np.stack([start, goal]), (time.perf_counter() - tick) * 1e3, 0.0, True
         setup.solve(self.settings.time_budget)
+        solve_ms = (time.perf_counter() - tick) * 1e3
         if not setup.haveExactSolutionPath():
-            return None
-        setup.simplifySolution(self.settings.simplify_time)
+            return None, solve_ms, 0.0, False
+        tick = time.perf_counter()
         path = setup.getSolutionPath()
-        return np.array([[path.getState(k)[i] for i in range(14)] for k in range(path.getStateCount())])
+        if self.simplify:
+            self.simplify_path(setup, path)
+        simplify_ms = (time.perf_counter() - tick) * 1e3
+        states = [[path.getState(k)[i] for i in range(14)] for k in range(path.getStateCount())]
+        return np.array(states), solve_ms, simplify_ms, False
 
     def summary(self, max_steps: int | None = None) -> dict:
-        """The episodes' planner figures: share planned within the budget, share whose path fits in ``max_steps``
-        (default: the env's), planning time median and p95 (ms), path length median (rad), and more."""
+        """The episodes' planner figures: share planned within the budget (and within each of
+        :data:`REPORTED_BUDGETS` up to it), share whose path fits in ``max_steps`` (default: the env's), planning,
+        solve and simplification times (median, p95, ms), path length median (rad), and more."""
         if not self.plans:
             return {"episodes": 0}
         horizon = self.config.max_steps if max_steps is None else max_steps
         planned = np.array([p.planned for p in self.plans])
-        ms = np.array([p.planning_ms for p in self.plans])
         steps = np.array([p.steps for p in self.plans])
         lengths = np.array([p.path_length for p in self.plans if p.planned])
         median = (lambda v: float(np.median(v))) if planned.any() else (lambda v: float("nan"))
-        return {
-            "episodes": len(self.plans), "time_budget_s": self.settings.time_budget, "margin_m": self.settings.margin,
-            "planned_share": float(planned.mean()),
+        out = {
+            "episodes": len(self.plans), "time_budget_s": self.settings.time_budget,
+            "simplify_time_s": self.settings.simplify_time, "margin_m": self.settings.margin,
+            "ompl_seed": ompl_seed(), "planned_share": float(planned.mean()),
+            **planned_within(self.plans, self.settings.time_budget),
             "fits_horizon_share": float((planned & (steps <= horizon)).mean()),
-            "planning_ms_median": float(np.median(ms)), "planning_ms_p95": float(np.percentile(ms, 95)),
+            "direct_share": float(np.mean([p.direct for p in self.plans])),
+        }
+        for key in ("planning_ms", "solve_ms", "simplify_ms"):
+            values = np.array([getattr(p, key) for p in self.plans])
+            out[f"{key}_median"], out[f"{key}_p95"] = float(np.median(values)), float(np.percentile(values, 95))
+        out.update({
             "ik_ms_median": float(np.median([p.ik_ms for p in self.plans])),
             "path_length_rad_median": median(lengths), "path_steps_median": median(steps[planned]),
             "validity_calls_median": float(np.median([p.validity_calls for p in self.plans])),
             "margin_lowered_share": float(np.mean([p.margin < self.settings.margin for p in self.plans])),
-        }
+        })
+        return out
+
+
+def planned_within(plans: list[EpisodePlan], time_budget: float) -> dict[str, float]:
+    """``planned_within_<b>s_share`` for each ``b`` of :data:`REPORTED_BUDGETS` up to ``time_budget``, and for
+    ``time_budget``: the share of episodes with an exact path whose solve took at most ``b`` seconds.
+
+    RRT-Connect stops at its first exact path, so one run at the largest budget answers every smaller one.
+    """
+    budgets = sorted({b for b in REPORTED_BUDGETS if b <= time_budget} | {float(time_budget)})
+    solved = np.array([p.solve_ms if p.planned else np.inf for p in plans])
+    return {f"planned_within_{b:g}s_share": float((solved <= b * 1e3).mean()) for b in budgets}
 
 
 def planner_reference(config: EnvConfig | None = None, task: str | None = None, **settings) -> LoadedController:
@@ -324,8 +411,13 @@ def format_planner(summary: dict) -> str:
     return "\n".join([
         f"{'planner: planned in budget':<30}{summary['planned_share']:>12.1%}",
         f"{'planner: path fits horizon':<30}{summary['fits_horizon_share']:>12.1%}",
+        *[f"{'planner: planned within ' + key[15:-7] + ' s':<30}{value:>12.1%}"
+          for key, value in summary.items() if key.startswith("planned_within_")],
+        f"{'planner: straight segment':<30}{summary['direct_share']:>12.1%}",
         f"{'planner: time median (ms)':<30}{summary['planning_ms_median']:>12.1f}",
         f"{'planner: time p95 (ms)':<30}{summary['planning_ms_p95']:>12.1f}",
+        f"{'planner: solve p95 (ms)':<30}{summary['solve_ms_p95']:>12.1f}",
+        f"{'planner: simplify p95 (ms)':<30}{summary['simplify_ms_p95']:>12.1f}",
         f"{'planner: path median (rad)':<30}{summary['path_length_rad_median']:>12.2f}",
         f"{'planner: path steps median':<30}{summary['path_steps_median']:>12.0f}",
     ])

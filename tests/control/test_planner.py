@@ -1,5 +1,6 @@
 """The OMPL planner (:mod:`marl_arms.control.planner`): collision-free executed paths within the limits and the speed
-limit, goals reached, the missing-OMPL message, bad settings, the CLI's planner block."""
+limit, goals reached, the straight segment (exact, reproducible), the time split and the planned-within-budget shares,
+the missing-OMPL message, bad settings, the CLI's planner block."""
 
 from __future__ import annotations
 
@@ -12,7 +13,16 @@ import pytest
 
 from marl_arms.config import EnvConfig
 from marl_arms.control import planner as planner_module
-from marl_arms.control.planner import OMPLMissingError, PlannerSettings, PlanningController, time_parameterise
+from marl_arms.control.planner import (
+    OMPL_SEED,
+    EpisodePlan,
+    OMPLMissingError,
+    PlannerSettings,
+    PlanningController,
+    ompl_seed,
+    planned_within,
+    time_parameterise,
+)
 from marl_arms.envs.parallel_env import AGENTS, DualArmParallelEnv
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER
 from trainers.cli import main
@@ -58,6 +68,45 @@ def test_executed_paths_are_collision_free_within_limits_and_reach_the_goals() -
         assert max(infos[a]["pos_error"] for a in AGENTS) < 1e-3
     summary = controller.summary()
     assert summary["episodes"] == 2 and summary["planned_share"] == 1.0 and summary["fits_horizon_share"] == 1.0
+    for plan in controller.plans:
+        assert plan.planning_ms == pytest.approx(plan.solve_ms + plan.simplify_ms)
+        assert plan.simplify_ms == 0.0 or not plan.direct
+
+
+def plan_of(solve_ms: float, planned: bool = True) -> EpisodePlan:
+    """An episode's record with only the fields :func:`planned_within` reads set."""
+    return EpisodePlan(planned, solve_ms, solve_ms, 0.0, False, 0.0, 1.0, 10, 0, 0.004, np.zeros((10, 2, 7)))
+
+
+def test_planned_within_counts_exact_paths_solved_in_each_budget_up_to_the_run_budget() -> None:
+    """Shares at 1 s, 10 s (up to the budget) and the budget itself; an unplanned episode never counts."""
+    plans = [plan_of(300.0), plan_of(1000.0), plan_of(4000.0), plan_of(9000.0), plan_of(500.0, planned=False)]
+    assert planned_within(plans, 10.0) == {"planned_within_1s_share": 0.4, "planned_within_10s_share": 0.8}
+    assert planned_within(plans, 5.0) == {"planned_within_1s_share": 0.4, "planned_within_5s_share": 0.6}
+    assert planned_within(plans, 0.5) == {"planned_within_0.5s_share": 0.2}
+
+
+@needs_ompl
+def test_a_valid_straight_segment_is_the_path_exactly_and_reproducibly() -> None:
+    """Start and goal a small joint move apart: the straight segment is the plan (no search, no simplification),
+    the same in two planners; without the shortcut RRT-Connect searches and still ends at the goal."""
+    env = DualArmParallelEnv(CONFIG)
+    env.reset(seed=10_000)
+    start = env.sim.q.copy()
+    goal = start.copy()
+    goal[0, 1] += 0.2
+    goal[1, 3] -= 0.1
+    first, second = (PlanningController(CONFIG).plan(start, goal) for _ in range(2))
+    assert first.direct and first.planned and first.simplify_ms == 0.0
+    assert first.path_length == pytest.approx(np.linalg.norm(goal - start))
+    np.testing.assert_array_equal(first.waypoints, second.waypoints)
+    assert first.steps == second.steps == int(np.ceil(0.2 / (CONFIG.max_joint_speed * CONFIG.dt) - 1e-9))
+    searching = PlanningController(CONFIG, PlannerSettings(simplify_time=0.05))
+    searching.direct_first = False
+    searched = searching.plan(start, goal)
+    assert searched.planned and not searched.direct
+    np.testing.assert_allclose(searched.waypoints[-1], goal, atol=1e-9)
+    assert ompl_seed() == OMPL_SEED  # the first planner of this process set OMPL's seed
 
 
 def test_missing_ompl_names_the_install_command(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -93,8 +142,11 @@ def test_cli_eval_writes_the_planner_block(tmp_path, capsys: pytest.CaptureFixtu
     assert main([*args, "--json", str(out)]) == 0
     block = json.loads(out.read_text())["planner"]
     assert block["episodes"] == 1 and block["time_budget_s"] == 0.5
-    assert {"planned_share", "fits_horizon_share", "planning_ms_median", "planning_ms_p95",
+    assert {"planned_share", "fits_horizon_share", "planning_ms_median", "planning_ms_p95", "solve_ms_median",
+            "solve_ms_p95", "simplify_ms_median", "simplify_ms_p95", "direct_share", "planned_within_0.5s_share",
             "path_length_rad_median"} <= set(block)
+    assert "planned_within_1s_share" not in block  # a 1 s budget was not tried
+    assert block["planned_within_0.5s_share"] <= block["planned_share"]
     assert "Info:" not in capsys.readouterr().out
     assert main(["eval", "--kind", "planner", "--episodes", "1", "--planner-time", "-1"]) == 2
     assert "-1" in capsys.readouterr().err

@@ -63,7 +63,7 @@ def test_quick_compare_writes_results(tmp_path: Path) -> None:
         assert (out / name).is_file(), name
     table = (out / "compare.md").read_text()
     alone, behind = table.split("**Behind the safety filter**")
-    for trainer in ("mappo", "ippo", "joint", "ik"):
+    for trainer in ("mappo", "ippo", "joint", "ik", "planner"):  # ompl is in the test extra
         assert f"| {trainer} |" in alone and f"| {trainer} |" in behind
     assert "safety_filter_interventions" in behind and "safety_filter_interventions" not in alone
     assert "success_10mm_no_collision_rate" in alone and "success_10mm_no_collision_rate" in behind
@@ -81,10 +81,10 @@ def test_quick_compare_writes_results(tmp_path: Path) -> None:
     assert "Partial: 5 of 6 jobs finished" in report and "| joint | 1 |" in report and "| mappo | 2 |" in report
     assert not (part / "runs").exists()  # nothing trained
     runs = json.loads((out / "runs.json").read_text())["runs"]
-    assert len(runs) == 3 * 2 + 1
-    assert {r["env_steps"] for r in runs if r["trainer"] != "ik"} == {16 * 2 * 24}
+    assert len(runs) == 3 * 2 + 2  # the trained runs, then the ik and planner reference rows
+    assert {r["env_steps"] for r in runs if r["trainer"] not in ("ik", "planner")} == {16 * 2 * 24}
     with open(out / "runs.csv", encoding="utf-8") as handle:
-        assert len(list(csv.DictReader(handle))) == 7
+        assert len(list(csv.DictReader(handle))) == 8
 
 
 def test_bad_seeds_exit_2(tmp_path: Path) -> None:
