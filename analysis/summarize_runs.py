@@ -5,6 +5,7 @@
     python -m analysis.summarize_runs --track results/run_records/mappo_track_seed0   # tracking columns
     python -m analysis.summarize_runs --cross results/run_records/shield_cross_seed0  # with episode success
     python -m analysis.summarize_runs --accuracy --eval-file eval_10000_episodes.json results/run_records/new_seed0
+    python -m analysis.summarize_runs --success --eval-file eval_referee_10000_episodes.json RUN...  # reach targets
     python -m analysis.summarize_runs --arms results/policies/main_mappo_shield_reach     # one run, per arm
     python -m analysis.summarize_runs --contacts --eval-file eval_batched_100000_episodes.json RUN...  # contact rates
 
@@ -16,7 +17,9 @@ and the same behind the filter. With ``--cross``: the reach columns plus the epi
 and no collision in the episode, the crossing task's target figure), alone and behind the filter. With
 ``--accuracy``: the policy alone only, with the episode count, the median and the share within 1 mm beside the mean,
 and the collisions as episode counts (for large evaluations, where a share of 0.0 % hides one episode in 10,000).
-With ``--arms`` (one run): the main job's table, one row per figure, both arms and each arm, alone and behind the
+With ``--success``: the reach targets of the policy alone: the episode success (both arms within 10 mm and no contact
+in the episode), the share of arms within 5 mm, the mean error per arm, the median and the contact episodes. With
+``--arms`` (one run): the main job's table, one row per figure, both arms and each arm, alone and behind the
 filter. With ``--contacts`` (a batched evaluation, ``marl-arms eval RUN --batched``): the contact counts, the rate of
 episodes with any contact per 10,000 and its 95 % upper bound, and the chance that 10,000 episodes at that rate show
 none (issue 13's zero-contact target). ``--eval-file`` reads another file of the run folder than ``eval.json``
@@ -95,6 +98,24 @@ def accuracy_row(name: str, metrics: dict) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+SUCCESS_HEADER = ("| run | episodes | episode success | arms ≤ 5 mm | alone: mean (arm_0 / arm_1) mm | median mm | "
+                  "contact episodes |")
+
+
+def success_row(name: str, metrics: dict) -> str:
+    """The markdown row of the reach targets of the policy alone: the episode success (both arms within 10 mm, no
+    contact), the share of arms within 5 mm, the mean error per arm and the episodes with any contact (inter-arm or
+    self; where the evaluation has no union count, the sum of both counts, an upper bound)."""
+    episodes = metrics["episodes"]
+    contacts = metrics.get("contact_episodes")
+    if contacts is None:
+        contacts = round(metrics["collision_rate"] * episodes) + round(metrics["self_collision_rate"] * episodes)
+    cells = [name, f"{episodes:,}", f"{100 * metrics['success_10mm_no_collision_rate']:.2f} %",
+             f"{100 * metrics['success_rate_5mm']:.2f} %", _block(metrics)[0], f"{metrics['pos_error_mm_median']:.2f}",
+             str(contacts)]
+    return "| " + " | ".join(cells) + " |"
+
+
 CONTACTS_HEADER = ("| run | episodes | mean (arm_0 / arm_1) mm | with the other arm | with itself | any contact | "
                    "per 10,000 | 95 % upper bound per 10,000 | none in 10,000 at that rate |")
 
@@ -167,6 +188,8 @@ def main(argv: list[str] | None = None) -> None:
     kind.add_argument("--cross", action="store_true", help="with the episode success (task cross)")
     kind.add_argument("--accuracy", action="store_true",
                       help="the policy alone: median, within 1 mm, collisions as episode counts")
+    kind.add_argument("--success", action="store_true",
+                      help="the policy alone: episode success, arms within 5 mm, contact episodes (the reach targets)")
     kind.add_argument("--arms", action="store_true", help="one run's per-arm table (the main job's)")
     kind.add_argument("--contacts", action="store_true",
                       help="contact counts, rates and their upper bounds (a batched evaluation's file)")
@@ -182,6 +205,7 @@ def main(argv: list[str] | None = None) -> None:
         p.error(f"--names needs one name per run: {len(names)} names for {len(args.runs)} runs")
     header, make_row = ((TRACK_HEADER, track_row) if args.track else (CROSS_HEADER, cross_row) if args.cross
                         else (ACCURACY_HEADER, accuracy_row) if args.accuracy
+                        else (SUCCESS_HEADER, success_row) if args.success
                         else (CONTACTS_HEADER, contacts_row) if args.contacts else (HEADER, row))
     rows = []
     for name, run in zip(names, args.runs):
