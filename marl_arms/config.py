@@ -167,9 +167,6 @@ class EnvConfig:
         if self.base_poses is not None:
             self.base_poses = validate_base_poses(self.base_poses).tolist()
         validate_reward_terms(self.rewards)
-        goal_terms = [n for n, spec in self.rewards.items() if spec.get("term", n) == "joint_goal_progress"]
-        if goal_terms and not self.observe_joint_goal:
-            raise ValueError(f"reward term(s) {goal_terms} need the joint-space goal: set observe_joint_goal=True")
 
     def resolved_base_poses(self) -> np.ndarray:
         """The two base poses in use. Shape: (2, 4, 4)."""

@@ -355,8 +355,7 @@ class BatchedDualArmEnv:
         pos_error = (diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]).sqrt().T  # (N, 2)
         quantities = StepQuantities(pos_error, (q - self._q).permute(2, 1, 0), clearance[:, None].expand(-1, 2),
                                     self.clearance[:, None].expand(-1, 2),
-                                    self_d.T, self.config.collision_threshold, q=q.permute(2, 1, 0),
-                                    goal_q=None if self._goal_q is None else self._goal_q.permute(2, 1, 0))
+                                    self_d.T, self.config.collision_threshold, q=q.permute(2, 1, 0))
         hand_rot = orient = None
         if self._pose:
             hand_rot = self.fk.hand_rotation(q.permute(2, 1, 0))

@@ -36,7 +36,6 @@ class StepQuantities:
         orient_error: Geodesic angle between each hand's rotation and its target's (rad; zeros with position
             targets). Shape: (..., 2).
         q: Joint angles after the step (rad); None where no term reads them. Shape: (..., 2, 7).
-        goal_q: (``observe_joint_goal``) The episode's joint-space goal (rad); None without it. Shape: (..., 2, 7).
     """
 
     pos_error: Array
@@ -47,7 +46,6 @@ class StepQuantities:
     threshold: float
     orient_error: Array | float = 0.0
     q: Array | None = None
-    goal_q: Array | None = None
 
 
 def position_error_l2(s: StepQuantities) -> Array:
@@ -114,16 +112,6 @@ def joint_pos_limits(s: StepQuantities, margin: float) -> Array:
     return (below * (below > 0) + above * (above > 0)).sum(-1)
 
 
-def joint_goal_progress(s: StepQuantities) -> Array:
-    """Own arm: how much closer the step brought its joints to the episode's joint-space goal,
-    ``|g - q_prev|_1 - |g - q|_1`` (rad; ``q_prev = q - Δq``). Potential-based shaping (Ng, Harada & Russell, ICML
-    1999) with the potential ``-|g - q|_1``: it adds a dense joint-space signal without changing which policies are
-    optimal. Needs ``observe_joint_goal``. Shape: (..., 2)."""
-    if s.q is None or s.goal_q is None:
-        raise ValueError("reward term joint_goal_progress needs the joint-space goal: set observe_joint_goal=True")
-    return abs(s.goal_q - (s.q - s.dq)).sum(-1) - abs(s.goal_q - s.q).sum(-1)
-
-
 def self_collision(s: StepQuantities) -> Array:
     """Own arm: 1 when its non-adjacent links are closer than D, else 0. Shape: (..., 2)."""
     return (s.self_distance < s.threshold) * 1.0
@@ -132,7 +120,7 @@ def self_collision(s: StepQuantities) -> Array:
 TERMS: dict[str, Callable[..., Array]] = {
     f.__name__: f
     for f in (position_error_l2, position_error_tanh, motion_l1, collision, clearance_hinge, clearance_barrier,
-              self_collision, orientation_error, orientation_error_tanh, joint_pos_limits, joint_goal_progress)
+              self_collision, orientation_error, orientation_error_tanh, joint_pos_limits)
 }
 """Every reward function by name."""
 

@@ -325,9 +325,8 @@ class DualArmSim:
             return self._compiled_rewards(pos_error, dq, self.clearance, prev_clearance, self.self_distance, d,
                                           orient_error, self.q)
         self._clearance2.fill(self.clearance)
-        goal = self.goal_q if self.config.observe_joint_goal else None
         quantities = StepQuantities(pos_error, dq, self._clearance2, np.full(2, prev_clearance), self.self_distance, d,
-                                    orient_error, self.q, goal)
+                                    orient_error, self.q)
         reward, terms = self.rewards(quantities)
         return reward, np.array(terms).reshape(len(terms), 2)
 

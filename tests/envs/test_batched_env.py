@@ -67,9 +67,8 @@ def test_equal_to_parallel_env_with_joint_motion(task: str, target: str, action_
                          [("reach", "position", "delta", True), ("cross", "pose", "task", False)])
 def test_equal_to_parallel_env_with_joint_goal(task: str, target: str, action_mode: str, motion: bool,
                                                dtype: torch.dtype, tol: float) -> None:
-    rewards = {**default_rewards(), "joint_goal_progress": {"weight": 1.0}}
     _check_equal(task, action_mode, dtype, tol, "torch", target=target, observe_joint_motion=motion,
-                 observe_joint_goal=True, rewards=rewards)
+                 observe_joint_goal=True)
 
 
 @pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])

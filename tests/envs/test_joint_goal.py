@@ -106,20 +106,3 @@ def test_parallel_env_observes_the_goal_and_passes_the_api_test() -> None:
 def test_track_task_is_refused() -> None:
     with pytest.raises(ValueError, match="observe_joint_goal needs a static task.*track"):
         EnvConfig(task="track", observe_joint_goal=True).validate()
-
-
-def test_progress_reward_is_the_drop_of_the_joint_distance_to_the_goal() -> None:
-    from marl_arms.envs.rewards import StepQuantities, joint_goal_progress
-
-    goal, q, dq = np.zeros((2, 7)), np.full((2, 7), 0.1), np.full((2, 7), -0.05)  # moved 0.05 rad towards the goal
-    s = StepQuantities(np.zeros(2), dq, np.zeros(2), np.zeros(2), np.zeros(2), 0.02, q=q, goal_q=goal)
-    np.testing.assert_allclose(joint_goal_progress(s), [0.35, 0.35])
-    with pytest.raises(ValueError, match="needs the joint-space goal"):
-        joint_goal_progress(StepQuantities(np.zeros(2), dq, np.zeros(2), np.zeros(2), np.zeros(2), 0.02, q=q))
-
-
-def test_progress_reward_needs_the_goal_in_the_config() -> None:
-    rewards = {"joint_goal_progress": {"weight": 1.0}}
-    with pytest.raises(ValueError, match=r"\['joint_goal_progress'\] need the joint-space goal"):
-        EnvConfig.from_dict({"rewards": rewards})
-    assert EnvConfig.from_dict({"rewards": rewards, "observe_joint_goal": True}).observe_joint_goal
