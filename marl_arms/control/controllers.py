@@ -29,9 +29,8 @@ from marl_arms.config import EnvConfig
 from marl_arms.control.ik import solve_ik_pair
 from marl_arms.control.task_space import TaskSpaceMap
 from marl_arms.control.tracker import resolved_rate_tracker
-from marl_arms.envs.layout_spec import joint_goal_slots
 from marl_arms.evaluation.episodes import Controller
-from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
+from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER
 
 OneShotSolver = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """``solver(targets (N, 2, 3), q (N, 2, 7)) -> q_target (N, 2, 7)`` (world metres, radians)."""
@@ -69,26 +68,6 @@ def actions_towards(q_target: np.ndarray, q: np.ndarray, config: EnvConfig) -> n
         mid, half = (JOINT_UPPER + JOINT_LOWER) / 2, (JOINT_UPPER - JOINT_LOWER) / 2
         return np.clip((q_target - mid) / half, -1.0, 1.0)
     return np.clip((q_target - q) / (config.max_joint_speed * config.dt), -1.0, 1.0)
-
-
-def joint_goal_follower(config: EnvConfig) -> Controller:
-    """Straight joint-space motion towards the episode's joint-space goal (``observe_joint_goal``'s IK solution,
-    read from the observation's goal slots), at the env's speed limit: the residual base ``joint_goal``.
-
-    Raises:
-        ValueError: when ``config`` does not observe the goal, or has ``action_mode="task"`` (twists, not joints).
-    """
-    if not config.observe_joint_goal or config.action_mode == "task":
-        raise ValueError("the joint_goal controller needs observe_joint_goal=True and a joint action mode (delta or "
-                         f"absolute), got observe_joint_goal={config.observe_joint_goal!r}, "
-                         f"action_mode={config.action_mode!r}")
-    start = joint_goal_slots(config)[0]
-
-    def controller(obs: np.ndarray, state: np.ndarray) -> np.ndarray:
-        q = obs[..., :NUM_JOINTS]
-        return actions_towards(q + obs[..., start:start + NUM_JOINTS], q, config)
-
-    return controller
 
 
 def split_state(state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

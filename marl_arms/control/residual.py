@@ -22,17 +22,13 @@ from collections.abc import Callable
 import numpy as np
 
 from marl_arms.config import EnvConfig
-from marl_arms.control.controllers import joint_goal_follower
 from marl_arms.control.tracker import resolved_rate_tracker
 from marl_arms.evaluation.episodes import Controller
 
-RESIDUAL_BASES: dict[str, Callable[[EnvConfig], Controller]] = {"tracker": resolved_rate_tracker,
-                                                                  "joint_goal": joint_goal_follower}
+RESIDUAL_BASES: dict[str, Callable[[EnvConfig], Controller]] = {"tracker": resolved_rate_tracker}
 """Classical controllers a residual policy can sit on, by name: ``tracker``
 (:func:`marl_arms.control.tracker.resolved_rate_tracker`, resolved-rate control with feed-forward and joint-limit
-weights; on a static target, proportional control towards it) and ``joint_goal``
-(:func:`marl_arms.control.controllers.joint_goal_follower`, straight joint-space motion towards the IK goal of
-``observe_joint_goal``)."""
+weights; on a static target, proportional control towards it)."""
 
 
 def check_residual(base: str | None, scale: float) -> None:
