@@ -63,13 +63,6 @@ class EnvConfig:
     episode), to the observation (own, then the other arm's: 14 slots) and the state (arm 0, arm 1: 14 slots), as
     Isaac Lab's ``joint_vel`` term does. With it the policy can tell an arm that has stopped from one passing
     through the same joint angles. ``False`` keeps the default layout."""
-    observe_joint_goal: bool = False
-    """Static tasks (``reach``, ``cross``): append a joint-space goal to the observation, ``goal - q`` of the own arm,
-    then of the other arm (14 slots; the state: arm 0's, then arm 1's). The goal is both arms' IK solution for the
-    episode's targets, solved once at the start of the episode from the targets and the start joints only
-    (:mod:`marl_arms.envs.joint_goal`: warm-started at the start plus fixed restarts, the collision-free pair
-    nearest the start). The joint limits are a box, so straight joint-space motion towards it never pins a joint.
-    ``False`` keeps the default layout."""
     max_steps: int = 100
     """Episode length; the episode is truncated after this many steps."""
     dt: float = 0.05
@@ -143,10 +136,6 @@ class EnvConfig:
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("target", self.target, TARGETS)
         self.observe_joint_motion = _flag("observe_joint_motion", self.observe_joint_motion)
-        self.observe_joint_goal = _flag("observe_joint_goal", self.observe_joint_goal)
-        if self.observe_joint_goal and self.task not in STATIC_TASKS:
-            raise ValueError(f"observe_joint_goal needs a static task {STATIC_TASKS} (one goal per episode), "
-                             f"got task={self.task!r}")
         _integer("max_steps", self.max_steps, 1)
         _integer("max_sampling_tries", self.max_sampling_tries, 1)
         for name in ("dt", "max_joint_speed", "max_ee_speed", "max_ee_angular_speed", "task_damping",

@@ -193,26 +193,6 @@ def solve_ik(
     return IKResult(q_best.reshape(*shape, NUM_JOINTS), err_best.reshape(shape), time.perf_counter() - start)
 
 
-def solve_ik_from(starts: torch.Tensor, targets: torch.Tensor, poses: torch.Tensor, iterations: int = 100,
-                  damping: float = 0.01, max_step: float = 0.3, tolerance: float = 1e-7
-                  ) -> tuple[torch.Tensor, torch.Tensor]:
-    """DLS position IK from given starts (no random restarts: each row's result depends on its own inputs only).
-
-    Args:
-        starts: Start joint angles, R starts per target. Shape: (R, M, 7).
-        targets: End-effector targets (world, m). Shape: (M, 3).
-        poses: World base pose of each target's arm. Shape: (M, 4, 4).
-        iterations: DLS iterations.
-        damping: λ of the damped pseudo-inverse (m).
-        max_step: Largest joint change per iteration (rad).
-        tolerance: Error (m) below which a row stops moving.
-
-    Returns:
-        ``(q (R, M, 7), position error (R, M))``: each start's solution, clamped to the joint limits, and its error.
-    """
-    return _iterate(starts, targets, poses, iterations, damping, max_step, tolerance)
-
-
 def _iterate(q: torch.Tensor, target: torch.Tensor, poses: torch.Tensor, iterations: int, damping: float,
              max_step: float, tolerance: float) -> tuple[torch.Tensor, torch.Tensor]:
     """Runs the clamped DLS iterations. Shapes: q (R, M, 7), target (M, 3), poses (M, 4, 4) -> (R, M, 7), (R, M)."""

@@ -46,7 +46,6 @@ from marl_arms.envs.batched_observations import BatchedObserver
 from marl_arms.envs.batched_sampler import EpisodeSampler, check_close_starts
 from marl_arms.envs.batched_shield import BatchedShield, check_training_filter
 from marl_arms.envs.costs import near_collision
-from marl_arms.envs.joint_goal import EpisodePool, joint_goals
 from marl_arms.envs.rewards import RewardTerms, StepQuantities
 from marl_arms.envs.simulator import Episode
 from marl_arms.robot.geometry import COLLISION_BACKENDS, DualArmGeometry, check_backend
@@ -57,10 +56,6 @@ from marl_arms.robot.torch_fk import TorchDualArmFK
 __all__ = ["COLLISION_BACKENDS", "BatchedDualArmEnv", "BatchedStep", "TorchDualArmFK", "check_close_starts",
            "check_training_filter", "reuse_freed_memory"]
 """The env, its step, and the names that lived here before the parts moved out (re-exported)."""
-
-
-GOAL_POOL_SIZE = 512
-"""``observe_joint_goal``: auto-resets draw episodes and solve their goals in batches of at least this many."""
 
 
 def reuse_freed_memory(threshold_bytes: int = 32 << 20) -> bool:
@@ -180,8 +175,6 @@ class BatchedDualArmEnv:
                                       self.close_start_clearance)
         self.shield = BatchedShield(self.arm_geometry, self.action_map, c.collision_threshold)
         self.observer = BatchedObserver(c, self.base_poses, self.dtype, self.device)
-        self._goal_pool = EpisodePool(self.sampler.sample, self._solve_goals, GOAL_POOL_SIZE) \
-            if c.observe_joint_goal else None
 
     def _allocate_state(self) -> None:
         """The episode state, batch last (joint or xyz first): elementwise ops and reductions stay contiguous."""
@@ -190,7 +183,6 @@ class BatchedDualArmEnv:
         self._num_targets = 1 if c.task in STATIC_TASKS else c.max_steps + 1
         self._q = torch.zeros(NUM_JOINTS, 2, n, **kw)
         self._joint_velocity = torch.zeros(NUM_JOINTS, 2, n, **kw) if c.observe_joint_motion else None
-        self._goal_q = torch.zeros(NUM_JOINTS, 2, n, **kw) if c.observe_joint_goal else None
         self.t = torch.zeros(n, dtype=torch.long, device=self.device)
         """Steps taken in the current episode. Shape: (N,)."""
         self._targets = torch.zeros(3, 2, self._num_targets, n, **kw)
@@ -207,12 +199,6 @@ class BatchedDualArmEnv:
     def q(self) -> torch.Tensor:
         """Joint angles of both arms (rad); a view, writable. Shape: (N, 2, 7)."""
         return self._q.permute(2, 1, 0)
-
-    @property
-    def goal_q(self) -> torch.Tensor | None:
-        """(``observe_joint_goal``) The episodes' joint-space goals (rad; :mod:`marl_arms.envs.joint_goal`), None
-        without it. Shape: (N, 2, 7)."""
-        return None if self._goal_q is None else self._goal_q.permute(2, 1, 0)
 
     @property
     def ee_pos(self) -> torch.Tensor:
@@ -248,16 +234,12 @@ class BatchedDualArmEnv:
         """
         if seed is not None:
             self.sampler.generator.manual_seed(int(seed))
-            if self._goal_pool is not None:
-                self._goal_pool.clear()
         self.reset_envs(self._rows)
         return self.observations()
 
     def reset_envs(self, env_ids: torch.Tensor) -> None:
         """Samples new collision-free episodes for the envs ``env_ids`` (shape (k,), long)."""
-        if len(env_ids) and self._goal_pool is not None:
-            self._start(env_ids, *self._goal_pool.take(len(env_ids)))
-        elif len(env_ids):
+        if len(env_ids):
             self._start(env_ids, *self.sampler.sample(len(env_ids)))
 
     def reset_to(self, episodes: Sequence[Episode], env_ids: torch.Tensor | Sequence[int] | None = None) -> None:
@@ -291,21 +273,10 @@ class BatchedDualArmEnv:
         targets = ee.reshape(3, 2, k, self._num_targets).permute(0, 1, 3, 2)
         self._start(env_ids.to(self.device), q0.to(self.device, self.dtype), targets, target_q)
 
-    def _solve_goals(self, q0: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
-        """The joint-space goals of episodes starting at ``q0`` (k, 2, 7) with ``targets`` (k, 2, 3).
-        Shape: (k, 2, 7)."""
-        c = self.config
-        return joint_goals(q0, targets, self.base_poses, c.link_radii, c.collision_threshold)
-
-    def _start(self, env_ids: torch.Tensor, q0: torch.Tensor, targets: torch.Tensor, target_q: torch.Tensor,
-               goal_q: torch.Tensor | None = None) -> None:
+    def _start(self, env_ids: torch.Tensor, q0: torch.Tensor, targets: torch.Tensor, target_q: torch.Tensor
+               ) -> None:
         """Writes new episodes into rows ``env_ids``: ``q0`` (k, 2, 7), ``targets`` (3, 2, S, k), and their
-        generating joint angles ``target_q`` (k, S, 2, 7) (the target rotations of ``target: pose``); with
-        ``observe_joint_goal`` their goals ``goal_q`` (k, 2, 7), solved here when None."""
-        if self._goal_q is not None:
-            goal_q = self._solve_goals(q0, targets[:, :, 0].permute(2, 1, 0)) if goal_q is None else goal_q
-            self._goal_q = _writable(self._goal_q)
-            self._goal_q[:, :, env_ids] = goal_q.permute(2, 1, 0)
+        generating joint angles ``target_q`` (k, S, 2, 7) (the target rotations of ``target: pose``)."""
         if self._pose:
             self._target_rot, self._hand_rot = _writable(self._target_rot), _writable(self._hand_rot)
             k, steps = target_q.shape[:2]
@@ -449,7 +420,7 @@ class BatchedDualArmEnv:
         target = self._target(self.t + 1)
         rotation = self._rotation_target(self.t + 1) if self._pose else None
         return self.observer.state(self._q, self.t, target, self._ee, self.clearance, self._sep, rotation,
-                                   self._hand_rot, self._joint_velocity, self._goal_q)
+                                   self._hand_rot, self._joint_velocity)
 
     def state(self) -> torch.Tensor:
         """The global state of each env (the ParallelEnv's layout). Shape: (N, 37)."""

@@ -16,12 +16,10 @@ from marl_arms.envs.layout_spec import (
     CLEARANCE_SLOT,
     ERROR_SLOT,
     FINE_ORIENT_RADIUS,
-    JOINT_GOAL_SLOTS,
     JOINT_MOTION_SLOTS,
     POSE_SLOTS,
     STATE_DIM,
     fine_error,
-    joint_goal_slots,
     joint_motion_slots,
     near_contact,
     observation_map,
@@ -49,12 +47,10 @@ class BatchedObserver:
         self._threshold, self._max_steps, self._dtype = config.collision_threshold, config.max_steps, dtype
         self._pose = config.target == "pose"
         self._motion_start = joint_motion_slots(config)[1] if config.observe_joint_motion else None
-        self._goal_start = joint_goal_slots(config)[1] if config.observe_joint_goal else None
 
     def state(self, q: torch.Tensor, t: torch.Tensor, target: torch.Tensor, ee: torch.Tensor,
               clearance: torch.Tensor, separation: torch.Tensor, rotation_target: torch.Tensor | None = None,
-              hand_rot: torch.Tensor | None = None, joint_velocity: torch.Tensor | None = None,
-              goal_q: torch.Tensor | None = None) -> torch.Tensor:
+              hand_rot: torch.Tensor | None = None, joint_velocity: torch.Tensor | None = None) -> torch.Tensor:
         """The global state with the feature axis first.
 
         Args:
@@ -67,7 +63,6 @@ class BatchedObserver:
             rotation_target: (pose) Next step's target rotations (world). Shape: (N, 2, 3, 3).
             hand_rot: (pose) The hands' rotations (world). Shape: (N, 2, 3, 3).
             joint_velocity: (joint motion) Joint velocities over the last step, joint first. Shape: (7, 2, N).
-            goal_q: (joint goal) The episodes' joint-space goals, joint first. Shape: (7, 2, N).
 
         Returns:
             Shape: (S, N), S = :func:`~marl_arms.envs.layout_spec.state_dim`.
@@ -80,15 +75,12 @@ class BatchedObserver:
             parts.append(rotation_error(rotation_target, hand_rot).reshape(n, 6).T)
         if joint_velocity is not None:  # arm-major: (14, N)
             parts.append(rows(joint_velocity))
-        if goal_q is not None:  # arm-major: (14, N)
-            parts.append(rows(goal_q - q))
         return torch.cat(parts, 0)
 
     def observations(self, s: torch.Tensor) -> torch.Tensor:
         """The agents' observations of the state ``s`` (S, N): an affine map of the state, the fine error, the
-        near-contact clearance, (pose) the own rotation error, (joint motion) the own, then the other arm's joint
-        velocities and (joint goal) the own, then the other arm's ``goal - q``.
-        Shape: (N, 2, O), O = :func:`~marl_arms.envs.layout_spec.observation_dim`."""
+        near-contact clearance, (pose) the own rotation error and (joint motion) the own, then the other arm's joint
+        velocities. Shape: (N, 2, O), O = :func:`~marl_arms.envs.layout_spec.observation_dim`."""
         n = s.shape[-1]
         affine = (self._matrix @ s[:STATE_DIM] + self._offset).T.reshape(n, 2, AFFINE_OBS_DIM)
         contact = near_contact(affine[..., CLEARANCE_SLOT:CLEARANCE_SLOT + 1], self._threshold)
@@ -100,10 +92,6 @@ class BatchedObserver:
             start = self._motion_start
             velocity = s[start:start + JOINT_MOTION_SLOTS].T.reshape(n, 2, NUM_JOINTS)
             parts.append(torch.cat([velocity, velocity.flip(1)], -1))
-        if self._goal_start is not None:  # own goal - q, then the other arm's
-            start = self._goal_start
-            to_goal = s[start:start + JOINT_GOAL_SLOTS].T.reshape(n, 2, NUM_JOINTS)
-            parts.append(torch.cat([to_goal, to_goal.flip(1)], -1))
         return torch.cat(parts, -1)
 
     def _to_base(self, world: torch.Tensor) -> torch.Tensor:

@@ -8,8 +8,7 @@ numba) and :class:`marl_arms.envs.batched_observations.BatchedObserver` (torch) 
 
 State slots (world frame): joints of arm 0, arm 1; targets; end effectors; errors target - end effector (arm 0's
 three, then arm 1's, each); clearance; share of the episode left; separation direction from arm 0 to arm 1; then
-(``target: pose``) both rotation errors; then (``observe_joint_motion``) both arms' joint velocities; then
-(``observe_joint_goal``) both arms' joint-space goal minus their joints.
+(``target: pose``) both rotation errors; then (``observe_joint_motion``) both arms' joint velocities.
 """
 
 from __future__ import annotations
@@ -41,9 +40,6 @@ FINE_ORIENT_RADIUS = 0.05
 JOINT_MOTION_SLOTS = 14
 """Extra slots of ``observe_joint_motion``, after the pose slots: the observation's own then the other arm's joint
 velocities over the last step (rad/s), the state's arm 0's then arm 1's."""
-JOINT_GOAL_SLOTS = 14
-"""Extra slots of ``observe_joint_goal``, after the joint-motion slots: the observation's own then the other arm's
-``goal - q`` (rad), the state's arm 0's then arm 1's."""
 
 POSITION_SLOTS = (14, 17, 20, 26)
 """First index of each 3-D point of an observation (targets, own and other end effector)."""
@@ -63,23 +59,14 @@ def joint_motion_slots(config: EnvConfig) -> tuple[int, int]:
     return OBS_DIM + pose, STATE_DIM + pose
 
 
-def joint_goal_slots(config: EnvConfig) -> tuple[int, int]:
-    """Where the ``observe_joint_goal`` slots start: ``(in the observation, in the state)``."""
-    motion = JOINT_MOTION_SLOTS if config.observe_joint_motion else 0
-    obs, state = joint_motion_slots(config)
-    return obs + motion, state + motion
-
-
 def observation_dim(config: EnvConfig) -> int:
-    """Length of an agent's observation: 38, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``,
-    plus 14 with ``observe_joint_goal``."""
-    return joint_goal_slots(config)[0] + (JOINT_GOAL_SLOTS if config.observe_joint_goal else 0)
+    """Length of an agent's observation: 38, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``."""
+    return joint_motion_slots(config)[0] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0)
 
 
 def state_dim(config: EnvConfig) -> int:
-    """Length of the global state: 37, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``, plus 14
-    with ``observe_joint_goal``."""
-    return joint_goal_slots(config)[1] + (JOINT_GOAL_SLOTS if config.observe_joint_goal else 0)
+    """Length of the global state: 37, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``."""
+    return joint_motion_slots(config)[1] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0)
 
 
 def _observation_index() -> np.ndarray:

@@ -4,10 +4,8 @@
 Import             ``from marl_arms import parallel_env, env, raw_env``
 Agents             ``arm_0`` (right shoulder), ``arm_1`` (left shoulder)
 Action (each)      ``Box(-1, 1, (7,), float32)``
-Observation        ``Box((38,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``,
-                   +14 with ``observe_joint_goal=True``
-State              ``Box((37,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``,
-                   +14 with ``observe_joint_goal=True``
+Observation        ``Box((38,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``
+State              ``Box((37,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``
 =================  ==========================================================================================
 
 Two arms with Table 1's kinematics sit on a torso whose shoulders are 0.30 m apart and turned 70° inward, so their
@@ -70,19 +68,13 @@ next 14  (``observe_joint_motion``) own      rad/s  ±max_joint_speed
          joints' velocities over the last          (``absolute``:
          step ``(q_t - q_{t-1}) / dt``, then       ±range / dt)
          the other arm's (0 after a reset)
-next 14  (``observe_joint_goal``) own goal   rad    ± the joint's
-         minus own joints ``g_i - q_i``, then       range
-         the other arm's (``g``: both arms'
-         IK solution for the episode's
-         targets, solved at the reset)
 =======  ==================================  =====  ===================
 
 **State** (``state()``, for a centralised critic): ``q_0, q_1`` (0-13), targets of arm 0 and 1 (14-19), end
 effectors (20-25), errors target - end effector (26-31), clearance (32), share of the episode left (33), the
 separation direction from arm 0 to arm 1 (34-36; the axis of the closest capsule pair, coal's ``normal``); with
 ``target="pose"`` the rotation errors of arm 0 and arm 1 in the world frame (37-42); with
-``observe_joint_motion=True`` the joint velocities of arm 0 and arm 1 over the last step (the next 14, rad/s); with
-``observe_joint_goal=True`` ``g - q`` of arm 0 and arm 1 (the next 14, rad; :mod:`marl_arms.envs.joint_goal`).
+``observe_joint_motion=True`` the joint velocities of arm 0 and arm 1 over the last step (the next 14, rad/s).
 
 **Reward of agent i**: the weighted terms of ``config.rewards`` (:mod:`marl_arms.envs.rewards`): its own position error
 (``position_error_l2``, ``position_error_tanh``), its own motion cost ``sum |Δq|`` (``motion_l1``), the *shared*
@@ -119,8 +111,7 @@ v0.4 — ``task_limit_gain`` and the team reward terms ``partner_position_error_
 v0.5 — ``observe_joint_motion`` (opt-in joint-velocity slots; default layouts unchanged);
 v1 (``dual_arm_v1``) — the options measured and not adopted retired: ``observe_target_motion``, ``task_limit_gain``,
 ``cost_shape``, ``local_ratio`` and the ``partner_position_error_*`` terms (a config may still name them at their
-off-value, :mod:`marl_arms.retired`); every default observation, state, reward and transition unchanged;
-v1.1 — ``observe_joint_goal`` (opt-in joint-space goal slots; default layouts unchanged).
+off-value, :mod:`marl_arms.retired`); every default observation, state, reward and transition unchanged.
 """
 
 from __future__ import annotations
@@ -136,14 +127,12 @@ from pettingzoo import ParallelEnv
 from marl_arms.config import EnvConfig
 from marl_arms.envs.costs import near_collision
 from marl_arms.envs.simulator import (
-    JOINT_GOAL_SLOTS,
     JOINT_MOTION_SLOTS,
     OBS_DIM,
     POSE_SLOTS,
     STATE_DIM,
     DualArmSim,
     Episode,
-    joint_goal_slots,
     joint_motion_slots,
     observation_dim,
     state_dim,
@@ -180,7 +169,6 @@ def _observation_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
         low[OBS_DIM:OBS_DIM + 3], high[OBS_DIM:OBS_DIM + 3] = -math.pi, math.pi  # rotation error
         low[OBS_DIM + 3:OBS_DIM + POSE_SLOTS], high[OBS_DIM + 3:OBS_DIM + POSE_SLOTS] = -1.0, 1.0
     _bound_joint_motion(config, joint_motion_slots(config)[0], low, high)
-    _bound_joint_goal(config, joint_goal_slots(config)[0], low, high)
     return low, high
 
 
@@ -192,7 +180,6 @@ def _state_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     if config.target == "pose":
         low[STATE_DIM:STATE_DIM + POSE_SLOTS], high[STATE_DIM:STATE_DIM + POSE_SLOTS] = -math.pi, math.pi
     _bound_joint_motion(config, joint_motion_slots(config)[1], low, high)
-    _bound_joint_goal(config, joint_goal_slots(config)[1], low, high)
     return low, high
 
 
@@ -208,15 +195,6 @@ def _bound_joint_motion(config: EnvConfig, start: int, low: np.ndarray, high: np
         speed = np.full(NUM_JOINTS, config.max_joint_speed)
     high[start:start + JOINT_MOTION_SLOTS] = np.tile(speed * (1.0 + 1e-9), 2)
     low[start:start + JOINT_MOTION_SLOTS] = -high[start:start + JOINT_MOTION_SLOTS]
-
-
-def _bound_joint_goal(config: EnvConfig, start: int, low: np.ndarray, high: np.ndarray) -> None:
-    """Bounds the ``observe_joint_goal`` slots from ``start`` on (when they are on): ``goal - q`` of two joint
-    angles inside the limits lies within ± the joint's range (rad)."""
-    if not config.observe_joint_goal:
-        return
-    span = np.tile(JOINT_UPPER - JOINT_LOWER, 2)
-    high[start:start + JOINT_GOAL_SLOTS], low[start:start + JOINT_GOAL_SLOTS] = span, -span
 
 
 def validate_actions(actions: Any, agents: list[str]) -> np.ndarray:

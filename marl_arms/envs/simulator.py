@@ -18,14 +18,12 @@ import torch
 from marl_arms.config import STATIC_TASKS, EnvConfig
 from marl_arms.control.task_space import TaskSpaceMap
 from marl_arms.envs.fast_rewards import CompiledRewardTerms
-from marl_arms.envs.joint_goal import joint_goals
 from marl_arms.envs.layout_spec import (  # noqa: F401 - the slots this module does not use: re-exported
     AFFINE_OBS_DIM,
     CLEARANCE_SLOT,
     ERROR_SLOT,
     FINE_ERROR_RADIUS,
     FINE_ORIENT_RADIUS,
-    JOINT_GOAL_SLOTS,
     JOINT_MOTION_SLOTS,
     NEAR_CONTACT_SCALE,
     OBS_DIM,
@@ -43,7 +41,6 @@ from marl_arms.envs.layout_spec import (  # noqa: F401 - the slots this module d
     STATE_TIME_LEFT,
     VECTOR_SLOTS,
     fine_error,
-    joint_goal_slots,
     joint_motion_slots,
     near_contact,
     observation_dim,
@@ -173,9 +170,6 @@ class DualArmSim:
         self.separation = np.zeros(3)
         """Unit vector from arm 0's closest link point to arm 1's (world). Shape: (3,)."""
         self.self_distance = np.zeros(2)
-        self.goal_q = np.zeros((2, NUM_JOINTS))
-        """(``observe_joint_goal``) The episode's joint-space goal (:mod:`marl_arms.envs.joint_goal`; zeros
-        without it). Shape: (2, 7)."""
         self.rewards = RewardTerms(config.rewards)
         self._compiled_rewards = CompiledRewardTerms(self.rewards) if CompiledRewardTerms.supports(self.rewards) \
             else None
@@ -278,10 +272,6 @@ class DualArmSim:
         self.target_pos = tips[..., :3, 3]
         self.target_euler = euler_zyx(tips[..., :3, :3])
         self.target_rot = tips[..., :3, :3]
-        if self.config.observe_joint_goal:
-            c = self.config
-            self.goal_q = joint_goals(torch.as_tensor(self.q[None]), torch.as_tensor(np.array(self.target_pos[:1])),
-                                      torch.as_tensor(self.base_poses), c.link_radii, c.collision_threshold)[0].numpy()
         self._measure(self.q)
         self._refresh()
 
@@ -346,9 +336,6 @@ class DualArmSim:
         if self.config.observe_joint_motion:
             start = joint_motion_slots(self.config)[1]
             self._state[start:start + JOINT_MOTION_SLOTS] = self.joint_velocity.reshape(-1)
-        if self.config.observe_joint_goal:
-            start = joint_goal_slots(self.config)[1]
-            self._state[start:start + JOINT_GOAL_SLOTS] = (self.goal_q - self.q).reshape(-1)
         return self.pos_error
 
     # ------------------------------------------------------------------ views
@@ -362,7 +349,7 @@ class DualArmSim:
 
         Returns:
             Shape: (2, 38), plus the rotation errors (6) with ``target: pose``, plus the joint velocities (14) with
-            ``observe_joint_motion``, plus ``goal - q`` (14) with ``observe_joint_goal``.
+            ``observe_joint_motion``.
         """
         out = np.empty((2, observation_dim(self.config)))
         _observe(self._obs_matrix, self._obs_offset, self._state, ERROR_SLOT, FINE_ERROR_RADIUS, CLEARANCE_SLOT,
@@ -375,10 +362,6 @@ class DualArmSim:
             obs_start, state_start = joint_motion_slots(self.config)
             velocity = self._state[state_start:state_start + JOINT_MOTION_SLOTS].reshape(2, NUM_JOINTS)
             out[:, obs_start:obs_start + JOINT_MOTION_SLOTS] = np.concatenate([velocity, velocity[::-1]], 1)
-        if self.config.observe_joint_goal:  # own goal - q, then the other arm's
-            obs_start, state_start = joint_goal_slots(self.config)
-            to_goal = self._state[state_start:state_start + JOINT_GOAL_SLOTS].reshape(2, NUM_JOINTS)
-            out[:, obs_start:obs_start + JOINT_GOAL_SLOTS] = np.concatenate([to_goal, to_goal[::-1]], 1)
         return out
 
     def _to_base(self, world: np.ndarray) -> np.ndarray:

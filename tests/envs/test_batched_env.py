@@ -63,15 +63,6 @@ def test_equal_to_parallel_env_with_joint_motion(task: str, target: str, action_
 
 
 @pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
-@pytest.mark.parametrize("task, target, action_mode, motion",
-                         [("reach", "position", "delta", True), ("cross", "pose", "task", False)])
-def test_equal_to_parallel_env_with_joint_goal(task: str, target: str, action_mode: str, motion: bool,
-                                               dtype: torch.dtype, tol: float) -> None:
-    _check_equal(task, action_mode, dtype, tol, "torch", target=target, observe_joint_motion=motion,
-                 observe_joint_goal=True)
-
-
-@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
 @pytest.mark.parametrize("task", ["reach", "track"])
 def test_equal_to_parallel_env_with_the_joint_limit_term(task: str, dtype: torch.dtype, tol: float) -> None:
     rewards = {**default_rewards(), "joint_pos_limits": {"weight": -1.0, "margin": 0.2}}
