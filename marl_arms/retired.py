@@ -18,7 +18,8 @@ RETIRED_TRAIN = {
 }
 """Retired top-level train config keys -> their off-value."""
 
-RETIRED_ENV = {"observe_target_motion": False, "task_limit_gain": 0.0, "cost_shape": "indicator", "local_ratio": 1.0}
+RETIRED_ENV = {"observe_target_motion": False, "task_limit_gain": 0.0, "cost_shape": "indicator", "local_ratio": 1.0,
+               "observe_joint_goal": False}
 """Retired ``env`` keys -> their off-value."""
 
 RETIRED_ALGORITHM = {
@@ -33,8 +34,19 @@ COMPANIONS = {"close_target_clearance": "close_target_share", "replay_capacity":
 """Retired settings of a retired switch: any value was inert while the switch was off, so any value is accepted
 then."""
 
-RETIRED_REWARD_TERMS = ("partner_position_error_l2", "partner_position_error_tanh")
+RETIRED_REWARD_TERMS = ("partner_position_error_l2", "partner_position_error_tanh", "joint_goal_progress")
 """Retired reward terms (their off-value is their absence, or a weight of 0)."""
+
+
+RETIRED_RESIDUAL_BASES = ("joint_goal",)
+"""Retired values of ``residual.base`` (a residual on them cannot be rebuilt: refused)."""
+
+
+def check_retired_residual_base(base: Any) -> None:
+    """Raises ``ValueError`` naming a retired ``residual.base`` and where the finding is."""
+    if base in RETIRED_RESIDUAL_BASES:
+        raise ValueError(f"residual.base={base!r}: this option was retired (measured and not adopted, see "
+                         f"{NOT_ADOPTED})")
 
 
 def drop_retired(values: dict[str, Any], retired: dict[str, Any], where: str) -> dict[str, Any]:

@@ -62,6 +62,18 @@ def test_every_run_record_loads_or_names_the_retired_option_it_ran_with() -> Non
     assert 0 < refused < 40  # the stall-guidance, replay, close-target, ... records
 
 
+def test_the_joint_goal_options_are_retired() -> None:
+    assert EnvConfig.from_dict({"observe_joint_goal": False, "rewards": {**EnvConfig().rewards,
+                                "joint_goal_progress": {"weight": 0.0}}}) == EnvConfig()
+    with pytest.raises(ValueError, match=r"env.observe_joint_goal=True: this option was retired .*not-adopted"):
+        EnvConfig.from_dict({"observe_joint_goal": True})
+    with pytest.raises(ValueError, match=r"joint_goal_progress=.*this reward term was retired"):
+        EnvConfig.from_dict({"rewards": {**EnvConfig().rewards, "joint_goal_progress": {"weight": 1.0}}})
+    values = {**default_config("mappo_shield", "reach"), "residual": {"base": "joint_goal", "scale": 1.0}}
+    with pytest.raises(ValueError, match=r"residual.base='joint_goal': this option was retired"):
+        TrainConfig.from_dict(values)
+
+
 def test_a_setting_of_a_retired_switch_that_is_off_is_inert_at_any_value() -> None:
     assert drop_retired({"replay_share": 0.0, "replay_capacity": 64}, RETIRED_TRAIN, "") == {}
     with pytest.raises(ValueError, match="replay_share=0.5"):

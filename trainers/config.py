@@ -65,8 +65,7 @@ class ResidualConfig:
     added to a classical controller's. Multi-agent trainers only."""
 
     base: str = "tracker"
-    """The classical controller (``tracker``: :mod:`marl_arms.control.tracker`; ``joint_goal``: straight joint-space
-    motion towards ``env.observe_joint_goal``'s IK goal, :func:`marl_arms.control.controllers.joint_goal_follower`)."""
+    """The classical controller (``tracker``: :mod:`marl_arms.control.tracker`)."""
     scale: float = 0.5
     """Weight of the residual action: the env gets ``clip(base + scale · a, -1, 1)``."""
     zero_init: bool = False

@@ -24,6 +24,7 @@ import numpy as np
 from marl_arms.config import EnvConfig
 from marl_arms.control.tracker import resolved_rate_tracker
 from marl_arms.evaluation.episodes import Controller
+from marl_arms.retired import check_retired_residual_base
 
 RESIDUAL_BASES: dict[str, Callable[[EnvConfig], Controller]] = {"tracker": resolved_rate_tracker}
 """Classical controllers a residual policy can sit on, by name: ``tracker``
@@ -34,6 +35,7 @@ weights; on a static target, proportional control towards it)."""
 def check_residual(base: str | None, scale: float) -> None:
     """Raises ``ValueError`` naming a bad residual setting: ``base`` None or one of :data:`RESIDUAL_BASES`,
     ``scale`` a finite number > 0."""
+    check_retired_residual_base(base)
     if base is not None and base not in RESIDUAL_BASES:
         raise ValueError(f"residual.base must be one of {list(RESIDUAL_BASES)} (or residual: null), got {base!r}")
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale <= 0:

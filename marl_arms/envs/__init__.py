@@ -12,7 +12,6 @@
 ``tasks``               targets and starts of reach, cross and track (ρ0)
 ``rewards``             reward terms as small pure functions (numpy or torch); ``fast_rewards`` compiled
 ``costs``               the shared safety cost of constrained training
-``joint_goal``          the joint-space goal of ``observe_joint_goal`` (IK at the reset), pooled for auto-resets
 ``obstacle_scenarios``  static and moving obstacles drawn per episode (not in the envs yet)
 ======================  =============================================================================
 """
