@@ -67,7 +67,7 @@ def assert_quoted_outputs(script: str, options: str, main) -> None:
 
 @pytest.mark.notebook
 def test_run_tables_match_results():
-    assert_quoted_outputs("summarize_runs", r"(?:--track |--cross |--accuracy |--arms |--contacts )?"
+    assert_quoted_outputs("summarize_runs", r"(?:--track |--cross |--accuracy |--success |--arms |--contacts )?"
                           r"(?:--eval-file \S+ )?", summarize_runs.main)
 
 
