@@ -63,6 +63,12 @@ class EnvConfig:
     episode), to the observation (own, then the other arm's: 14 slots) and the state (arm 0, arm 1: 14 slots), as
     Isaac Lab's ``joint_vel`` term does. With it the policy can tell an arm that has stopped from one passing
     through the same joint angles. ``False`` keeps the default layout."""
+    dynamics_infos: bool = False
+    """Report each step's drive torques in the infos (per agent: ``joint_torque`` (7,) N m, ``energy_j``, ``effort``,
+    ``peak_torque_share``; the batched env's ``info`` has them batched): inverse dynamics of the executed step
+    (:mod:`marl_arms.robot.dynamics`, Pinocchio in the ParallelEnv, its torch twin in the batched env), the
+    evaluation's scheme. Off by default: it adds ~15 µs to a ParallelEnv step. A reward term that reads torques
+    (``mechanical_energy``, ``effort``) computes them either way."""
     max_steps: int = 100
     """Episode length; the episode is truncated after this many steps."""
     dt: float = 0.05
@@ -136,6 +142,7 @@ class EnvConfig:
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("target", self.target, TARGETS)
         self.observe_joint_motion = _flag("observe_joint_motion", self.observe_joint_motion)
+        self.dynamics_infos = _flag("dynamics_infos", self.dynamics_infos)
         _integer("max_steps", self.max_steps, 1)
         _integer("max_sampling_tries", self.max_sampling_tries, 1)
         for name in ("dt", "max_joint_speed", "max_ee_speed", "max_ee_angular_speed", "task_damping",

@@ -48,9 +48,11 @@ from marl_arms.envs.batched_shield import BatchedShield, check_training_filter
 from marl_arms.envs.costs import near_collision
 from marl_arms.envs.rewards import RewardTerms, StepQuantities
 from marl_arms.envs.simulator import Episode
+from marl_arms.robot.dynamics import step_costs, step_torques
 from marl_arms.robot.geometry import COLLISION_BACKENDS, DualArmGeometry, check_backend
 from marl_arms.robot.kinematics import NUM_JOINTS
 from marl_arms.robot.orientation import rotation_error
+from marl_arms.robot.torch_dynamics import TorchDualArmDynamics
 from marl_arms.robot.torch_fk import TorchDualArmFK
 
 __all__ = ["COLLISION_BACKENDS", "BatchedDualArmEnv", "BatchedStep", "TorchDualArmFK", "check_close_starts",
@@ -103,7 +105,9 @@ class BatchedStep:
             ``joints_clipped`` (N, 2), ``reward_terms`` (name -> (N, 2) weighted), ``state`` (N, 37); when an env
             finished, also ``final_observation`` (N, 2, 38), ``final_state`` (N, 37), ``final_q`` (N, 2, 7) and
             ``final_ee_pos`` (N, 2, 3) from before the reset; with
-            the safety filter in the loop, ``safety_filter_slowdown`` (N, 2), the share of motion it took away.
+            the safety filter in the loop, ``safety_filter_slowdown`` (N, 2), the share of motion it took away; with
+            ``dynamics_infos``, ``joint_torque`` (N, 2, 7), ``energy_j``, ``effort`` and ``peak_torque_share``
+            (N, 2) of the step.
     """
 
     observations: torch.Tensor
@@ -175,6 +179,9 @@ class BatchedDualArmEnv:
                                       self.close_start_clearance)
         self.shield = BatchedShield(self.arm_geometry, self.action_map, c.collision_threshold)
         self.observer = BatchedObserver(c, self.base_poses, self.dtype, self.device)
+        self.dynamics = TorchDualArmDynamics(self.base_poses, dtype=self.dtype, device=self.device) \
+            if c.dynamics_infos or self.rewards.needs_torques else None
+        """The torch twin of the inverse dynamics, when ``dynamics_infos`` or a torque reward term asks."""
 
     def _allocate_state(self) -> None:
         """The episode state, batch last (joint or xyz first): elementwise ops and reductions stay contiguous."""
@@ -182,7 +189,8 @@ class BatchedDualArmEnv:
         self._rows = torch.arange(n, device=self.device)
         self._num_targets = 1 if c.task in STATIC_TASKS else c.max_steps + 1
         self._q = torch.zeros(NUM_JOINTS, 2, n, **kw)
-        self._joint_velocity = torch.zeros(NUM_JOINTS, 2, n, **kw) if c.observe_joint_motion else None
+        tracked = c.observe_joint_motion or self.dynamics is not None
+        self._joint_velocity = torch.zeros(NUM_JOINTS, 2, n, **kw) if tracked else None
         self.t = torch.zeros(n, dtype=torch.long, device=self.device)
         """Steps taken in the current episode. Shape: (N,)."""
         self._targets = torch.zeros(3, 2, self._num_targets, n, **kw)
@@ -324,9 +332,13 @@ class BatchedDualArmEnv:
         ee, clearance, self_d, sep = self._geometry(q)
         diff = self._target(t) - ee
         pos_error = (diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]).sqrt().T  # (N, 2)
-        quantities = StepQuantities(pos_error, (q - self._q).permute(2, 1, 0), clearance[:, None].expand(-1, 2),
+        dq, dt = (q - self._q).permute(2, 1, 0), self.config.dt
+        quantities = StepQuantities(pos_error, dq, clearance[:, None].expand(-1, 2),
                                     self.clearance[:, None].expand(-1, 2),
-                                    self_d.T, self.config.collision_threshold, q=q.permute(2, 1, 0))
+                                    self_d.T, self.config.collision_threshold, q=q.permute(2, 1, 0),
+                                    joint_velocity=dq / dt, dt=dt)
+        if self.dynamics is not None:
+            quantities.torque = step_torques(self.dynamics, self.q, self._joint_velocity.permute(2, 1, 0), dq / dt, dt)
         hand_rot = orient = None
         if self._pose:
             hand_rot = self.fk.hand_rotation(q.permute(2, 1, 0))
@@ -334,7 +346,7 @@ class BatchedDualArmEnv:
             orient = (error * error).sum(-1).sqrt()  # (N, 2)
             quantities.orient_error = orient
         reward, terms = self.rewards(quantities)
-        return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped, hand_rot, orient
+        return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped, hand_rot, orient, quantities.torque
 
     def filter_actions(self, actions: torch.Tensor, margin: float | torch.Tensor | None = None
                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -368,7 +380,7 @@ class BatchedDualArmEnv:
             actions, slowdown, _ = self.filter_actions(actions)
         previous_q = self._q
         (self._q, self.t, self._ee, self.clearance, self._self_d, self._sep, pos_error, reward, terms, clipped,
-         hand_rot, orient) = self._transition_fn(actions)
+         hand_rot, orient, torque) = self._transition_fn(actions)
         if self._joint_velocity is not None:
             self._joint_velocity = (self._q - previous_q) / self.config.dt
         truncated = self.t >= self.max_steps
@@ -379,6 +391,10 @@ class BatchedDualArmEnv:
                 "joints_clipped": clipped.T, "reward_terms": dict(zip(self.rewards.names, terms))}
         if self._pose:
             self._hand_rot, info["orient_error"] = hand_rot, orient
+        if self.config.dynamics_infos:
+            info["joint_torque"] = torque
+            info["energy_j"], info["effort"], info["peak_torque_share"] = step_costs(
+                torque, self._joint_velocity.permute(2, 1, 0), self.dynamics.torque_limits, self.config.dt)
         if slowdown is not None:
             penalty = self.safety_filter_weight * slowdown.mean(1, keepdim=True).expand(-1, 2)
             reward = reward + penalty
@@ -419,8 +435,9 @@ class BatchedDualArmEnv:
         """The global state with the feature axis first (:meth:`BatchedObserver.state`). Shape: (S, N)."""
         target = self._target(self.t + 1)
         rotation = self._rotation_target(self.t + 1) if self._pose else None
+        velocity = self._joint_velocity if self.config.observe_joint_motion else None
         return self.observer.state(self._q, self.t, target, self._ee, self.clearance, self._sep, rotation,
-                                   self._hand_rot, self._joint_velocity)
+                                   self._hand_rot, velocity)
 
     def state(self) -> torch.Tensor:
         """The global state of each env (the ParallelEnv's layout). Shape: (N, 37)."""

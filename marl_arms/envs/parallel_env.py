@@ -98,7 +98,10 @@ shares are in docs/environment.md).
 ``joints_clipped``, ``success`` (pos_error < success_threshold), ``step``, ``cost`` (the shared safety cost of
 :mod:`marl_arms.envs.costs`: 1 when a distance is below D + ``cost_margin``), and ``reward/<term>`` per
 reward term (flat: every info value is a number or an array, as TorchRL's ``PettingZooWrapper`` needs); with
-``target="pose"`` also ``target_rot`` (world rotation matrix) and ``orient_error`` (geodesic angle, rad).
+``target="pose"`` also ``target_rot`` (world rotation matrix) and ``orient_error`` (geodesic angle, rad); with
+``dynamics_infos=True`` the step's drive torques ``joint_torque`` (N m), ``energy_j`` (J), ``effort`` (N² m² s) and
+``peak_torque_share`` (of the torque limits; inverse dynamics of the executed step, docs/dynamics.md). Reward terms
+``mechanical_energy``, ``effort`` and ``in_motion`` price the same (not in the defaults).
 
 **Arguments**: ``parallel_env(config=None, render_mode=None, **overrides)``; ``config`` is an
 :class:`~marl_arms.config.EnvConfig` or a dict of its fields, and keyword overrides win.
@@ -137,6 +140,7 @@ from marl_arms.envs.simulator import (
     observation_dim,
     state_dim,
 )
+from marl_arms.robot.dynamics import step_costs
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
 
 AGENTS = ("arm_0", "arm_1")
@@ -319,6 +323,7 @@ class DualArmParallelEnv(ParallelEnv):
         per_agent = terms.T.tolist() if terms is not None else [[0.0] * len(names)] * 2
         success = self.config.success_threshold
         cost = float(near_collision(np.float64(clearance), sim.self_distance, d, self.config.cost_margin))
+        dynamics = self._dynamics_infos() if self.config.dynamics_infos else None
         return {
             agent: {
                 "q": q[i], "ee_pos": ee[i], "target_pos": target[i], "target_euler": euler[i],
@@ -328,9 +333,18 @@ class DualArmParallelEnv(ParallelEnv):
                 **{f"{REWARD_PREFIX}{name}": value for name, value in zip(names, per_agent[i])},
                 **({"target_rot": sim.target_rot[sim.t][i].copy(), "orient_error": float(sim.orient_error[i])}
                    if self.config.target == "pose" else {}),
+                **(dynamics[i] if dynamics else {}),
             }
             for i, agent in enumerate(self.possible_agents)
         }
+
+    def _dynamics_infos(self) -> list[dict]:
+        """Each agent's ``joint_torque``, ``energy_j``, ``effort`` and ``peak_torque_share`` of the last step."""
+        sim = self.sim
+        energy, effort, peak = step_costs(sim.torque, sim.joint_velocity, sim.dynamics.config.array("torque_limits"),
+                                          self.config.dt)
+        return [{"joint_torque": sim.torque[i].copy(), "energy_j": float(energy[i]), "effort": float(effort[i]),
+                 "peak_torque_share": float(peak[i])} for i in range(2)]
 
     def state(self) -> np.ndarray:
         """The global state (shape (:func:`~marl_arms.envs.simulator.state_dim`,): 37 by default)."""

@@ -36,6 +36,12 @@ class StepQuantities:
         orient_error: Geodesic angle between each hand's rotation and its target's (rad; zeros with position
             targets). Shape: (..., 2).
         q: Joint angles after the step (rad); None where no term reads them. Shape: (..., 2, 7).
+        joint_velocity: Joint velocities over the step, ``Δq / dt`` (rad/s); None where no term reads them.
+            Shape: (..., 2, 7).
+        torque: The drives' torques that give the step (N m, :mod:`marl_arms.robot.dynamics`: RNEA with gravity and
+            friction, the evaluation's scheme); None unless a term of :data:`TORQUE_TERMS` is configured.
+            Shape: (..., 2, 7).
+        dt: The env's control period (s).
     """
 
     pos_error: Array
@@ -46,6 +52,9 @@ class StepQuantities:
     threshold: float
     orient_error: Array | float = 0.0
     q: Array | None = None
+    joint_velocity: Array | None = None
+    torque: Array | None = None
+    dt: float = 0.05
 
 
 def position_error_l2(s: StepQuantities) -> Array:
@@ -117,12 +126,45 @@ def self_collision(s: StepQuantities) -> Array:
     return (s.self_distance < s.threshold) * 1.0
 
 
+def _torques(s: StepQuantities, term: str) -> tuple[Array, Array]:
+    """``(torque, joint_velocity)`` of the step; raises ``ValueError`` naming ``term`` when they are missing."""
+    if s.torque is None or s.joint_velocity is None:
+        raise ValueError(f"reward term {term} needs the step's joint torques and velocities (StepQuantities.torque, "
+                         f".joint_velocity)")
+    return s.torque, s.joint_velocity
+
+
+def mechanical_energy(s: StepQuantities) -> Array:
+    """Own arm: the drives' work over the step, ``sum_i |τ_i q̇_i| dt`` (J), braking counted as spent: the
+    evaluation's ``energy_j`` per step (:mod:`marl_arms.evaluation.effort`). Shape: (..., 2)."""
+    torque, velocity = _torques(s, "mechanical_energy")
+    return abs(torque * velocity).sum(-1) * s.dt
+
+
+def effort(s: StepQuantities) -> Array:
+    """Own arm: ``sum_i τ_i² dt`` (N² m² s), holding against gravity included: the evaluation's ``effort`` per
+    step. Shape: (..., 2)."""
+    torque, _ = _torques(s, "effort")
+    return (torque * torque).sum(-1) * s.dt
+
+
+def in_motion(s: StepQuantities, rest_speed: float) -> Array:
+    """Own arm: 1 while some joint moves faster than ``rest_speed`` (rad/s), else 0; summed over an episode, the
+    evaluation's time to rest (``REST_SPEED`` there: 0.01 rad/s). Shape: (..., 2)."""
+    speed = namespace(s.dq).amax(abs(s.dq), -1)
+    return (speed > rest_speed * s.dt) * 1.0
+
+
 TERMS: dict[str, Callable[..., Array]] = {
     f.__name__: f
     for f in (position_error_l2, position_error_tanh, motion_l1, collision, clearance_hinge, clearance_barrier,
-              self_collision, orientation_error, orientation_error_tanh, joint_pos_limits)
+              self_collision, orientation_error, orientation_error_tanh, joint_pos_limits, mechanical_energy, effort,
+              in_motion)
 }
 """Every reward function by name."""
+TORQUE_TERMS = frozenset({"mechanical_energy", "effort"})
+"""The terms that read the step's joint torques: an env computes them (inverse dynamics) only when one is
+configured."""
 
 
 def validate_reward_terms(terms: Any) -> None:
@@ -166,6 +208,11 @@ class RewardTerms:
         for name, spec in terms.items():
             params = {k: v for k, v in spec.items() if k not in ("weight", "term")}
             self._resolved.append((TERMS[spec.get("term", name)], float(spec["weight"]), params))
+
+    @property
+    def needs_torques(self) -> bool:
+        """True when a configured term reads the step's joint torques (:data:`TORQUE_TERMS`)."""
+        return any(func.__name__ in TORQUE_TERMS for func, _, _ in self._resolved)
 
     @property
     def resolved(self) -> list[tuple[str, float, dict[str, float]]]:

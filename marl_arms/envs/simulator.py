@@ -57,6 +57,7 @@ from marl_arms.envs.tasks import (
     uniform_configs,
 )
 from marl_arms.robot.collision import CoalCollisionChecker
+from marl_arms.robot.dynamics import DualArmDynamics, step_torques
 from marl_arms.robot.fast_fk import DualArmFK
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
 from marl_arms.robot.orientation import rotation_error
@@ -171,6 +172,12 @@ class DualArmSim:
         """Unit vector from arm 0's closest link point to arm 1's (world). Shape: (3,)."""
         self.self_distance = np.zeros(2)
         self.rewards = RewardTerms(config.rewards)
+        self.dynamics = DualArmDynamics(self.base_poses) if config.dynamics_infos or self.rewards.needs_torques \
+            else None
+        """Pinocchio's inverse dynamics of the executed steps, when ``dynamics_infos`` or a torque reward term asks."""
+        self.torque = np.zeros((2, NUM_JOINTS))
+        """The drive torques that gave the last step (N m; zeros after a reset or without :attr:`dynamics`).
+        Shape: (2, 7)."""
         self._compiled_rewards = CompiledRewardTerms(self.rewards) if CompiledRewardTerms.supports(self.rewards) \
             else None
         self._clearance2 = np.zeros(2)
@@ -266,6 +273,7 @@ class DualArmSim:
         self.t = 0
         self.q = np.array(episode.q0, dtype=np.float64)
         self.joint_velocity = np.zeros((2, NUM_JOINTS))
+        self.torque = np.zeros((2, NUM_JOINTS))
         unique = episode.target_q[:1] if self.config.task in STATIC_TASKS else episode.target_q
         tips = forward_kinematics(unique, self.base_poses)[..., -1, :, :]
         tips = np.broadcast_to(tips, (len(episode.target_q), *tips.shape[1:]))
@@ -299,7 +307,11 @@ class DualArmSim:
     def step(self, action: np.ndarray) -> StepResult:
         """Applies ``action`` (shape (2, 7)) and returns the transition's quantities."""
         q, dq, clipped = self.next_q(action)
+        previous_q, previous_velocity = self.q, self.joint_velocity
         self.q, self.joint_velocity = q, dq / self.config.dt
+        if self.dynamics is not None:
+            self.torque = step_torques(self.dynamics, previous_q, previous_velocity, self.joint_velocity,
+                                       self.config.dt)
         self.t += 1
         prev_clearance = self.clearance
         self._measure(q)
@@ -316,7 +328,8 @@ class DualArmSim:
                                           orient_error, self.q)
         self._clearance2.fill(self.clearance)
         quantities = StepQuantities(pos_error, dq, self._clearance2, np.full(2, prev_clearance), self.self_distance, d,
-                                    orient_error, self.q)
+                                    orient_error, self.q, self.joint_velocity,
+                                    self.torque if self.dynamics is not None else None, self.config.dt)
         reward, terms = self.rewards(quantities)
         return reward, np.array(terms).reshape(len(terms), 2)
 

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -247,6 +248,39 @@ def finite_differences(q: Array, dt: float, qd0: Array | None = None) -> tuple[A
     qd = (q[1:] - q[:-1]) / dt
     before = xp.zeros_like(qd[:1]) if qd0 is None else qd0[None]
     return qd, (qd - xp.concatenate([before, qd[:-1]])) / dt
+
+
+def step_torques(dynamics: DualArmDynamics | Any, q_before: Array, qd_before: Array, qd: Array, dt: float) -> Array:
+    """The drive torques that give one env step, the scheme of :meth:`DualArmDynamics.trajectory_torques`:
+    ``τ = M(q_{t−1}) q̈ + h(q_{t−1}, q̇_{t−1}) + f(q̇_t)`` with ``q̈ = (q̇_t − q̇_{t−1}) / dt``.
+
+    Args:
+        dynamics: :class:`DualArmDynamics` (numpy) or :class:`~marl_arms.robot.torch_dynamics.TorchDualArmDynamics`.
+        q_before: The joints before the step (rad). Shape: (..., 2, 7).
+        qd_before: The velocity over the step before (rad/s; zeros at an episode's first step). Shape: (..., 2, 7).
+        qd: The velocity over this step, ``Δq / dt`` (rad/s). Shape: (..., 2, 7).
+        dt: The env's step (s).
+
+    Returns:
+        Torques (N m). Shape: (..., 2, 7).
+    """
+    return dynamics.joint_torques(q_before, qd_before, (qd - qd_before) / dt, qd)
+
+
+def step_costs(torque: Array, qd: Array, limits: Array, dt: float) -> tuple[Array, Array, Array]:
+    """What one step costs each arm's drives: the per-step terms of :mod:`marl_arms.evaluation.effort`.
+
+    Args:
+        torque: Drive torques of the step (N m). Shape: (..., 2, 7).
+        qd: Joint velocities over the step (rad/s). Shape: (..., 2, 7).
+        limits: Torque limits (N m). Shape: (7,).
+        dt: The env's step (s).
+
+    Returns:
+        ``(energy Σ|τ q̇| dt (J), effort Σ τ² dt (N² m² s), peak share max |τ| / τ_max)``, each of shape (..., 2).
+    """
+    share = abs(torque) / as_like(limits, torque)
+    return abs(torque * qd).sum(-1) * dt, (torque * torque).sum(-1) * dt, namespace(share).amax(share, -1)
 
 
 def _se3(rotation: np.ndarray, translation: np.ndarray) -> pin.SE3:

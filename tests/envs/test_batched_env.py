@@ -23,7 +23,7 @@ def _reference(env: DualArmParallelEnv, episode, actions: np.ndarray) -> dict[st
     agents = env.possible_agents
     obs, _ = env.reset(options={"episode": episode})
     out = {"obs": [np.stack([obs[a] for a in agents])], "reward": [], "clearance": [], "done": [], "state": [],
-           "cost": []}
+           "cost": [], "energy_j": [], "peak_torque_share": []}
     for a in actions:
         obs, rewards, terms, truncs, infos = env.step({agent: a[i] for i, agent in enumerate(agents)})
         out["obs"].append(np.stack([obs[agent] for agent in agents]))
@@ -32,6 +32,8 @@ def _reference(env: DualArmParallelEnv, episode, actions: np.ndarray) -> dict[st
         out["clearance"].append(infos["arm_0"]["clearance"])
         out["cost"].append(infos["arm_0"]["cost"])
         out["done"].append(truncs["arm_0"] or terms["arm_0"])
+        for key in ("energy_j", "peak_torque_share"):
+            out[key].append([infos[agent].get(key, 0.0) for agent in agents])
     return {k: np.array(v) for k, v in out.items()}
 
 
@@ -67,6 +69,17 @@ def test_equal_to_parallel_env_with_joint_motion(task: str, target: str, action_
 def test_equal_to_parallel_env_with_the_joint_limit_term(task: str, dtype: torch.dtype, tol: float) -> None:
     rewards = {**default_rewards(), "joint_pos_limits": {"weight": -1.0, "margin": 0.2}}
     _check_equal(task, "delta", dtype, tol, "torch", rewards=rewards)
+
+
+TORQUE_REWARDS = {**default_rewards(), "mechanical_energy": {"weight": -0.1}, "effort": {"weight": -0.001},
+                  "in_motion": {"weight": -0.01, "rest_speed": 0.01}}
+"""The default terms and the three dynamics terms, weighted so that each moves the reward."""
+
+
+@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
+@pytest.mark.parametrize("task", ["reach", "track"])
+def test_equal_to_parallel_env_with_the_torque_terms_and_infos(task: str, dtype: torch.dtype, tol: float) -> None:
+    _check_equal(task, "delta", dtype, tol, "torch", rewards=TORQUE_REWARDS, dynamics_infos=True)
 
 
 @pytest.mark.slow
@@ -116,6 +129,9 @@ def _check_equal(task: str, action_mode: str, dtype: torch.dtype, tol: float, ba
             close(step.reward, "reward", k)
             close(step.info["clearance"], "clearance", k)
             close(step.info["cost"], "cost", k)
+            if config.dynamics_infos:
+                close(step.info["energy_j"], "energy_j", k)
+                close(step.info["peak_torque_share"], "peak_torque_share", k)
             assert step.truncated.tolist() == [r["done"][k] for r in ref]
             assert not step.terminated.any()
         assert (env.t == 0).all()  # auto-reset

@@ -11,6 +11,9 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, ren
 from marl_arms import env, parallel_env
 from marl_arms.envs.parallel_env import reward_terms
 from marl_arms.envs.tasks import mid_plane, past_mid_plane
+from marl_arms.evaluation.effort import effort as effort_of
+from marl_arms.evaluation.effort import mechanical_energy, peak_torque_share
+from marl_arms.robot.dynamics import DualArmDynamics
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, end_effector_position
 
 TASKS = ["reach", "cross", "track"]
@@ -66,6 +69,33 @@ def test_infos_have_the_documented_keys(small_env):
     assert infos["arm_0"]["clearance"] == infos["arm_1"]["clearance"]
     shared = infos["arm_0"]["reward/collision"], infos["arm_1"]["reward/collision"]
     assert shared[0] == shared[1]
+
+
+def test_dynamics_infos_sum_to_the_evaluations_energy():
+    """Per-step ``energy_j`` and ``effort`` in the infos add up to what the evaluation computes from the episode's
+    joint trajectory afterwards (``DualArmDynamics.trajectory_torques``, the same scheme from the whole path)."""
+    e = parallel_env(max_steps=15, dynamics_infos=True)
+    _, infos = e.reset(seed=3)
+    rng = np.random.default_rng(0)
+    q, energy, effort, peak = [np.stack([infos[a]["q"] for a in e.possible_agents])], np.zeros(2), np.zeros(2), []
+    while e.agents:
+        _, _, _, _, infos = e.step({a: rng.uniform(-1, 1, 7).astype(np.float32) for a in e.agents})
+        q.append(np.stack([infos[a]["q"] for a in e.possible_agents]))
+        energy += [infos[a]["energy_j"] for a in e.possible_agents]
+        effort += [infos[a]["effort"] for a in e.possible_agents]
+        peak.append([infos[a]["peak_torque_share"] for a in e.possible_agents])
+    qd, _, tau = DualArmDynamics(e.sim.base_poses).trajectory_torques(np.stack(q), e.config.dt)
+    limits = e.sim.dynamics.config.array("torque_limits")
+    np.testing.assert_allclose(energy, mechanical_energy(tau, qd, e.config.dt), rtol=1e-12)
+    np.testing.assert_allclose(effort, effort_of(tau, e.config.dt), rtol=1e-12)
+    np.testing.assert_allclose(np.max(peak, 0), peak_torque_share(tau, limits), rtol=1e-12)
+    assert energy.min() > 0 and set(infos["arm_0"]) >= {"joint_torque", "energy_j", "effort", "peak_torque_share"}
+
+
+def test_dynamics_infos_are_off_by_default(small_env):
+    small_env.reset(seed=0)
+    _, _, _, _, infos = small_env.step({a: np.zeros(7, np.float32) for a in small_env.agents})
+    assert "energy_j" not in infos["arm_0"] and small_env.sim.dynamics is None
 
 
 def test_observation_is_in_own_base_frame(small_env):

@@ -86,3 +86,31 @@ def test_empty_terms_give_zero_reward():
     total, values = R.RewardTerms({})(hand_built())
     assert total.tolist() == [0.0, 0.0] and values == []
 
+
+
+@pytest.mark.parametrize("to_torch", [False, True])
+def test_dynamics_terms_price_the_steps_torques(to_torch):
+    """Arm 0 turns joint 0 at 2 rad/s against 3 N m and joint 3 at -4 rad/s with 1 N m (braking): 10 W; arm 1 rests
+    holding 2 N m on joint 1."""
+    s = hand_built(to_torch)
+    torque, velocity = np.zeros((2, 7)), np.asarray(s.dq, dtype=float) / 0.05
+    torque[0, 0], torque[0, 3], torque[1, 1] = 3.0, 1.0, 2.0
+    s.torque, s.joint_velocity = (torch.tensor(torque), torch.tensor(velocity)) if to_torch else (torque, velocity)
+    as_list = lambda x: np.asarray(x).tolist()  # noqa: E731
+    np.testing.assert_allclose(as_list(R.mechanical_energy(s)), [(6.0 + 4.0) * 0.05, 0.0])
+    np.testing.assert_allclose(as_list(R.effort(s)), [10.0 * 0.05, 4.0 * 0.05])
+    assert as_list(R.in_motion(s, rest_speed=0.01)) == [1.0, 0.0]
+    assert as_list(R.in_motion(s, rest_speed=2.5)) == [1.0, 0.0]  # joint 3 at 4 rad/s
+    assert as_list(R.in_motion(s, rest_speed=5.0)) == [0.0, 0.0]
+
+
+@pytest.mark.parametrize("term", ["mechanical_energy", "effort"])
+def test_dynamics_terms_without_torques_name_what_is_missing(term):
+    with pytest.raises(ValueError, match=f"reward term {term} needs the step's joint torques"):
+        R.TERMS[term](hand_built())
+
+
+def test_only_torque_terms_ask_for_inverse_dynamics():
+    assert not R.RewardTerms({"motion_l1": {"weight": -1.0}, "in_motion": {"weight": -1.0, "rest_speed": 0.01}}
+                             ).needs_torques
+    assert R.RewardTerms({"energy": {"term": "mechanical_energy", "weight": -0.1}}).needs_torques
