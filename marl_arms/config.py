@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from marl_arms.envs.rewards import validate_reward_terms
+from marl_arms.envs.obstacle_scenarios import ObstacleScenario
+from marl_arms.envs.rewards import OBSTACLE_TERMS, validate_reward_terms
 from marl_arms.retired import drop_retired_env
 from marl_arms.robot.layout import torso_base_poses
 
@@ -37,6 +38,35 @@ def default_rewards() -> dict[str, dict[str, float]]:
         "clearance_barrier": {"weight": -100.0, "rate": 0.3},
         "self_collision": {"weight": -5.0},
     }
+
+
+def obstacle_rewards() -> dict[str, dict[str, float]]:
+    """The terms that obstacles add to the reward terms (each arm its own: the arm that touches an obstacle made the
+    contact, see docs/obstacles.md)."""
+    return {
+        "obstacle_collision": {"weight": -10.0},
+        "obstacle_clearance_hinge": {"weight": -20.0, "margin": 0.05},
+    }
+
+
+def build_scenario(values: Any) -> ObstacleScenario:
+    """An :class:`ObstacleScenario` from a config mapping; raises ``ValueError`` naming an unknown key or bad value."""
+    if isinstance(values, ObstacleScenario):
+        return values
+    if not isinstance(values, dict):
+        raise ValueError(f"obstacles must be a mapping of ObstacleScenario fields or null, got {values!r}")
+    known = {f.name for f in dataclasses.fields(ObstacleScenario)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ValueError(f"unknown obstacles key(s) {unknown}; allowed keys: {sorted(known)}")
+    try:
+        scenario = ObstacleScenario(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+    except ValueError as exc:
+        raise ValueError(f"obstacles.{exc}") from exc
+    if not scenario.static_kinds and not scenario.moving_kinds:
+        raise ValueError("obstacles needs at least one static or moving obstacle (static_kinds, moving_kinds); "
+                         "use obstacles: null for none")
+    return scenario
 
 
 def pose_rewards() -> dict[str, dict[str, float]]:
@@ -109,6 +139,12 @@ class EnvConfig:
     """Task ``cross``: how far past the shoulders' mid-plane each target lies, and each start on the own side (m)."""
     max_sampling_tries: int = 1000
     """Rejection-sampling budget for collision-free targets and starts."""
+    obstacles: dict[str, Any] | None = None
+    """Obstacles drawn per episode (tasks ``reach`` and ``cross``): the fields of
+    :class:`marl_arms.envs.obstacle_scenarios.ObstacleScenario` (``static_kinds``, ``moving_kinds``,
+    ``moving_motions``, ``radius_range``, ``max_speed``, ...; presets in ``configs/obstacles/``). ``None`` (the
+    default): no obstacles, and the observation, state, rewards and infos of today exactly. With obstacles and no
+    obstacle term named in ``rewards``, the terms of :func:`obstacle_rewards` are added."""
     rewards: dict[str, dict[str, float]] = field(default_factory=default_rewards)
     """Reward terms: name -> ``{"weight": w, **params}``; the sign lives in the weight. With ``target: pose`` and the
     default terms, the orientation terms of :func:`pose_rewards` are added."""
@@ -116,6 +152,20 @@ class EnvConfig:
     def __post_init__(self) -> None:
         if self.target == "pose" and self.rewards == default_rewards():
             self.rewards = {**default_rewards(), **pose_rewards()}
+        named = {spec.get("term", name) for name, spec in self.rewards.items() if isinstance(spec, dict)} \
+            if isinstance(self.rewards, dict) else set()
+        if self.obstacles is not None and not named & set(obstacle_rewards()):
+            self.rewards = {**self.rewards, **obstacle_rewards()}
+
+    def scenario(self) -> ObstacleScenario | None:
+        """The validated obstacle scenario, or None without obstacles."""
+        return None if self.obstacles is None else build_scenario(self.obstacles)
+
+    @property
+    def num_obstacles(self) -> int:
+        """Obstacle slots per episode (static, then moving); 0 without obstacles."""
+        scenario = self.scenario()
+        return 0 if scenario is None else len(scenario.static_kinds) + len(scenario.moving_kinds)
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> EnvConfig:
@@ -163,6 +213,13 @@ class EnvConfig:
         if self.base_poses is not None:
             self.base_poses = validate_base_poses(self.base_poses).tolist()
         validate_reward_terms(self.rewards)
+        if self.obstacles is not None:
+            if self.task not in STATIC_TASKS:
+                raise ValueError(f"obstacles are drawn near the straight paths of the static tasks "
+                                 f"{list(STATIC_TASKS)}; task {self.task!r} has none (set obstacles: null)")
+            self.obstacles = {k: list(v) if isinstance(v, tuple) else v
+                              for k, v in dataclasses.asdict(build_scenario(self.obstacles)).items()}
+        _check_obstacle_terms(self.rewards, self.obstacles is not None)
 
     def resolved_base_poses(self) -> np.ndarray:
         """The two base poses in use. Shape: (2, 4, 4)."""
@@ -190,6 +247,16 @@ def validate_base_poses(poses: Any) -> np.ndarray:
                 f"base_poses[{k}] rotation must be proper (orthonormal, det +1), got det {np.linalg.det(rot):.4f}"
             )
     return arr
+
+
+def _check_obstacle_terms(rewards: dict, obstacles: bool) -> None:
+    """Raises ``ValueError`` naming an obstacle reward term configured without obstacles."""
+    if obstacles:
+        return
+    for name, spec in rewards.items():
+        if spec.get("term", name) in OBSTACLE_TERMS:
+            raise ValueError(f"rewards.{name} reads the obstacles' clearance, but the env has no obstacles "
+                             f"(set env.obstacles, or drop the term)")
 
 
 def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:

@@ -8,7 +8,9 @@ numba) and :class:`marl_arms.envs.batched_observations.BatchedObserver` (torch) 
 
 State slots (world frame): joints of arm 0, arm 1; targets; end effectors; errors target - end effector (arm 0's
 three, then arm 1's, each); clearance; share of the episode left; separation direction from arm 0 to arm 1; then
-(``target: pose``) both rotation errors; then (``observe_joint_motion``) both arms' joint velocities.
+(``target: pose``) both rotation errors; then (``observe_joint_motion``) both arms' joint velocities; then (with
+``obstacles``) :data:`OBSTACLE_STATE_SLOTS` per obstacle slot and the two arms' obstacle clearances. An observation
+ends, with obstacles, in :data:`OBSTACLE_OBS_SLOTS` per obstacle, nearest first. Without obstacles no slot is added.
 """
 
 from __future__ import annotations
@@ -40,6 +42,14 @@ FINE_ORIENT_RADIUS = 0.05
 JOINT_MOTION_SLOTS = 14
 """Extra slots of ``observe_joint_motion``, after the pose slots: the observation's own then the other arm's joint
 velocities over the last step (rad/s), the state's arm 0's then arm 1's."""
+OBSTACLE_STATE_SLOTS = 10
+"""State slots per obstacle slot (world frame, slot order: static, then moving): axis start (3), axis end (3; a
+sphere's centre twice), radius (1), velocity (3; zero for a static one). After them: arm 0's and arm 1's clearance to
+the obstacles (2), the minimum over its links and every obstacle."""
+OBSTACLE_OBS_SLOTS = 14
+"""Observation slots per obstacle, the obstacles sorted by their clearance to the own arm (nearest first), in the
+own base frame: axis start (3), axis end (3), radius (1), velocity (3), the vector from the own arm's nearest link
+surface point to the obstacle's nearest surface point (3) and that clearance (1, signed)."""
 
 POSITION_SLOTS = (14, 17, 20, 26)
 """First index of each 3-D point of an observation (targets, own and other end effector)."""
@@ -59,14 +69,39 @@ def joint_motion_slots(config: EnvConfig) -> tuple[int, int]:
     return OBS_DIM + pose, STATE_DIM + pose
 
 
+def obstacle_slots(config: EnvConfig) -> tuple[int, int]:
+    """Where the obstacle slots start: ``(in the observation, in the state)``."""
+    motion = JOINT_MOTION_SLOTS if config.observe_joint_motion else 0
+    obs, state = joint_motion_slots(config)
+    return obs + motion, state + motion
+
+
 def observation_dim(config: EnvConfig) -> int:
-    """Length of an agent's observation: 38, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``."""
-    return joint_motion_slots(config)[0] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0)
+    """Length of an agent's observation: 38, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``,
+    plus 14 per obstacle."""
+    return obstacle_slots(config)[0] + OBSTACLE_OBS_SLOTS * config.num_obstacles
 
 
 def state_dim(config: EnvConfig) -> int:
-    """Length of the global state: 37, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``."""
-    return joint_motion_slots(config)[1] + (JOINT_MOTION_SLOTS if config.observe_joint_motion else 0)
+    """Length of the global state: 37, plus 6 with ``target: pose``, plus 14 with ``observe_joint_motion``, plus 10
+    per obstacle and 2 with obstacles."""
+    n = config.num_obstacles
+    return obstacle_slots(config)[1] + OBSTACLE_STATE_SLOTS * n + (2 if n else 0)
+
+
+def obstacles_from_state(state: Array, config: EnvConfig) -> tuple[Array, Array, Array, Array]:
+    """The obstacles as the state describes them (numpy or torch; views where the backend allows).
+
+    Args:
+        state: Global states. Shape: (..., :func:`state_dim`).
+        config: The env config (with obstacles).
+
+    Returns:
+        ``(starts (..., n, 3), ends (..., n, 3), radii (..., n), velocities (..., n, 3))`` in the world frame.
+    """
+    n, start = config.num_obstacles, obstacle_slots(config)[1]
+    block = state[..., start:start + OBSTACLE_STATE_SLOTS * n].reshape(*state.shape[:-1], n, OBSTACLE_STATE_SLOTS)
+    return block[..., 0:3], block[..., 3:6], block[..., 6], block[..., 7:10]
 
 
 def _observation_index() -> np.ndarray:

@@ -42,6 +42,8 @@ class StepQuantities:
             friction, the evaluation's scheme); None unless a term of :data:`TORQUE_TERMS` is configured.
             Shape: (..., 2, 7).
         dt: The env's control period (s).
+        obstacle_clearance: Each arm's signed clearance to the obstacles, the minimum over its links and every
+            obstacle (m); None without obstacles. Shape: (..., 2).
     """
 
     pos_error: Array
@@ -55,6 +57,7 @@ class StepQuantities:
     joint_velocity: Array | None = None
     torque: Array | None = None
     dt: float = 0.05
+    obstacle_clearance: Array | None = None
 
 
 def position_error_l2(s: StepQuantities) -> Array:
@@ -155,16 +158,39 @@ def in_motion(s: StepQuantities, rest_speed: float) -> Array:
     return (speed > rest_speed * s.dt) * 1.0
 
 
+def _obstacle_clearance(s: StepQuantities, term: str) -> Array:
+    if s.obstacle_clearance is None:
+        raise ValueError(f"reward term {term} needs the obstacles' clearance (StepQuantities.obstacle_clearance): "
+                         f"configure env.obstacles")
+    return s.obstacle_clearance
+
+
+def obstacle_collision(s: StepQuantities) -> Array:
+    """Own arm: 1 when its clearance to an obstacle is below D, else 0. Each arm pays its own contacts: an obstacle
+    does not act, so the arm that touches it made the contact (the inter-arm ``collision`` is shared, since both arms'
+    motion closes that gap). Shape: (..., 2)."""
+    return (_obstacle_clearance(s, "obstacle_collision") < s.threshold) * 1.0
+
+
+def obstacle_clearance_hinge(s: StepQuantities, margin: float) -> Array:
+    """Own arm: ``max(0, D + margin - obstacle clearance)`` (m), a warning before touching an obstacle.
+    Shape: (..., 2)."""
+    gap = (s.threshold + margin) - _obstacle_clearance(s, "obstacle_clearance_hinge")
+    return gap * (gap > 0)
+
+
 TERMS: dict[str, Callable[..., Array]] = {
     f.__name__: f
     for f in (position_error_l2, position_error_tanh, motion_l1, collision, clearance_hinge, clearance_barrier,
               self_collision, orientation_error, orientation_error_tanh, joint_pos_limits, mechanical_energy, effort,
-              in_motion)
+              in_motion, obstacle_collision, obstacle_clearance_hinge)
 }
 """Every reward function by name."""
 TORQUE_TERMS = frozenset({"mechanical_energy", "effort"})
 """The terms that read the step's joint torques: an env computes them (inverse dynamics) only when one is
 configured."""
+OBSTACLE_TERMS = frozenset({"obstacle_collision", "obstacle_clearance_hinge"})
+"""The terms that read the arms' clearance to the obstacles (an env with ``obstacles`` configured)."""
 
 
 def validate_reward_terms(terms: Any) -> None:

@@ -162,6 +162,16 @@ class ObstacleBatch:
         return cls(kinds, starts, ends, torch.tensor([[o.radius for o in row] for row in episodes], **kw))
 
     @classmethod
+    def unchecked(cls, kinds: tuple[str, ...], starts: torch.Tensor, ends: torch.Tensor, radii: torch.Tensor
+                  ) -> ObstacleBatch:
+        """A batch from tensors already validated (e.g. an episode's obstacles at one step): no checks, so that an
+        env step neither synchronises an accelerator nor breaks a ``torch.compile`` graph."""
+        batch = object.__new__(cls)
+        for name, value in (("kinds", tuple(kinds)), ("starts", starts), ("ends", ends), ("radii", radii)):
+            object.__setattr__(batch, name, value)
+        return batch
+
+    @classmethod
     def spheres(cls, centres: torch.Tensor, radii: torch.Tensor) -> ObstacleBatch:
         """Sphere slots from centres (E, n, 3) and radii (E, n)."""
         return cls((SPHERE,) * centres.shape[-2], centres, centres.clone(), radii)
@@ -198,11 +208,7 @@ class ObstacleBatch:
         Not validated again (a per-step call of the env; the values checks would synchronise an accelerator): the
         caller passes a finite offset, e.g. :meth:`ObstacleMotion.positions`, validated on construction.
         """
-        moved = object.__new__(ObstacleBatch)
-        for name, value in (("kinds", self.kinds), ("starts", self.starts + offset), ("ends", self.ends + offset),
-                            ("radii", self.radii)):
-            object.__setattr__(moved, name, value)
-        return moved
+        return ObstacleBatch.unchecked(self.kinds, self.starts + offset, self.ends + offset, self.radii)
 
     def episode(self, e: int) -> list[Obstacle]:
         """The obstacles of episode ``e`` as :class:`Obstacle` descriptions (for coal and the ParallelEnv)."""
