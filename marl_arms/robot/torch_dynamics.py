@@ -17,9 +17,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from marl_arms.robot.dynamics import DynamicsConfig, friction_torque, joint_axes, link_levers
+from marl_arms.robot.dynamics import DynamicsConfig, joint_axes, link_levers
 from marl_arms.robot.kinematics import DH_THETA_OFFSET, NUM_JOINTS
 
+_THETA_OFFSET = [float(v) for v in DH_THETA_OFFSET]
+"""Table 1's θ offsets as Python floats: a compiled step traces them as constants (a numpy array would not)."""
 Scalar = torch.Tensor | float
 """A vector component: a tensor, or a constant (0.0 drops out)."""
 Vector = tuple[Scalar, Scalar, Scalar]
@@ -139,7 +141,7 @@ class TorchRNEA:
         Returns:
             Joint torques (N m). Shape: (..., 7).
         """
-        theta = (q + torch.as_tensor(DH_THETA_OFFSET, dtype=q.dtype, device=q.device)).movedim(-1, 0).contiguous()
+        theta = (q + torch.tensor(_THETA_OFFSET, dtype=q.dtype, device=q.device)).movedim(-1, 0).contiguous()
         cos, sin = theta.cos(), theta.sin()  # (7, ...), each row contiguous
         qd, qdd = qd.movedim(-1, 0).contiguous(), qdd.movedim(-1, 0).contiguous()
         gravity = gravity.to(q.dtype).movedim(-1, 0)
@@ -194,6 +196,9 @@ class TorchDualArmDynamics:
         self._rnea = TorchRNEA(self.config)
         self.gravity = torch.as_tensor(base_gravity(base_poses, self.config.gravity), dtype=dtype, device=device)
         self.torque_limits = torch.as_tensor(self.config.array("torque_limits"), dtype=dtype, device=device)
+        # friction coefficients as Python floats: a compiled step traces them as constants (an array would not)
+        self._viscous = [float(v) for v in np.broadcast_to(self.config.array("viscous"), (NUM_JOINTS,))]
+        self._coulomb = [float(v) for v in np.broadcast_to(self.config.array("coulomb"), (NUM_JOINTS,))]
 
     def rnea(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor) -> torch.Tensor:
         """Rigid-body joint torques (gravity included, no friction). Shapes: (..., 2, 7) in and out (N m)."""
@@ -205,4 +210,6 @@ class TorchDualArmDynamics:
 
         Shapes: (..., 2, 7) in and out (N m).
         """
-        return self.rnea(q, qd, qdd) + friction_torque(qd if qd_friction is None else qd_friction, self.config)
+        v = qd if qd_friction is None else qd_friction
+        viscous, coulomb = (torch.tensor(c, dtype=v.dtype, device=v.device) for c in (self._viscous, self._coulomb))
+        return self.rnea(q, qd, qdd) + viscous * v + coulomb * torch.tanh(v / self.config.coulomb_speed)

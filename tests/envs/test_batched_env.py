@@ -274,3 +274,17 @@ def test_cross_task_couples_the_arms_more_than_reach() -> None:
     assert cross > 0.3 and cross > 2 * reach, (cross, reach)
     with pytest.raises(ValueError, match="track"):
         naive_motion_collision_share(episodes=1, task="track")
+
+
+@pytest.mark.slow
+def test_compiled_step_with_the_torque_terms_equals_eager() -> None:
+    """The compiled step traces the torch dynamics twin (its constants are Python floats)."""
+    config = EnvConfig(rewards=TORQUE_REWARDS, dynamics_infos=True)
+    eager, compiled = (BatchedDualArmEnv(config, 16, seed=2, compile=c) for c in (False, True))
+    actions = torch.rand(4, 16, 2, 7, generator=torch.Generator().manual_seed(0)) * 2.6 - 1.3
+    for a in actions:
+        with torch.inference_mode():
+            ours, theirs = compiled.step(a), eager.step(a)
+        torch.testing.assert_close(ours.reward, theirs.reward, atol=1e-5, rtol=0)
+        torch.testing.assert_close(ours.info["energy_j"], theirs.info["energy_j"], atol=1e-5, rtol=1e-5)
+    assert float(theirs.info["reward_terms"]["mechanical_energy"].abs().sum()) > 0
