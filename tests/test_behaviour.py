@@ -3,7 +3,8 @@
 ``tests/data/behaviour_lock.json`` was written before the consolidation of issue 44 (``python
 tests/test_behaviour.py --write``); every refactor since must give the same resolved configs (retired keys aside)
 and bit-identical state dicts. Float kernels differ between CPU kinds (AVX2, AVX-512), so the state dicts are
-recorded per kind; a kind with no record is skipped, not passed.
+recorded per kind; a kind with no record is skipped, not passed. Run them with torch's default threads: under
+``OMP_NUM_THREADS=1`` the reductions add in another order and every state dict differs.
 """
 
 from __future__ import annotations
@@ -43,6 +44,18 @@ def without_retired(values: dict) -> dict:
     return out
 
 
+ADDED_ENV_OFF = {"dynamics_infos": False, "obstacles": None}
+"""Env keys added since the lock (issues 46 and 47), each at the value that keeps today's behaviour."""
+
+
+def without_added(values: dict) -> dict:
+    """A resolved config less the keys added since the lock, which must sit at their off-values."""
+    env = dict(values["env"])
+    for key, off in ADDED_ENV_OFF.items():
+        assert env.pop(key, off) == off, f"env.{key} must default to {off!r}"
+    return {**values, "env": env}
+
+
 def state_fingerprint(trainer: str, task: str) -> str:
     """sha256 of the actor's and critic's tensors after 3 iterations on 64 envs, seed 0, no compilation."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -72,12 +85,12 @@ def flat(config: dict) -> dict:
 @pytest.mark.parametrize("trainer", TRAINERS)
 def test_resolved_configs_unchanged(trainer: str, task: str) -> None:
     recorded = without_retired(json.loads(LOCK.read_text())["configs"][f"{trainer}/{task}"])
-    assert flat(TrainConfig.from_dict(default_config(trainer, task)).to_dict()) == recorded
+    assert without_added(flat(TrainConfig.from_dict(default_config(trainer, task)).to_dict())) == recorded
 
 
 def test_the_main_job_config_unchanged() -> None:
     recorded = without_retired(json.loads(LOCK.read_text())["configs"]["default"])
-    assert flat(TrainConfig.from_dict(default_config(MAIN_JOB, "reach")).to_dict()) == recorded
+    assert without_added(flat(TrainConfig.from_dict(default_config(MAIN_JOB, "reach")).to_dict())) == recorded
 
 
 @pytest.mark.slow

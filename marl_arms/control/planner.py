@@ -19,6 +19,24 @@ For each episode (the first step of a static task, ``reach`` or ``cross``) the c
 4. executes it through the env's ``delta`` steps (:func:`marl_arms.control.controllers.actions_towards`), then
    holds the goal. An episode without a plan holds its start (the planner does not move without a path).
 
+With obstacles (``config.obstacles``) the controller reads each episode's obstacles from its first state
+(:func:`state_obstacles`, :func:`marl_arms.envs.layout_spec.obstacles_from_state`, world frame) and a valid state also
+needs both arms' clearance to every static obstacle to be at least ``D + margin``: the exact closed-form distances of
+:mod:`marl_arms.robot.obstacle_distance` (:func:`~marl_arms.robot.obstacle_distance.link_segments`,
+:func:`~marl_arms.robot.obstacle_distance.link_obstacle_distances`,
+:func:`~marl_arms.robot.obstacle_distance.arm_obstacle_clearance`) on the same one row, so the straight segment,
+the search, the simplifier and every edge check avoid them. **Moving obstacles are left out** of the check
+(``PlannerSettings.moving_snapshot`` puts their place at the episode's first step in, as if they stood still there).
+The planner plans once, at reset, so it cannot react to a moving obstacle whatever it does: a snapshot is a phantom
+(a moving obstacle is drawn to meet the arm's straight motion at a later time, somewhere else), it detours around
+space that is empty when the arm gets there, and it can make the episode unplannable for nothing (the scenario keeps
+a moving obstacle clear of the target only at the last step, not at t = 0, so the snapshot may cover the goal).
+Leaving them out plans the path the planner would take without them and leaves the reaction where it belongs: the
+learned policy (and the safety filter) see where the obstacle is at every step. The goals' IK
+(:func:`marl_arms.control.ik.solve_ik_pair`) has no hook for extra constraints, so it does not look at the obstacles:
+a goal closer than ``D`` to an obstacle is not planned (the start is held) and the record says so
+(``EpisodePlan.goal_obstacle_clearance``).
+
 A start or goal closer than ``D + margin`` (but not below ``D``) lowers that episode's margin to its slack, since OMPL
 needs valid end states. Every episode leaves an :class:`EpisodePlan` in :attr:`PlanningController.plans`;
 :meth:`PlanningController.summary` condenses them (the ``planner`` block of ``marl-arms eval --kind planner``).
@@ -54,8 +72,11 @@ from marl_arms.control.controllers import (
     split_state,
     with_task,
 )
+from marl_arms.envs.layout_spec import obstacles_from_state
 from marl_arms.robot.geometry import DualArmGeometry
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER
+from marl_arms.robot.obstacle_distance import arm_obstacle_clearance, link_obstacle_distances, link_segments
+from marl_arms.robot.obstacles import ObstacleBatch
 
 INSTALL_HINT = 'pip install -e ".[planner]"'
 OMPL_SEED = 45
@@ -112,6 +133,9 @@ class PlannerSettings:
         resolution: Edge validity checking resolution, a fraction of the joint space's extent, in (0, 1].
         simplify_time: The path simplifier's time per episode at most (s), > 0 (its last step may overrun).
         ik_restarts: Restarts of the collision-aware IK that picks the goals.
+        moving_snapshot: Put the moving obstacles' places at the episode's first step into the validity check (as
+            if they stood still there). Off by default: the plan cannot react to them either way (see the module
+            docstring).
     """
 
     time_budget: float = 1.0
@@ -119,6 +143,7 @@ class PlannerSettings:
     resolution: float = 0.005
     simplify_time: float = 1.0
     ik_restarts: int = 16
+    moving_snapshot: bool = False
 
     def __post_init__(self) -> None:
         for name in ("time_budget", "simplify_time"):
@@ -131,6 +156,8 @@ class PlannerSettings:
             raise ValueError(f"planner resolution must be in (0, 1], got {self.resolution!r}")
         if not (isinstance(self.ik_restarts, int) and self.ik_restarts >= 1):
             raise ValueError(f"planner ik_restarts must be an integer >= 1, got {self.ik_restarts!r}")
+        if not isinstance(self.moving_snapshot, bool):
+            raise ValueError(f"planner moving_snapshot must be true or false, got {self.moving_snapshot!r}")
 
 
 @dataclass
@@ -150,6 +177,13 @@ class EpisodePlan:
         validity_calls: Calls of the validity function.
         margin: The margin the episode was planned with (m).
         waypoints: Joint angles to reach at each step. Shape: (steps, 2, 7).
+        obstacles: Obstacles in the episode's first state (static and moving; 0 without obstacles).
+        checked_obstacles: Of them, those in the validity check (the static ones; with ``moving_snapshot`` all).
+        obstacle_blocked: The straight segment was invalid with the checked obstacles and valid without them (looked
+            at only when the end states were valid and the segment was not the path; neither timed nor counted in
+            ``validity_calls``).
+        goal_obstacle_clearance: The goal's signed clearance to the checked obstacles (m, both arms' minimum; +inf
+            without). The IK does not see the obstacles: below ``D`` the episode is not planned.
     """
 
     planned: bool
@@ -163,6 +197,10 @@ class EpisodePlan:
     validity_calls: int
     margin: float
     waypoints: np.ndarray = field(repr=False)
+    obstacles: int = 0
+    checked_obstacles: int = 0
+    obstacle_blocked: bool = False
+    goal_obstacle_clearance: float = math.inf
 
 
 def time_parameterise(path: np.ndarray, max_step: float) -> np.ndarray:
@@ -187,40 +225,85 @@ def time_parameterise(path: np.ndarray, max_step: float) -> np.ndarray:
 
 
 class ValidityChecker:
-    """``checker(q) -> bool``: joint limits, clearance and both self distances >= ``bound`` (m), counted.
+    """``checker(q) -> bool``: joint limits, clearance, both self distances and (with :attr:`obstacles`) both arms'
+    clearance to the obstacles >= ``bound`` (m), counted.
 
     Args:
         config: The env (layout, link radii).
+
+    Attributes:
+        obstacles: One episode's obstacles to keep clear of (world frame), or None.
     """
 
     def __init__(self, config: EnvConfig) -> None:
         self.geometry, self.threshold = DualArmGeometry.from_config(config), config.collision_threshold
         self.bound, self.calls = config.collision_threshold, 0
+        self.link_radii = torch.tensor(config.link_radii, dtype=torch.float64)
+        self.obstacles: ObstacleBatch | None = None
+
+    def arm_distance(self, q: torch.Tensor) -> float:
+        """``min(clearance, self distances)`` of ``q`` (shape (1, 2, 7), float64), m."""
+        _, clearance, self_d = self.geometry(q)
+        return float(torch.minimum(clearance[0], self_d[0].min()))
+
+    def obstacle_distance(self, q: torch.Tensor) -> float:
+        """Both arms' clearance to :attr:`obstacles` of ``q`` (shape (1, 2, 7), float64), m; +inf without."""
+        if self.obstacles is None:
+            return math.inf
+        starts, ends = link_segments(self.geometry.fk, q)
+        return float(arm_obstacle_clearance(link_obstacle_distances(starts, ends, self.link_radii,
+                                                                    self.obstacles)).min())
+
+    def obstacle_clearance(self, q: np.ndarray) -> float:
+        """:meth:`obstacle_distance` of ``q`` (14 joint angles or shape (2, 7)), m."""
+        with torch.inference_mode():
+            return self.obstacle_distance(torch.as_tensor(q, dtype=torch.float64).reshape(1, 2, 7))
 
     def distance(self, q: np.ndarray) -> float:
-        """``min(clearance, self distances)`` of ``q`` (14 joint angles or shape (2, 7)), m."""
+        """``min(clearance, self distances, obstacle clearance)`` of ``q`` (14 joint angles or shape (2, 7)), m."""
         with torch.inference_mode():
-            _, clearance, self_d = self.geometry(torch.as_tensor(q, dtype=torch.float64).reshape(1, 2, 7))
-            return float(torch.minimum(clearance[0], self_d[0].min()))
+            row = torch.as_tensor(q, dtype=torch.float64).reshape(1, 2, 7)
+            return min(self.arm_distance(row), self.obstacle_distance(row))
 
     def slack(self, q: np.ndarray) -> float:
-        """``min(clearance, self distances) - D`` of ``q`` (shape (2, 7)), m."""
+        """``distance(q) - D`` of ``q`` (shape (2, 7)), m."""
         return self.distance(q) - self.threshold
 
     def __call__(self, q: np.ndarray) -> bool:
-        """Whether ``q`` (14 joint angles, arm 0 first) is valid."""
+        """Whether ``q`` (14 joint angles, arm 0 first) is valid (the obstacles are measured only when the arms
+        pass)."""
         self.calls += 1
         if (q < JOINT_LOWER_14).any() or (q > JOINT_UPPER_14).any():
             return False
-        return self.distance(q) >= self.bound
+        with torch.inference_mode():
+            row = torch.as_tensor(q, dtype=torch.float64).reshape(1, 2, 7)
+            return self.arm_distance(row) >= self.bound and self.obstacle_distance(row) >= self.bound
 
 
 JOINT_LOWER_14, JOINT_UPPER_14 = np.tile(JOINT_LOWER, 2), np.tile(JOINT_UPPER, 2)
 
 
+def state_obstacles(state: np.ndarray, config: EnvConfig) -> ObstacleBatch | None:
+    """One state's obstacles (world frame, slot order static then moving, as ``config.obstacles`` lays them out).
+
+    Args:
+        state: One global state. Shape: (:func:`marl_arms.envs.layout_spec.state_dim`,).
+        config: The env.
+
+    Returns:
+        The obstacles as one episode's batch (``n`` slots; copies, validated), or None without ``config.obstacles``.
+    """
+    scenario = config.scenario()
+    if scenario is None:
+        return None
+    starts, ends, radii, _ = (torch.tensor(np.asarray(v), dtype=torch.float64)[None]
+                              for v in obstacles_from_state(np.asarray(state, dtype=np.float64), config))
+    return ObstacleBatch(scenario.static_kinds + scenario.moving_kinds, starts, ends, radii)
+
+
 class PlanningController:
-    """``controller(obs (E, 2, 38), state (E, 37)) -> actions (E, 2, 7)`` that plans once per episode (see the module
-    docstring).
+    """``controller(obs (E, 2, obs_dim), state (E, state_dim)) -> actions (E, 2, 7)`` that plans once per episode
+    (see the module docstring).
 
     Args:
         config: The env (a static task, ``delta`` actions).
@@ -248,13 +331,16 @@ class PlanningController:
         self.max_step = config.max_joint_speed * config.dt
         self.solve_goals = ik_solver(config, collision_aware=True, restarts=self.settings.ik_restarts)
         self.check = ValidityChecker(config)
+        scenario = config.scenario()
+        self.moving_slots = 0 if scenario is None else len(scenario.moving_kinds)
         self.plans: list[EpisodePlan] = []
         self._cache: dict[str, np.ndarray] = {}
         self._rows: list[EpisodePlan] = []
         self._t = np.zeros(0, int)
 
     def __call__(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """Plans the rows whose episode began and returns the next step of each row's path. Shape: (E, 2, 7)."""
+        """Plans the rows whose episode began (around the obstacles of their first state, with
+        ``config.obstacles``) and returns the next step of each row's path. Shape: (E, 2, 7)."""
         targets, q = split_state(state)
         moved, fresh = moved_rows(self._cache, targets, 1e-9)
         if fresh:
@@ -264,7 +350,7 @@ class PlanningController:
             goals = self.solve_goals(targets[moved], q[moved])
             ik_ms = (time.perf_counter() - start) * 1e3 / int(moved.sum())
             for k, goal in zip(np.flatnonzero(moved), goals):
-                self._rows[k] = self.plan(q[k], goal, ik_ms)
+                self._rows[k] = self.plan(q[k], goal, ik_ms, state_obstacles(state[k], self.config))
                 self._t[k] = 0
                 self.plans.append(self._rows[k])
         next_q = np.stack([self._next(k, q[k]) for k in range(len(q))])
@@ -278,27 +364,60 @@ class PlanningController:
             return plan.waypoints[-1] if plan.planned else q
         return plan.waypoints[min(self._t[k], plan.steps - 1)]
 
-    def plan(self, start: np.ndarray, goal: np.ndarray, ik_ms: float = 0.0) -> EpisodePlan:
-        """Plans from ``start`` to ``goal`` (shapes (2, 7)) and time-parameterises the path."""
+    def plan(self, start: np.ndarray, goal: np.ndarray, ik_ms: float = 0.0, obstacles: ObstacleBatch | None = None
+             ) -> EpisodePlan:
+        """Plans from ``start`` to ``goal`` and time-parameterises the path.
+
+        Args:
+            start: Joint angles at the episode's start. Shape: (2, 7).
+            goal: Goal joint angles. Shape: (2, 7).
+            ik_ms: This episode's share of the batched IK (ms), recorded.
+            obstacles: The episode's obstacles at its first step (one episode; with ``config.obstacles`` its slots
+                in the config's order, the moving ones last), or None.
+
+        Returns:
+            The episode's record, with the waypoints to execute.
+        """
+        self.check.obstacles = checked = self.checked_obstacles(obstacles)
         margin = min(self.settings.margin, self.check.slack(start), self.check.slack(goal))
         calls = self.check.calls
         if margin >= 0:
-            path, solve_ms, simplify_ms, direct = self._solve(start.reshape(-1), goal.reshape(-1), margin)
+            path, solve_ms, simplify_ms, direct, blocked = self._solve(start.reshape(-1), goal.reshape(-1), margin)
         else:
-            path, solve_ms, simplify_ms, direct = None, 0.0, 0.0, False
-        timing = dict(planning_ms=solve_ms + simplify_ms, solve_ms=solve_ms, simplify_ms=simplify_ms, direct=direct,
-                      ik_ms=ik_ms)
-        calls = self.check.calls - calls
+            path, solve_ms, simplify_ms, direct, blocked = None, 0.0, 0.0, False, False
+        record = dict(planning_ms=solve_ms + simplify_ms, solve_ms=solve_ms, simplify_ms=simplify_ms, direct=direct,
+                      ik_ms=ik_ms, validity_calls=self.check.calls - calls, margin=margin,
+                      obstacles=0 if obstacles is None else obstacles.num_obstacles,
+                      checked_obstacles=0 if checked is None else checked.num_obstacles, obstacle_blocked=blocked,
+                      goal_obstacle_clearance=self.check.obstacle_clearance(goal))
         if path is None:
-            return EpisodePlan(False, **timing, path_length=float("nan"), steps=0, validity_calls=calls,
-                               margin=margin, waypoints=start[None].copy())
+            return EpisodePlan(False, **record, path_length=float("nan"), steps=0, waypoints=start[None].copy())
         waypoints = time_parameterise(path, self.max_step).reshape(-1, 2, 7)
         steps = len(waypoints)
         if steps == 0:  # the start is the goal
             waypoints = goal[None].copy()
         length = float(np.linalg.norm(np.diff(path, axis=0), axis=-1).sum())
-        return EpisodePlan(True, **timing, path_length=length, steps=steps, validity_calls=calls, margin=margin,
-                           waypoints=waypoints)
+        return EpisodePlan(True, **record, path_length=length, steps=steps, waypoints=waypoints)
+
+    def checked_obstacles(self, obstacles: ObstacleBatch | None) -> ObstacleBatch | None:
+        """The slots of one episode's ``obstacles`` that the validity check keeps clear of: the static ones, and the
+        moving ones (the last :attr:`moving_slots`) only with ``moving_snapshot``; None when that leaves none.
+
+        Raises:
+            ValueError: for more than one episode, or a slot count other than the config's.
+        """
+        if obstacles is None:
+            return None
+        if obstacles.num_episodes != 1:
+            raise ValueError(f"the planner plans one episode at a time, got obstacles of {obstacles.num_episodes}")
+        if self.config.obstacles is not None and obstacles.num_obstacles != self.config.num_obstacles:
+            raise ValueError(f"the config has {self.config.num_obstacles} obstacle slot(s), got "
+                             f"{obstacles.num_obstacles}")
+        keep = obstacles.num_obstacles - (0 if self.settings.moving_snapshot else self.moving_slots)
+        if keep == 0:
+            return None
+        return ObstacleBatch.unchecked(obstacles.kinds[:keep], obstacles.starts[:, :keep], obstacles.ends[:, :keep],
+                                       obstacles.radii[:, :keep])
 
     def _setup(self, start: np.ndarray, goal: np.ndarray, margin: float) -> tuple:
         """OMPL's ``SimpleSetup`` of one query (validity at ``D + margin``, the planner of :meth:`configure`, set
@@ -336,29 +455,52 @@ class PlanningController:
         setup.getPathSimplifier().simplify(path, self.settings.simplify_time, False)
 
     def _solve(self, start: np.ndarray, goal: np.ndarray, margin: float
-               ) -> tuple[np.ndarray | None, float, float, bool]:
+               ) -> tuple[np.ndarray | None, float, float, bool, bool]:
         """The straight segment if it is valid, else RRT-Connect and simplification: ``(path (K, 14) or None without
-        an exact solution, solve ms, simplify ms, straight segment)``."""
+        an exact solution, solve ms, simplify ms, straight segment, straight segment blocked by an obstacle)``."""
         setup, ends = self._setup(start, goal, margin)
         tick = time.perf_counter()
         if self.direct_first and setup.getSpaceInformation().checkMotion(*ends):
-            return np.stack([start, goal]), (time.perf_counter() - tick) * 1e3, 0.0, True
+            return np.stack([start, goal]), (time.perf_counter() - tick) * 1e3, 0.0, True, False
         setup.solve(self.settings.time_budget)
         solve_ms = (time.perf_counter() - tick) * 1e3
+        blocked = self.obstacle_blocked(setup, ends, known_invalid=self.direct_first)
         if not setup.haveExactSolutionPath():
-            return None, solve_ms, 0.0, False
+            return None, solve_ms, 0.0, False, blocked
         tick = time.perf_counter()
         path = setup.getSolutionPath()
         if self.simplify:
             self.simplify_path(setup, path)
         simplify_ms = (time.perf_counter() - tick) * 1e3
         states = [[path.getState(k)[i] for i in range(14)] for k in range(path.getStateCount())]
-        return np.array(states), solve_ms, simplify_ms, False
+        return np.array(states), solve_ms, simplify_ms, False, blocked
+
+    def obstacle_blocked(self, setup, ends: list, known_invalid: bool) -> bool:
+        """Whether the straight segment between ``ends`` is invalid with the checked obstacles and valid without
+        them (OMPL's ``checkMotion``; the validity calls are not counted). False without obstacles.
+
+        Args:
+            setup: The episode's ``SimpleSetup``.
+            ends: Its start and goal states.
+            known_invalid: The segment is already known to be invalid with the obstacles (skips that check).
+        """
+        obstacles, calls = self.check.obstacles, self.check.calls
+        if obstacles is None:
+            return False
+        motion = setup.getSpaceInformation().checkMotion
+        try:
+            if not known_invalid and motion(*ends):
+                return False
+            self.check.obstacles = None
+            return bool(motion(*ends))
+        finally:
+            self.check.obstacles, self.check.calls = obstacles, calls
 
     def summary(self, max_steps: int | None = None) -> dict:
         """The episodes' planner figures: share planned within the budget (and within each of
         :data:`REPORTED_BUDGETS` up to it), share whose path fits in ``max_steps`` (default: the env's), planning,
-        solve and simplification times (median, p95, ms), path length median (rad), and more."""
+        solve and simplification times (median, p95, ms), path length median (rad), and more; with ``config.obstacles``
+        also :meth:`obstacle_summary`."""
         if not self.plans:
             return {"episodes": 0}
         horizon = self.config.max_steps if max_steps is None else max_steps
@@ -383,7 +525,22 @@ class PlanningController:
             "validity_calls_median": float(np.median([p.validity_calls for p in self.plans])),
             "margin_lowered_share": float(np.mean([p.margin < self.settings.margin for p in self.plans])),
         })
+        if self.config.obstacles is not None:
+            out.update(self.obstacle_summary())
         return out
+
+    def obstacle_summary(self) -> dict:
+        """The obstacle figures of the summary (only with ``config.obstacles``): episodes with obstacles, with
+        checked obstacles, shares whose straight segment an obstacle blocked and whose goal lay within ``D`` of a
+        checked obstacle (not planned), and whether the moving obstacles' snapshot was checked."""
+        d = self.config.collision_threshold
+        return {
+            "obstacle_episodes": int(sum(p.obstacles > 0 for p in self.plans)),
+            "obstacle_checked_episodes": int(sum(p.checked_obstacles > 0 for p in self.plans)),
+            "obstacle_blocked_share": float(np.mean([p.obstacle_blocked for p in self.plans])),
+            "goal_in_obstacle_share": float(np.mean([p.goal_obstacle_clearance < d for p in self.plans])),
+            "moving_snapshot": self.settings.moving_snapshot,
+        }
 
 
 def planned_within(plans: list[EpisodePlan], time_budget: float) -> dict[str, float]:
@@ -420,4 +577,8 @@ def format_planner(summary: dict) -> str:
         f"{'planner: simplify p95 (ms)':<30}{summary['simplify_ms_p95']:>12.1f}",
         f"{'planner: path median (rad)':<30}{summary['path_length_rad_median']:>12.2f}",
         f"{'planner: path steps median':<30}{summary['path_steps_median']:>12.0f}",
+        *([f"{'planner: obstacle episodes':<30}{summary['obstacle_episodes']:>12d}",
+           f"{'planner: blocked by obstacle':<30}{summary['obstacle_blocked_share']:>12.1%}",
+           f"{'planner: goal in obstacle':<30}{summary['goal_in_obstacle_share']:>12.1%}"]
+          if "obstacle_episodes" in summary else []),
     ])

@@ -46,11 +46,15 @@ from marl_arms.envs.batched_observations import BatchedObserver
 from marl_arms.envs.batched_sampler import EpisodeSampler, check_close_starts
 from marl_arms.envs.batched_shield import BatchedShield, check_training_filter
 from marl_arms.envs.costs import near_collision
+from marl_arms.envs.obstacle_episode import ObstaclePaths
+from marl_arms.envs.obstacle_scenarios import sample_episode_obstacles
+from marl_arms.envs.obstacle_views import obstacle_observations, obstacle_state, slot_contacts
 from marl_arms.envs.rewards import RewardTerms, StepQuantities
 from marl_arms.envs.simulator import Episode
 from marl_arms.robot.dynamics import step_costs, step_torques
 from marl_arms.robot.geometry import COLLISION_BACKENDS, DualArmGeometry, check_backend
 from marl_arms.robot.kinematics import NUM_JOINTS
+from marl_arms.robot.obstacle_distance import link_obstacle_contacts, link_segments
 from marl_arms.robot.orientation import rotation_error
 from marl_arms.robot.torch_dynamics import TorchDualArmDynamics
 from marl_arms.robot.torch_fk import TorchDualArmFK
@@ -182,6 +186,10 @@ class BatchedDualArmEnv:
         self.dynamics = TorchDualArmDynamics(self.base_poses, dtype=self.dtype, device=self.device) \
             if c.dynamics_infos or self.rewards.needs_torques else None
         """The torch twin of the inverse dynamics, when ``dynamics_infos`` or a torque reward term asks."""
+        self.scenario = c.scenario()
+        """The obstacle scenario (None without obstacles)."""
+        self._base_rot = torch.as_tensor(self.base_poses[:, :3, :3], dtype=self.dtype, device=self.device)
+        self._base_pos = torch.as_tensor(self.base_poses[:, :3, 3], dtype=self.dtype, device=self.device)
 
     def _allocate_state(self) -> None:
         """The episode state, batch last (joint or xyz first): elementwise ops and reductions stay contiguous."""
@@ -199,9 +207,43 @@ class BatchedDualArmEnv:
         """Signed inter-arm clearance at the current configurations (m). Shape: (N,)."""
         self._self_d = torch.zeros(2, n, **kw)
         self._sep = torch.zeros(3, n, **kw)  # separation direction, arm 0 -> arm 1
+        self._allocate_obstacles()
         self._pose = c.target == "pose"
         self._target_rot = torch.zeros(self._num_targets, n, 2, 3, 3, **kw) if self._pose else None
         self._hand_rot = torch.zeros(n, 2, 3, 3, **kw) if self._pose else None
+
+    def _allocate_obstacles(self) -> None:
+        """Every env's obstacle paths and the per-step obstacle contacts (nothing without obstacles)."""
+        self.obstacle_paths: ObstaclePaths | None = None
+        """The obstacles of each env's episode at every step (None without obstacles)."""
+        self.obstacle_clearance = torch.full((self.num_envs, 2), float("inf"), dtype=self.dtype, device=self.device)
+        """Each arm's clearance to the obstacles at the current step (m; +inf without obstacles). Shape: (N, 2)."""
+        if self.scenario is None:
+            return
+        s, n, kw = self.scenario, self.config.num_obstacles, {"dtype": self.dtype, "device": self.device}
+        steps, kinds = self.config.max_steps + 1, s.static_kinds + s.moving_kinds
+        moving = torch.tensor([False] * len(s.static_kinds) + [True] * len(s.moving_kinds), device=self.device)
+        self.obstacle_paths = ObstaclePaths(kinds, torch.zeros(self.num_envs, steps, n, 3, **kw),
+                                            torch.zeros(self.num_envs, steps, n, 3, **kw),
+                                            torch.ones(self.num_envs, n, **kw),
+                                            torch.zeros(self.num_envs, steps, n, 3, **kw), moving)
+        self._obstacle_slots = torch.zeros(self.num_envs, 2, n, **kw)  # per arm and slot clearance
+        self._obstacle_vector = torch.zeros(self.num_envs, 2, n, 3, **kw)
+
+    def _obstacle_contacts(self, q: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per arm and slot, the clearance and nearest-point vector at joints ``q`` (7, 2, B) and steps ``t`` (B,)
+        of all envs (:func:`~marl_arms.envs.obstacle_views.slot_contacts`): (B, 2, n) and (B, 2, n, 3)."""
+        starts, ends = link_segments(self.fk, q.permute(2, 1, 0))
+        c = link_obstacle_contacts(starts, ends, self.config.link_radii, self.obstacle_paths.at(t))
+        return slot_contacts(c.distance, c.link_points, c.obstacle_points)
+
+    def _write_obstacles(self, env_ids: torch.Tensor, paths: ObstaclePaths) -> None:
+        """Writes new episodes' obstacle paths into rows ``env_ids``."""
+        p = self.obstacle_paths
+        fields = ("starts", "ends", "radii", "velocities")
+        for name in fields:
+            object.__setattr__(p, name, _writable(getattr(p, name)))
+            getattr(p, name)[env_ids] = getattr(paths, name).to(self.device, self.dtype)
 
     @property
     def q(self) -> torch.Tensor:
@@ -248,7 +290,18 @@ class BatchedDualArmEnv:
     def reset_envs(self, env_ids: torch.Tensor) -> None:
         """Samples new collision-free episodes for the envs ``env_ids`` (shape (k,), long)."""
         if len(env_ids):
-            self._start(env_ids, *self.sampler.sample(len(env_ids)))
+            q0, targets, target_q = self.sampler.sample(len(env_ids))
+            self._start(env_ids, q0, targets, target_q, self._draw_obstacles(q0, target_q[:, 0]))
+
+    def _draw_obstacles(self, q0: torch.Tensor, target_q: torch.Tensor) -> ObstaclePaths | None:
+        """The scenario's obstacles for episodes from ``q0`` to ``target_q`` ((k, 2, 7) each), drawn from the
+        sampler's generator; None without obstacles."""
+        if self.scenario is None:
+            return None
+        c = self.config
+        drawn = sample_episode_obstacles(self.sampler.generator, self.scenario, self.fk, c.link_radii,
+                                         c.collision_threshold, q0, target_q, c.max_steps * c.dt, c.max_joint_speed)
+        return ObstaclePaths.from_scenario(drawn, c.max_steps, c.dt)
 
     def reset_to(self, episodes: Sequence[Episode], env_ids: torch.Tensor | Sequence[int] | None = None) -> None:
         """Starts given episodes (as the ParallelEnv's ``reset(options={"episode": ...})``).
@@ -262,16 +315,35 @@ class BatchedDualArmEnv:
             raise ValueError(f"need one episode per env id: got {len(episodes)} episodes for {len(ids)} env ids")
         q0 = np.stack([np.asarray(e.q0, dtype=np.float64) for e in episodes])
         target_q = np.stack([np.asarray(e.target_q, dtype=np.float64) for e in episodes])
-        self.set_episodes(ids, torch.as_tensor(q0), torch.as_tensor(target_q))
+        self.set_episodes(ids, torch.as_tensor(q0), torch.as_tensor(target_q), self._episode_obstacles(episodes))
 
-    def set_episodes(self, env_ids: torch.Tensor, q0: torch.Tensor, target_q: torch.Tensor) -> None:
+    def _episode_obstacles(self, episodes: Sequence[Episode]) -> ObstaclePaths | None:
+        """The episodes' obstacles stacked; raises ``ValueError`` when they do not fit the config."""
+        if self.scenario is None:
+            if any(e.obstacles is not None for e in episodes):
+                raise ValueError("episodes have obstacles but the env has none configured (env.obstacles is null)")
+            return None
+        kinds, steps = self.obstacle_paths.kinds, self.config.max_steps + 1
+        for k, e in enumerate(episodes):
+            if e.obstacles is None or tuple(e.obstacles.kinds) != kinds or e.obstacles.num_steps != steps:
+                got = None if e.obstacles is None else f"{list(e.obstacles.kinds)} over {e.obstacles.num_steps}"
+                raise ValueError(f"episode {k} needs obstacles with the slot kinds {list(kinds)} over {steps} steps, "
+                                 f"got {got}")
+        return ObstaclePaths.stack([e.obstacles for e in episodes], self.dtype, self.device)
+
+    def set_episodes(self, env_ids: torch.Tensor, q0: torch.Tensor, target_q: torch.Tensor,
+                     obstacles: ObstaclePaths | None = None) -> None:
         """Starts episodes from start configurations and target-generating joint trajectories.
 
         Args:
             env_ids: The envs to start. Shape: (k,).
             q0: Start joint angles (rad). Shape: (k, 2, 7).
             target_q: Joint angles generating the target of each step. Shape: (k, max_steps + 1, 2, 7).
+            obstacles: The episodes' obstacles (required with ``obstacles`` configured; None draws none).
         """
+        if (obstacles is None) != (self.scenario is None):
+            raise ValueError("set_episodes needs the episodes' obstacles exactly when the env has obstacles "
+                             f"configured ({'none' if self.scenario is None else self.obstacle_paths.kinds})")
         k, steps = len(env_ids), self.config.max_steps + 1
         if tuple(q0.shape) != (k, 2, NUM_JOINTS) or tuple(target_q.shape) != (k, steps, 2, NUM_JOINTS):
             raise ValueError(f"need q0 of shape {(k, 2, NUM_JOINTS)} and target_q of shape "
@@ -279,12 +351,13 @@ class BatchedDualArmEnv:
         target_q = target_q.to(self.device, self.dtype)[:, : self._num_targets]
         ee, _, _, _ = self._geometry(target_q.reshape(-1, 2, NUM_JOINTS).permute(2, 1, 0))
         targets = ee.reshape(3, 2, k, self._num_targets).permute(0, 1, 3, 2)
-        self._start(env_ids.to(self.device), q0.to(self.device, self.dtype), targets, target_q)
+        self._start(env_ids.to(self.device), q0.to(self.device, self.dtype), targets, target_q, obstacles)
 
-    def _start(self, env_ids: torch.Tensor, q0: torch.Tensor, targets: torch.Tensor, target_q: torch.Tensor
-               ) -> None:
-        """Writes new episodes into rows ``env_ids``: ``q0`` (k, 2, 7), ``targets`` (3, 2, S, k), and their
-        generating joint angles ``target_q`` (k, S, 2, 7) (the target rotations of ``target: pose``)."""
+    def _start(self, env_ids: torch.Tensor, q0: torch.Tensor, targets: torch.Tensor, target_q: torch.Tensor,
+               obstacles: ObstaclePaths | None = None) -> None:
+        """Writes new episodes into rows ``env_ids``: ``q0`` (k, 2, 7), ``targets`` (3, 2, S, k), their
+        generating joint angles ``target_q`` (k, S, 2, 7) (the target rotations of ``target: pose``) and their
+        obstacles."""
         if self._pose:
             self._target_rot, self._hand_rot = _writable(self._target_rot), _writable(self._hand_rot)
             k, steps = target_q.shape[:2]
@@ -303,6 +376,14 @@ class BatchedDualArmEnv:
         ee, clearance, self_d, sep = self._geometry(q0)
         self._ee[:, :, env_ids], self.clearance[env_ids], self._self_d[:, env_ids] = ee, clearance, self_d
         self._sep[:, env_ids] = sep
+        if obstacles is not None:
+            self._write_obstacles(env_ids, obstacles)
+            self._update_obstacles(*self._obstacle_contacts(self._q, self.t))
+
+    def _update_obstacles(self, slots: torch.Tensor, vector: torch.Tensor) -> None:
+        """Stores the per-slot obstacle contacts of all envs and each arm's obstacle clearance."""
+        self._obstacle_slots, self._obstacle_vector = slots, vector
+        self.obstacle_clearance = slots.amin(-1)
 
     # ------------------------------------------------------------------ transition
     def check_actions(self, actions: torch.Tensor | np.ndarray) -> torch.Tensor:
@@ -339,6 +420,10 @@ class BatchedDualArmEnv:
                                     joint_velocity=dq / dt, dt=dt)
         if self.dynamics is not None:
             quantities.torque = step_torques(self.dynamics, self.q, self._joint_velocity.permute(2, 1, 0), dq / dt, dt)
+        contacts = None
+        if self.scenario is not None:
+            contacts = self._obstacle_contacts(q, t)
+            quantities.obstacle_clearance = contacts[0].amin(-1)
         hand_rot = orient = None
         if self._pose:
             hand_rot = self.fk.hand_rotation(q.permute(2, 1, 0))
@@ -346,7 +431,8 @@ class BatchedDualArmEnv:
             orient = (error * error).sum(-1).sqrt()  # (N, 2)
             quantities.orient_error = orient
         reward, terms = self.rewards(quantities)
-        return q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped, hand_rot, orient, quantities.torque
+        return (q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped, hand_rot, orient,
+                quantities.torque, contacts)
 
     def filter_actions(self, actions: torch.Tensor, margin: float | torch.Tensor | None = None
                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -380,17 +466,23 @@ class BatchedDualArmEnv:
             actions, slowdown, _ = self.filter_actions(actions)
         previous_q = self._q
         (self._q, self.t, self._ee, self.clearance, self._self_d, self._sep, pos_error, reward, terms, clipped,
-         hand_rot, orient, torque) = self._transition_fn(actions)
+         hand_rot, orient, torque, contacts) = self._transition_fn(actions)
+        obstacles = contacts is not None
+        if obstacles:
+            self._update_obstacles(*contacts)
         if self._joint_velocity is not None:
             self._joint_velocity = (self._q - previous_q) / self.config.dt
         truncated = self.t >= self.max_steps
         info = {"pos_error": pos_error, "clearance": self.clearance,
                 "cost": near_collision(self.clearance, self._self_d.T, self.config.collision_threshold,
-                                       self.config.cost_margin),
+                                       self.config.cost_margin, self.obstacle_clearance if obstacles else None),
                 "collision": self.clearance < self.config.collision_threshold, "self_distance": self._self_d.T,
                 "joints_clipped": clipped.T, "reward_terms": dict(zip(self.rewards.names, terms))}
         if self._pose:
             self._hand_rot, info["orient_error"] = hand_rot, orient
+        if obstacles:
+            info["obstacle_clearance"] = self.obstacle_clearance
+            info["obstacle_collision"] = self.obstacle_clearance < self.config.collision_threshold
         if self.config.dynamics_infos:
             info["joint_torque"] = torque
             info["energy_j"], info["effort"], info["peak_torque_share"] = step_costs(
@@ -415,6 +507,9 @@ class BatchedDualArmEnv:
             v.clone() for v in (self._ee, self.clearance, self._self_d, self._sep))
         if self._pose:
             self._hand_rot = self._hand_rot.clone()
+        if self.scenario is not None:
+            self._obstacle_slots, self._obstacle_vector = self._obstacle_slots.clone(), self._obstacle_vector.clone()
+            self.obstacle_clearance = self.obstacle_clearance.clone()
         self.reset_envs(done_ids)
 
     # ------------------------------------------------------------------ views
@@ -441,13 +536,21 @@ class BatchedDualArmEnv:
 
     def state(self) -> torch.Tensor:
         """The global state of each env (the ParallelEnv's layout). Shape: (N, 37)."""
-        return self._state_feature_first().T
+        return self.observe()[1]
 
     def observe(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(observations (N, 2, 38), state (N, 37))`` (the longer layouts of ``target: pose`` and
-        ``observe_joint_motion``: see the env card; :meth:`BatchedObserver.observations`)."""
+        """``(observations (N, 2, 38), state (N, 37))`` (the longer layouts of ``target: pose``,
+        ``observe_joint_motion`` and obstacles: see the env card; :meth:`BatchedObserver.observations`)."""
         s = self._state_feature_first()
-        return self.observer.observations(s), s.T
+        obs, state = self.observer.observations(s), s.T
+        if self.scenario is None:
+            return obs, state
+        p, rows, t = self.obstacle_paths, self._rows, self.t
+        starts, ends, velocities = p.starts[rows, t], p.ends[rows, t], p.velocities[rows, t]
+        views = (obstacle_state(starts, ends, p.radii, velocities, self._obstacle_slots),
+                 obstacle_observations(self._base_rot, self._base_pos, starts, ends, p.radii, velocities,
+                                       self._obstacle_slots, self._obstacle_vector))
+        return torch.cat([obs, views[1]], -1), torch.cat([state, views[0]], -1)
 
     def observations(self) -> torch.Tensor:
         """Per-agent observations. Shape: (N, 2, 38)."""

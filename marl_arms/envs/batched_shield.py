@@ -4,6 +4,9 @@ Each step's actions pass :func:`marl_arms.safety.safe_motion.safe_step` before t
 :class:`marl_arms.safety.filter.SafetyFilter` makes at evaluation, so no step goes below D. :class:`BatchedShield`
 reads the current state only (nothing is stepped), so it also answers "what would the filter do with these actions"
 (the targets of :meth:`trainers.rsl_rl_env.MultiAgentVecEnv.shield`).
+
+With obstacles, the caller passes each env's obstacles at this step, the moving ones grown by what they can move in
+one step (:func:`marl_arms.safety.obstacle_margin.inflate_moving`), and every arm keeps ``D + margin`` from them too.
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ import torch
 from marl_arms.control.task_space import joint_step_of, task_actions
 from marl_arms.envs.batched_actions import ActionMap
 from marl_arms.robot.geometry import DualArmGeometry
+from marl_arms.robot.obstacles import ObstacleBatch
+from marl_arms.safety.obstacle_margin import ObstacleClearance
 from marl_arms.safety.safe_motion import (
     DEFAULT_LEVELS,
     check_safety_filter,
@@ -45,16 +50,17 @@ class BatchedShield:
 
     Args:
         geometry: The env's geometry (the distances of the candidates).
-        action_map: The env's action semantics.
+        action_map: The env's action semantics (its config's ``link_radii`` are the obstacle distances' links).
         threshold: The collision threshold D (m).
     """
 
     def __init__(self, geometry: DualArmGeometry, action_map: ActionMap, threshold: float) -> None:
         self.geometry, self.action_map, self.threshold = geometry, action_map, threshold
         self._pairs = speed_pairs(DEFAULT_LEVELS)
+        self._link_radii = tuple(action_map.config.link_radii)
 
-    def filter_actions(self, q: torch.Tensor, current: Current, actions: torch.Tensor, margin: float | torch.Tensor
-               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def filter_actions(self, q: torch.Tensor, current: Current, actions: torch.Tensor, margin: float | torch.Tensor,
+                       obstacles: ObstacleBatch | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Joint-space actions slowed per arm where they would come closer than D + margin.
 
         Args:
@@ -62,6 +68,8 @@ class BatchedShield:
             current: The distances at ``q``.
             actions: Validated joint-space actions (``delta`` or ``absolute``). Shape: (N, 2, 7).
             margin: Clearance to keep above D (m), a number or one per env (shape (N,)).
+            obstacles: Each env's obstacles to keep clear (E = N; world frame, the env's dtype), moving ones already
+                grown by ``max_speed · dt``; None: none.
 
         Returns:
             ``(actions, slowdown, changed)`` of shapes (N, 2, 7), (N, 2), (N,): rows the filter left alone
@@ -72,13 +80,15 @@ class BatchedShield:
         q_next, _ = m.next_q(q, actions)
         q_now, step = q.permute(2, 1, 0), (q_next - q).permute(2, 1, 0)
         box = reachable_box(q_now, m.lo.flatten(), m.hi.flatten(), m.joint_mode, m.scale)
+        clearance = None if obstacles is None else ObstacleClearance(self.geometry.fk, self._link_radii, obstacles)
         q_next, alpha, changed = safe_step(q_now, step, current, lambda x: self.geometry(x)[1:], self._pairs, box,
-                                           self.threshold, margin)
+                                           self.threshold, margin, clearance)
         new = m.as_actions(q_now, q_next)
         return torch.where(changed[:, None, None], new.clamp(-1.0, 1.0), actions), 1.0 - alpha, changed
 
     def shield_actions(self, q: torch.Tensor, current: Current, actions: torch.Tensor, margin: float,
-               fast_margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                       fast_margin: float | None = None, obstacles: ObstacleBatch | None = None
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`filter_actions` in the env's own action space.
 
         Joint-space actions go to the filter as they are. Task-space actions are mapped to the joint steps they ask
@@ -94,6 +104,7 @@ class BatchedShield:
             fast_margin: The clearance to keep at full speed (m): the margin then grows from ``margin`` for an env
                 whose arms stand still to ``fast_margin`` for one that asks for full speed on some joint
                 (:func:`marl_arms.safety.safe_motion.speed_margin`); None: ``margin`` at every speed.
+            obstacles: See :meth:`filter_actions`.
 
         Returns:
             ``(actions (N, 2, 7), changed (N,))``: rows the filter left alone hold the input actions.
@@ -105,10 +116,10 @@ class BatchedShield:
                                  "positions: use action_mode 'delta' or 'task', or fast_margin=None")
             margin = speed_margin(actions, margin, fast_margin)
         if not m.task_mode:
-            safe, _, changed = self.filter_actions(q, current, actions, margin)
+            safe, _, changed = self.filter_actions(q, current, actions, margin, obstacles)
             return safe, changed
         matrix = m.task_matrix(q.permute(2, 1, 0))
-        safe, _, changed = self.filter_actions(q, current, joint_step_of(matrix, actions, m.scale), margin)
+        safe, _, changed = self.filter_actions(q, current, joint_step_of(matrix, actions, m.scale), margin, obstacles)
         back = task_actions(matrix, safe, m.scale)
         back = back / back.abs().amax(-1, keepdim=True).clamp_min(1.0)
         return torch.where(changed[:, None, None], back, actions), changed

@@ -18,14 +18,16 @@ from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER
 
 KERNEL_IDS = {"position_error_l2": 0, "position_error_tanh": 1, "motion_l1": 2, "collision": 3,
               "clearance_hinge": 4, "self_collision": 5, "clearance_barrier": 6, "orientation_error": 7,
-              "orientation_error_tanh": 8, "joint_pos_limits": 9}
+              "orientation_error_tanh": 8, "joint_pos_limits": 9, "obstacle_collision": 10,
+              "obstacle_clearance_hinge": 11}
 PARAM_NAMES = {"position_error_tanh": "std", "clearance_hinge": "margin", "clearance_barrier": "rate",
-               "orientation_error_tanh": "std", "joint_pos_limits": "margin"}
+               "orientation_error_tanh": "std", "joint_pos_limits": "margin",
+               "obstacle_clearance_hinge": "margin"}
 
 
 @numba.njit(cache=True)
 def _reward_kernel(ids, weights, params, pos_error, dq, clearance, prev_clearance, self_distance, threshold,
-                   orient_error, q, lower, upper, values, total):  # pragma: no cover - compiled
+                   orient_error, q, obstacle_clearance, lower, upper, values, total):  # pragma: no cover - compiled
     total[:] = 0.0
     for k in range(ids.shape[0]):
         for arm in range(2):
@@ -53,6 +55,11 @@ def _reward_kernel(ids, weights, params, pos_error, dq, clearance, prev_clearanc
                     below = lower[j] + params[k] - q[arm, j]
                     above = q[arm, j] - (upper[j] - params[k])
                     v += (below if below > 0.0 else 0.0) + (above if above > 0.0 else 0.0)
+            elif term == 10:
+                v = 1.0 if obstacle_clearance[arm] < threshold else 0.0
+            elif term == 11:
+                gap = (threshold + params[k]) - obstacle_clearance[arm]
+                v = gap if gap > 0.0 else 0.0
             elif term == 6:
                 violation = (1.0 - params[k]) * (prev_clearance - threshold) - (clearance - threshold)
                 v = violation if violation > 0.0 else 0.0
@@ -66,6 +73,8 @@ ZERO_ORIENT = np.zeros(2)
 """The orientation error with position targets."""
 NO_Q = np.zeros((2, 7))
 """Joint angles for callers whose terms do not read them."""
+NO_OBSTACLES = np.full(2, np.inf)
+"""The obstacle clearance without obstacles."""
 
 
 class CompiledRewardTerms:
@@ -89,9 +98,10 @@ class CompiledRewardTerms:
 
     def __call__(self, pos_error: np.ndarray, dq: np.ndarray, clearance: float, prev_clearance: float,
                  self_distance: np.ndarray, threshold: float, orient_error: np.ndarray = ZERO_ORIENT,
-                 q: np.ndarray = NO_Q) -> tuple[np.ndarray, np.ndarray]:
-        """``(reward (2,), weighted value of each term (K, 2))`` for one environment (``q``: joint angles, (2, 7))."""
+                 q: np.ndarray = NO_Q, obstacle_clearance: np.ndarray = NO_OBSTACLES) -> tuple[np.ndarray, np.ndarray]:
+        """``(reward (2,), weighted value of each term (K, 2))`` for one environment (``q``: joint angles, (2, 7);
+        ``obstacle_clearance``: each arm's, (2,))."""
         values, total = np.empty((len(self._ids), 2)), np.empty(2)
         _reward_kernel(self._ids, self._weights, self._params, pos_error, dq, clearance, prev_clearance, self_distance,
-                       threshold, orient_error, q, JOINT_LOWER, JOINT_UPPER, values, total)
+                       threshold, orient_error, q, obstacle_clearance, JOINT_LOWER, JOINT_UPPER, values, total)
         return total, values

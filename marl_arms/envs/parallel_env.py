@@ -138,6 +138,7 @@ from marl_arms.envs.simulator import (
     Episode,
     joint_motion_slots,
     observation_dim,
+    obstacle_slots,
     state_dim,
 )
 from marl_arms.robot.dynamics import step_costs
@@ -173,6 +174,7 @@ def _observation_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
         low[OBS_DIM:OBS_DIM + 3], high[OBS_DIM:OBS_DIM + 3] = -math.pi, math.pi  # rotation error
         low[OBS_DIM + 3:OBS_DIM + POSE_SLOTS], high[OBS_DIM + 3:OBS_DIM + POSE_SLOTS] = -1.0, 1.0
     _bound_joint_motion(config, joint_motion_slots(config)[0], low, high)
+    _bound_obstacles(config, obstacle_slots(config)[0], low, high)
     return low, high
 
 
@@ -184,7 +186,16 @@ def _state_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     if config.target == "pose":
         low[STATE_DIM:STATE_DIM + POSE_SLOTS], high[STATE_DIM:STATE_DIM + POSE_SLOTS] = -math.pi, math.pi
     _bound_joint_motion(config, joint_motion_slots(config)[1], low, high)
+    _bound_obstacles(config, obstacle_slots(config)[1], low, high)
     return low, high
+
+
+def _bound_obstacles(config: EnvConfig, start: int, low: np.ndarray, high: np.ndarray) -> None:
+    """Widens the obstacle slots from ``start`` on by the farthest a moving obstacle can travel in an episode."""
+    scenario = config.scenario()
+    if scenario is not None:
+        bound = POS_BOUND + scenario.max_speed * config.max_steps * config.dt
+        low[start:], high[start:] = -bound, bound
 
 
 def _bound_joint_motion(config: EnvConfig, start: int, low: np.ndarray, high: np.ndarray) -> None:
@@ -292,7 +303,7 @@ class DualArmParallelEnv(ParallelEnv):
         if q0.shape != (2, NUM_JOINTS) or target_q.shape != shape:
             raise ValueError(f"episode needs q0 of shape (2, 7) and target_q of shape {shape}, "
                              f"got {q0.shape} and {target_q.shape}")
-        return Episode(q0, target_q)
+        return Episode(q0, target_q, episode.obstacles)
 
     def step(self, actions: dict[str, np.ndarray]):
         """Steps both arms; see the module docstring for the returned dicts."""
@@ -322,7 +333,9 @@ class DualArmParallelEnv(ParallelEnv):
         names = sim.rewards.names
         per_agent = terms.T.tolist() if terms is not None else [[0.0] * len(names)] * 2
         success = self.config.success_threshold
-        cost = float(near_collision(np.float64(clearance), sim.self_distance, d, self.config.cost_margin))
+        obstacles = sim.obstacles is not None
+        cost = float(near_collision(np.float64(clearance), sim.self_distance, d, self.config.cost_margin,
+                                    sim.obstacle_clearance if obstacles else None))
         dynamics = self._dynamics_infos() if self.config.dynamics_infos else None
         return {
             agent: {
@@ -334,6 +347,8 @@ class DualArmParallelEnv(ParallelEnv):
                 **({"target_rot": sim.target_rot[sim.t][i].copy(), "orient_error": float(sim.orient_error[i])}
                    if self.config.target == "pose" else {}),
                 **(dynamics[i] if dynamics else {}),
+                **({"obstacle_clearance": float(sim.obstacle_clearance[i]),
+                    "obstacle_collision": bool(sim.obstacle_clearance[i] < d)} if obstacles else {}),
             }
             for i, agent in enumerate(self.possible_agents)
         }

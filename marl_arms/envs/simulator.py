@@ -45,8 +45,12 @@ from marl_arms.envs.layout_spec import (  # noqa: F401 - the slots this module d
     near_contact,
     observation_dim,
     observation_map,
+    obstacle_slots,
     state_dim,
 )
+from marl_arms.envs.obstacle_episode import ObstaclePath, ObstaclePaths
+from marl_arms.envs.obstacle_scenarios import sample_episode_obstacles
+from marl_arms.envs.obstacle_views import obstacle_observations, obstacle_state, slot_contacts
 from marl_arms.envs.rewards import RewardTerms, StepQuantities
 from marl_arms.envs.tasks import (
     mid_plane,
@@ -60,7 +64,9 @@ from marl_arms.robot.collision import CoalCollisionChecker
 from marl_arms.robot.dynamics import DualArmDynamics, step_torques
 from marl_arms.robot.fast_fk import DualArmFK
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
+from marl_arms.robot.obstacle_distance import CoalObstacleChecker
 from marl_arms.robot.orientation import rotation_error
+from marl_arms.robot.torch_fk import TorchDualArmFK
 
 SIDE_BATCH = 64
 """Configurations one round of the per-arm side sampling of the ``cross`` task draws."""
@@ -128,10 +134,13 @@ class Episode:
         q0: Start joint angles of both arms (rad). Shape: (2, 7).
         target_q: Joint angles generating the target of each step ``t = 0..max_steps``; the target to reach at step
             ``t`` is ``FK(target_q[t])``. Shape: (max_steps + 1, 2, 7).
+        obstacles: The obstacles of each step (with ``obstacles`` configured).
     """
 
     q0: np.ndarray
     target_q: np.ndarray
+    obstacles: ObstaclePath | None = None
+    """The episode's obstacles at every step (an env with ``obstacles`` configured; None without)."""
 
 
 @dataclass
@@ -193,6 +202,22 @@ class DualArmSim:
         self.orient_error = np.zeros(2)
         """Geodesic angle of each hand to its target rotation (rad; zeros with position targets). Shape: (2,)."""
         self._mid_plane = mid_plane(self.base_poses)
+        self._init_obstacles()
+
+    def _init_obstacles(self) -> None:
+        """The obstacle scenario, coal's link-obstacle checker and the per-step obstacle quantities."""
+        self.scenario = self.config.scenario()
+        self.obstacles: ObstaclePath | None = None
+        """The current episode's obstacles at every step (None without obstacles)."""
+        self.obstacle_clearance = np.full(2, np.inf)
+        """Each arm's clearance to the obstacles (m; +inf without obstacles). Shape: (2,)."""
+        if self.scenario is None:
+            return
+        self.obstacle_checker = CoalObstacleChecker(self.config.link_radii)
+        self._sampling_fk = TorchDualArmFK(self.base_poses, torch.float64, "cpu")
+        self._obstacle_clearance, self._obstacle_vector = np.zeros((2, 0)), np.zeros((2, 0, 3))
+        rotations = self.base_poses[:, :3, :3]
+        self._base_rot, self._base_pos = rotations.copy(), self.base_poses[:, :3, 3].copy()
 
     # ------------------------------------------------------------------ distances
     def geometry(self, q: np.ndarray) -> tuple[float, float, float]:
@@ -206,10 +231,21 @@ class DualArmSim:
         self.checker.set_poses(self.fk.rotations, self.fk.centres)
 
     def _measure(self, q: np.ndarray) -> None:
-        """Moves the arms to ``q`` (shape (2, 7)) and stores the clearance, self distances and separation direction."""
+        """Moves the arms to ``q`` (shape (2, 7)) and stores the clearance, self distances and separation direction,
+        and with obstacles (at step :attr:`t`) each arm's obstacle clearance and nearest points."""
         self._place(q)
         self.clearance, s0, s1, self.separation = self.checker.clearance_self_and_direction()
         self.self_distance = np.array([s0, s1])
+        if self.obstacles is not None:
+            self._measure_obstacles()
+
+    def _measure_obstacles(self) -> None:
+        """coal's contacts of the links (placed) with the obstacles at step :attr:`t`."""
+        if self.obstacles.moving.any():
+            self.obstacle_checker.move_obstacles(self.obstacles.centres(self.t))
+        distance, _, link_points, obstacle_points = self.obstacle_checker.contacts(self.fk.frames)
+        self._obstacle_clearance, self._obstacle_vector = slot_contacts(distance, link_points, obstacle_points)
+        self.obstacle_clearance = self._obstacle_clearance.min(-1)
 
     def configuration_is_free(self, q: np.ndarray) -> bool:
         """True when ``q`` (shape (2, 7)) has clearance and both self distances >= D."""
@@ -256,7 +292,8 @@ class DualArmSim:
                 draw_target, draw_start = (lambda: self._draw_sided(rng, True)), (lambda: self._draw_sided(rng, False))
             target = self._sample_free(rng, draw_target)
             q0 = self._sample_free(rng, draw_start)
-            return Episode(q0, np.repeat(target[None], c.max_steps + 1, axis=0))
+            target_q = np.repeat(target[None], c.max_steps + 1, axis=0)
+            return Episode(q0, target_q, self._sample_obstacles(rng, q0, target))
         times = np.arange(c.max_steps + 1) * c.dt
         peak = c.track_speed_fraction * c.max_joint_speed
 
@@ -267,9 +304,41 @@ class DualArmSim:
         target_q = self._sample_free(rng, draw)
         return Episode(target_q[0].copy(), target_q)
 
+    def _sample_obstacles(self, rng: np.random.Generator, q0: np.ndarray, target: np.ndarray) -> ObstaclePath | None:
+        """The scenario's obstacles for an episode from ``q0`` to ``target`` (both (2, 7)), drawn by
+        :func:`~marl_arms.envs.obstacle_scenarios.sample_episode_obstacles` from a torch generator seeded by ``rng``."""
+        if self.scenario is None:
+            return None
+        c = self.config
+        generator = torch.Generator().manual_seed(int(rng.integers(2**62)))
+        q0, target = torch.as_tensor(q0)[None], torch.as_tensor(target)[None]
+        drawn = sample_episode_obstacles(generator, self.scenario, self._sampling_fk, c.link_radii,
+                                         c.collision_threshold, q0, target, c.max_steps * c.dt, c.max_joint_speed)
+        return ObstaclePaths.from_scenario(drawn, c.max_steps, c.dt).episode(0)
+
+    def check_episode_obstacles(self, episode: Episode) -> None:
+        """Raises ``ValueError`` when ``episode``'s obstacles do not fit the config (missing, unexpected, other slot
+        kinds or length)."""
+        if self.scenario is None:
+            if episode.obstacles is not None:
+                raise ValueError("episode has obstacles but the env has none configured (env.obstacles is null)")
+            return
+        kinds = self.scenario.static_kinds + self.scenario.moving_kinds
+        path = episode.obstacles
+        if path is None:
+            raise ValueError(f"the env draws obstacles {list(kinds)}: the episode needs its obstacles "
+                             f"(Episode.obstacles), got None")
+        if tuple(path.kinds) != kinds or path.num_steps != self.config.max_steps + 1:
+            raise ValueError(f"episode obstacles must have the slot kinds {list(kinds)} over "
+                             f"{self.config.max_steps + 1} steps, got {list(path.kinds)} over {path.num_steps}")
+
     def reset(self, episode: Episode) -> None:
         """Starts ``episode``."""
+        self.check_episode_obstacles(episode)
         self.episode = episode
+        self.obstacles = episode.obstacles
+        if self.obstacles is not None:
+            self.obstacle_checker.set_obstacles(self.obstacles.at(0))
         self.t = 0
         self.q = np.array(episode.q0, dtype=np.float64)
         self.joint_velocity = np.zeros((2, NUM_JOINTS))
@@ -325,11 +394,12 @@ class DualArmSim:
         d = self.config.collision_threshold
         if self._compiled_rewards is not None:
             return self._compiled_rewards(pos_error, dq, self.clearance, prev_clearance, self.self_distance, d,
-                                          orient_error, self.q)
+                                          orient_error, self.q, self.obstacle_clearance)
         self._clearance2.fill(self.clearance)
         quantities = StepQuantities(pos_error, dq, self._clearance2, np.full(2, prev_clearance), self.self_distance, d,
                                     orient_error, self.q, self.joint_velocity,
-                                    self.torque if self.dynamics is not None else None, self.config.dt)
+                                    self.torque if self.dynamics is not None else None, self.config.dt,
+                                    self.obstacle_clearance if self.obstacles is not None else None)
         reward, terms = self.rewards(quantities)
         return reward, np.array(terms).reshape(len(terms), 2)
 
@@ -349,6 +419,10 @@ class DualArmSim:
         if self.config.observe_joint_motion:
             start = joint_motion_slots(self.config)[1]
             self._state[start:start + JOINT_MOTION_SLOTS] = self.joint_velocity.reshape(-1)
+        if self.obstacles is not None:
+            p, t = self.obstacles, self.t
+            self._state[obstacle_slots(self.config)[1]:] = obstacle_state(p.starts[t], p.ends[t], p.radii,
+                                                                          p.velocities[t], self._obstacle_clearance)
         return self.pos_error
 
     # ------------------------------------------------------------------ views
@@ -375,6 +449,11 @@ class DualArmSim:
             obs_start, state_start = joint_motion_slots(self.config)
             velocity = self._state[state_start:state_start + JOINT_MOTION_SLOTS].reshape(2, NUM_JOINTS)
             out[:, obs_start:obs_start + JOINT_MOTION_SLOTS] = np.concatenate([velocity, velocity[::-1]], 1)
+        if self.obstacles is not None:
+            p, t = self.obstacles, self.t
+            out[:, obstacle_slots(self.config)[0]:] = obstacle_observations(
+                self._base_rot, self._base_pos, p.starts[t], p.ends[t], p.radii, p.velocities[t],
+                self._obstacle_clearance, self._obstacle_vector)
         return out
 
     def _to_base(self, world: np.ndarray) -> np.ndarray:

@@ -37,6 +37,7 @@ from marl_arms.evaluation.episodes import (
     concat_records,
     new_record,
     record_effort,
+    record_obstacles,
     summarise,
 )
 from marl_arms.evaluation.metrics import binomial_upper_bound, paper_accuracy
@@ -74,6 +75,8 @@ def _record_step(rec: EpisodeRecord, info: dict, q: torch.Tensor, ee: torch.Tens
     rec.clips += _numpy(info["joints_clipped"])
     rec.motion += np.abs(_numpy(q) - rec.last_q).sum(-1)
     _record_distances(rec, info["clearance"], info["self_distance"], d)
+    if "obstacle_clearance" in info:
+        record_obstacles(rec, _numpy(info["obstacle_clearance"]), d)
 
 
 def twin_torques(base_poses: np.ndarray, dynamics: DynamicsConfig | None = None) -> Torques:
@@ -121,6 +124,7 @@ def record_episodes(controller: Controller, env: BatchedDualArmEnv, dynamics: Dy
     rec = new_record(env.num_envs)
     rec.last_q = _numpy(env.q)
     _record_distances(rec, env.clearance, env.self_distance, d)
+    record_obstacles(rec, _numpy(env.obstacle_clearance), d)
     for t, info, q, ee, target in play(controller, env):
         _record_step(rec, info, q, ee, target, origins, t, d)
         record_effort(rec, _numpy(q), torques, t, dt, limits)
@@ -177,6 +181,9 @@ def evaluate_batched(controller: Controller, config: EnvConfig, episodes: int = 
     metrics = summarise(rec, config)
     counts = {"collision": rec.collided, "self_collision": rec.self_collided.any(-1),
               "contact": rec.collided | rec.self_collided.any(-1)}
+    if config.obstacles is not None:  # "contact" then counts contacts of any kind
+        counts["obstacle_collision"] = rec.obstacle_collided.any(-1)
+        counts["contact"] = counts["contact"] | counts["obstacle_collision"]
     for what, happened in counts.items():
         events = int(happened.sum())
         metrics[f"{what}_episodes"] = events

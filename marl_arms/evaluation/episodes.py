@@ -64,6 +64,10 @@ class EpisodeRecord:
     """Steps with some joint of either arm over its torque limit. Shape: (E,)."""
     time_to_rest: np.ndarray
     """The last step in which the arm moved (0: it never did; :func:`marl_arms.evaluation.effort.time_to_rest`)."""
+    obstacle_collided: np.ndarray
+    """Whether the arm came closer than D to an obstacle (False without obstacles)."""
+    min_obstacle_clearance: np.ndarray
+    """The arm's smallest clearance to the obstacles (m; +inf without obstacles)."""
 
 
 def new_record(n: int) -> EpisodeRecord:
@@ -74,7 +78,8 @@ def new_record(n: int) -> EpisodeRecord:
     return EpisodeRecord(**{f: zeros.copy() for f in per_arm}, steps_to_5mm=np.full((n, 2), np.nan),
                          collided=np.zeros(n, bool), min_clearance=np.full(n, np.inf),
                          self_collided=np.zeros((n, 2), bool), last_q=np.zeros((n, 2, 7)), cost=np.zeros(n),
-                         last_qd=np.zeros((n, 2, 7)), torque_limit_steps_any=np.zeros(n))
+                         last_qd=np.zeros((n, 2, 7)), torque_limit_steps_any=np.zeros(n),
+                         obstacle_collided=np.zeros((n, 2), bool), min_obstacle_clearance=np.full((n, 2), np.inf))
 
 
 def _observe(envs: list[DualArmParallelEnv]) -> tuple[np.ndarray, np.ndarray]:
@@ -119,6 +124,13 @@ def _record_distances(rec: EpisodeRecord, envs: list[DualArmParallelEnv]) -> Non
     rec.min_clearance = np.minimum(rec.min_clearance, clearance)
     rec.collided |= clearance < d
     rec.self_collided |= np.stack([e.sim.self_distance for e in envs]) < d
+    record_obstacles(rec, np.stack([e.sim.obstacle_clearance for e in envs]), d)
+
+
+def record_obstacles(rec: EpisodeRecord, clearance: np.ndarray, d: float) -> None:
+    """Folds one step's obstacle clearance of each arm (E, 2; +inf without obstacles) into the record."""
+    rec.min_obstacle_clearance = np.minimum(rec.min_obstacle_clearance, clearance)
+    rec.obstacle_collided |= clearance < d
 
 
 def _record_step(rec: EpisodeRecord, envs: list[DualArmParallelEnv], infos: list[dict], t: int) -> None:
@@ -231,15 +243,23 @@ def summarise(rec: EpisodeRecord, config: EnvConfig) -> dict:
     out.update(_arm_metrics(rec, both, config.task, config.max_steps, pose))
     out["collision_rate"] = float(rec.collided.mean())
     out["episode_cost_mean"] = float(rec.cost.mean())
-    clean = ~rec.collided & ~rec.self_collided.any(-1)
+    clean = ~rec.collided & ~rec.self_collided.any(-1) & ~rec.obstacle_collided.any(-1)  # no contact of any kind
     out["success_10mm_no_collision_rate"] = float((clean & (rec.final_error <= 0.01).all(-1)).mean())
     out["min_clearance_m"] = float(rec.min_clearance.min())
     out["motion_cost_rad_per_episode"] = float(rec.motion.sum(-1).mean())
     out.update(_effort_metrics(rec, None))
+    obstacles = config.obstacles is not None
+    if obstacles:
+        out["obstacle_collision_rate"] = float(rec.obstacle_collided.any(-1).mean())
+        out["min_obstacle_clearance_m"] = float(rec.min_obstacle_clearance.min())
+        out["any_contact_rate"] = float((~clean).mean())
     out["per_arm"] = {a: _arm_metrics(rec, i, config.task, config.max_steps, pose) for i, a in enumerate(AGENTS)}
     for a, i in zip(AGENTS, range(2)):
         out["per_arm"][a]["motion_cost_rad_per_episode"] = float(rec.motion[:, i].mean())
         out["per_arm"][a].update(_effort_metrics(rec, i))
+        if obstacles:
+            out["per_arm"][a]["obstacle_collision_rate"] = float(rec.obstacle_collided[:, i].mean())
+            out["per_arm"][a]["min_obstacle_clearance_m"] = float(rec.min_obstacle_clearance[:, i].min())
     return out
 
 
@@ -276,6 +296,7 @@ def format_table(metrics: dict) -> str:
         ("steps over a torque limit", "torque_limit_steps_mean", "{:.2f}"),
         ("steps until at rest", "time_to_rest_steps_mean", "{:.1f}"),
         ("paper accuracy (cosine)", "paper_accuracy", "{:.4f}"),
+        ("obstacle collision rate", "obstacle_collision_rate", "{:.2%}"),
     ]
     arms = list(metrics["per_arm"])
     lines = [f"{'metric':<30}{'both':>12}" + "".join(f"{a:>12}" for a in arms)]
@@ -288,6 +309,10 @@ def format_table(metrics: dict) -> str:
     lines.append(f"{'safety cost (steps / episode)':<30}{metrics['episode_cost_mean']:>12.3f}")
     lines.append(f"{'success 10 mm, no collision':<30}{metrics['success_10mm_no_collision_rate']:>12.1%}")
     lines.append(f"{'min clearance (mm)':<30}{metrics['min_clearance_m'] * 1000:>12.1f}")
+    if "obstacle_collision_rate" in metrics:
+        lines.append(f"{'obstacle collision rate':<30}{metrics['obstacle_collision_rate']:>12.2%}")
+        lines.append(f"{'min obstacle clearance (mm)':<30}{metrics['min_obstacle_clearance_m'] * 1000:>12.1f}")
+        lines.append(f"{'any-contact rate (episodes)':<30}{metrics['any_contact_rate']:>12.2%}")
     if "safety_filter_interventions" in metrics:
         lines.append(f"{'safety filter: steps changed':<30}{metrics['safety_filter_interventions']:>12.2%}")
     lines.append(f"{'episodes':<30}{metrics['episodes']:>12d}")

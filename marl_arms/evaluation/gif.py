@@ -2,9 +2,10 @@
 
 Frames come from :class:`marl_arms.evaluation.rendering.ArmRenderer` (arm_0 magenta, arm_1 orange, each with its target
 cross; the reference poses blue, dashed; the torso grey; the closest link pair dotted: green above D, red below; a
-header with the ``episode k/n`` label, the step, each arm's error and the clearance; the legend below). The episodes
-are the first ones of the evaluation (same seeds), played one after the other from step 0. Frames are
-:data:`GIF_SIZE` pixels square by default.
+header with the ``episode k/n`` label, the step, each arm's error and the clearance; obstacles, if the env has them,
+brown, moving ones purple with their dashed path; the legend below). The episodes are the first ones of the
+evaluation (same seeds), played one after the other from step 0. Frames are :data:`GIF_SIZE` pixels square by
+default.
 """
 
 from __future__ import annotations

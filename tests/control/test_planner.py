@@ -1,6 +1,8 @@
 """The OMPL planner (:mod:`marl_arms.control.planner`): collision-free executed paths within the limits and the speed
 limit, goals reached, the straight segment (exact, reproducible), the time split and the planned-within-budget shares,
-the missing-OMPL message, bad settings, the CLI's planner block."""
+the missing-OMPL message, bad settings, the CLI's planner block; obstacles read from hand-built states: a static
+sphere on the straight segment is planned around (coal's distances), a far one changes nothing, a goal inside one is
+not planned, moving obstacles are left out unless their snapshot is asked for."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ from importlib.util import find_spec
 
 import numpy as np
 import pytest
+import torch
 
 from marl_arms.config import EnvConfig
 from marl_arms.control import planner as planner_module
@@ -19,12 +22,23 @@ from marl_arms.control.planner import (
     OMPLMissingError,
     PlannerSettings,
     PlanningController,
+    format_planner,
     ompl_seed,
     planned_within,
+    state_obstacles,
     time_parameterise,
 )
+from marl_arms.envs.layout_spec import (
+    OBSTACLE_STATE_SLOTS,
+    STATE_JOINTS,
+    STATE_TARGETS,
+    obstacle_slots,
+    obstacles_from_state,
+    state_dim,
+)
 from marl_arms.envs.parallel_env import AGENTS, DualArmParallelEnv
-from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER
+from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
+from marl_arms.robot.obstacle_distance import CoalObstacleChecker, link_segments
 from trainers.cli import main
 
 needs_ompl = pytest.mark.skipif(find_spec("ompl") is None, reason="needs OMPL (the planner extra)")
@@ -120,7 +134,8 @@ def test_missing_ompl_names_the_install_command(monkeypatch: pytest.MonkeyPatch)
 
 
 @pytest.mark.parametrize(("settings", "named"), [({"time_budget": -1.0}, "-1.0"), ({"margin": -0.002}, "-0.002"),
-                                                 ({"resolution": 0.0}, "0.0"), ({"ik_restarts": 0}, "0")])
+                                                 ({"resolution": 0.0}, "0.0"), ({"ik_restarts": 0}, "0"),
+                                                 ({"moving_snapshot": "yes"}, "yes")])
 def test_bad_settings_are_clear_value_errors(settings: dict, named: str) -> None:
     name = next(iter(settings))
     with pytest.raises(ValueError, match=rf"{name}.*{named}"):
@@ -151,3 +166,134 @@ def test_cli_eval_writes_the_planner_block(tmp_path, capsys: pytest.CaptureFixtu
     assert main(["eval", "--kind", "planner", "--episodes", "1", "--planner-time", "-1"]) == 2
     assert "-1" in capsys.readouterr().err
     assert main(["eval", "--kind", "ik", "--episodes", "1", "--planner-time", "1"]) == 2
+
+
+# ------------------------------------------------------------------------------------------------ obstacles
+STATIC = EnvConfig(max_steps=80, obstacles={"static_kinds": ["sphere"]})
+MOVING = EnvConfig(max_steps=80, obstacles={"static_kinds": [], "moving_kinds": ["sphere"], "moving_motions": ["pass"]})
+START = np.array([[-0.5, 0.3, 0.0, 0.8, 0.0, 0.0, 0.0], [0.0, 0.3, 0.0, 0.8, 0.0, 0.0, 0.0]])
+GOAL = START + np.array([[1.0, 0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0, 0]])
+"""Arm 0 turns 1 rad about its first joint, arm 1 stays: well apart (slack 70 mm), so only an obstacle blocks."""
+SETTINGS = PlannerSettings(simplify_time=0.1, resolution=0.002)
+"""A finer edge check than the default 0.005, so that the waypoints between checked states keep the bound too."""
+
+
+def frames_of(q: np.ndarray, config: EnvConfig) -> np.ndarray:
+    """World frames of configurations (K, 2, 7). Shape: (K, 2, 8, 4, 4)."""
+    return forward_kinematics(torch.as_tensor(q), torch.as_tensor(config.resolved_base_poses())).numpy()
+
+
+def hand_centre(q: np.ndarray, config: EnvConfig) -> np.ndarray:
+    """The middle of arm 0's hand link axis at ``q`` (2, 7). Shape: (3,)."""
+    fk = PlanningController(config).check.geometry.fk
+    starts, ends = link_segments(fk, torch.as_tensor(q)[None])
+    return (0.5 * (starts[0, 0, 2] + ends[0, 0, 2])).numpy()
+
+
+def state_of(config: EnvConfig, q: np.ndarray, goal: np.ndarray, spheres: list[tuple[np.ndarray, float]]
+             ) -> np.ndarray:
+    """A global state built by hand: joints ``q``, targets at ``goal``'s end effectors, and one sphere per obstacle
+    slot (centre, radius; velocity zero); the slots the planner does not read stay zero. Shape: (state_dim,)."""
+    state = np.zeros(state_dim(config))
+    state[STATE_JOINTS:STATE_JOINTS + 14] = q.reshape(-1)
+    state[STATE_TARGETS:STATE_TARGETS + 6] = frames_of(goal, config)[:, -1, :3, 3].reshape(-1)
+    first = obstacle_slots(config)[1]
+    for k, (centre, radius) in enumerate(spheres):
+        state[first + OBSTACLE_STATE_SLOTS * k:first + OBSTACLE_STATE_SLOTS * (k + 1)] = [*centre, *centre, radius,
+                                                                                          0.0, 0.0, 0.0]
+    return state
+
+
+def run_first_step(controller: PlanningController, state: np.ndarray) -> tuple[EpisodePlan, np.ndarray]:
+    """The controller's first step on one hand-built state: its plan and its action. Shapes: -, (2, 7)."""
+    actions = controller(np.zeros((1, 2, 38)), state[None])
+    return controller.plans[-1], actions[0]
+
+
+def coal_distances(config: EnvConfig, q: np.ndarray, state: np.ndarray) -> np.ndarray:
+    """coal's smallest link-obstacle distance of each configuration (K, 2, 7) to the state's obstacles. Shape: (K,)."""
+    checker = CoalObstacleChecker(config.link_radii, state_obstacles(state, config).episode(0))
+    return np.array([checker.distances(f).min() for f in frames_of(q, config)])
+
+
+@needs_ompl
+def test_a_static_sphere_on_the_straight_segment_is_planned_around() -> None:
+    """A sphere on arm 0's hand halfway along the straight segment: the segment comes within D of it (coal), the plan
+    searches around it, and every waypoint from the start to the goal keeps D + margin to it (coal)."""
+    sphere = hand_centre(0.5 * (START + GOAL), STATIC)
+    state = state_of(STATIC, START, GOAL, [(sphere, 0.04)])
+    starts, ends, radii, velocities = obstacles_from_state(state, STATIC)
+    np.testing.assert_array_equal(starts[0], sphere)  # the layout the planner reads
+    assert radii[0] == 0.04 and (ends[0] == sphere).all() and (velocities == 0).all()
+    controller = PlanningController(STATIC, SETTINGS)
+    plan, _ = run_first_step(controller, state)
+    assert plan.planned and not plan.direct and plan.obstacle_blocked
+    assert plan.obstacles == plan.checked_obstacles == 1
+    goal = plan.waypoints[-1]
+    assert plan.goal_obstacle_clearance > STATIC.collision_threshold
+    bound = STATIC.collision_threshold + plan.margin
+    assert plan.margin == SETTINGS.margin
+    executed = np.concatenate([START[None], plan.waypoints])
+    assert coal_distances(STATIC, executed, state).min() >= bound
+    straight = START + np.linspace(0.0, 1.0, 41)[:, None, None] * (goal - START)
+    assert coal_distances(STATIC, straight, state).min() < STATIC.collision_threshold
+    assert np.abs(np.diff(executed, axis=0)).max() <= STATIC.max_joint_speed * STATIC.dt + 1e-12
+    summary = controller.summary()
+    assert summary["obstacle_episodes"] == summary["obstacle_checked_episodes"] == 1
+    assert summary["obstacle_blocked_share"] == 1.0 and summary["goal_in_obstacle_share"] == 0.0
+    assert summary["moving_snapshot"] is False and summary["direct_share"] == 0.0
+    assert "blocked by obstacle" in format_planner(summary)
+
+
+@needs_ompl
+def test_without_an_obstacle_on_it_the_straight_segment_is_the_path_as_without_obstacles() -> None:
+    """A sphere far from both arms changes nothing: the straight segment, the same waypoints as a config without
+    obstacles, whose plan and summary carry no obstacle figures."""
+    far = state_of(STATIC, START, GOAL, [(np.array([1.5, 1.5, 1.5]), 0.04)])
+    with_far, _ = run_first_step(PlanningController(STATIC, SETTINGS), far)
+    plain = PlanningController(EnvConfig(max_steps=80), SETTINGS)
+    none, _ = run_first_step(plain, far[:state_dim(plain.config)])
+    for plan in (with_far, none):
+        assert plan.planned and plan.direct and not plan.obstacle_blocked and plan.simplify_ms == 0.0
+    np.testing.assert_array_equal(with_far.waypoints, none.waypoints)
+    assert with_far.checked_obstacles == 1 and with_far.goal_obstacle_clearance > 1.0
+    assert none.obstacles == none.checked_obstacles == 0 and none.goal_obstacle_clearance == np.inf
+    assert "obstacle_episodes" not in plain.summary() and "obstacle" not in format_planner(plain.summary())
+
+
+@needs_ompl
+def test_a_goal_inside_an_obstacle_is_not_planned_and_moving_ones_are_left_out_unless_snapshot() -> None:
+    """The IK does not see obstacles: a static sphere on the goal's hand leaves the episode unplanned (the start
+    held, the goal's clearance recorded). The same sphere as a moving obstacle is left out of the check (the straight
+    segment is the path); with ``moving_snapshot`` its place at the first step counts, and blocks the goal."""
+    sphere = [(hand_centre(GOAL, STATIC), 0.04)]
+    static = PlanningController(STATIC, SETTINGS)
+    plan, action = run_first_step(static, state_of(STATIC, START, GOAL, sphere))
+    assert not plan.planned and plan.steps == 0 and plan.validity_calls == 0 and not plan.obstacle_blocked
+    assert plan.goal_obstacle_clearance < STATIC.collision_threshold and plan.margin < 0
+    np.testing.assert_array_equal(action, 0.0)  # holds the start
+    assert static.summary()["goal_in_obstacle_share"] == 1.0 and static.summary()["planned_share"] == 0.0
+    moving_state = state_of(MOVING, START, GOAL, sphere)
+    ignored, _ = run_first_step(PlanningController(MOVING, SETTINGS), moving_state)
+    assert ignored.planned and ignored.direct and ignored.obstacles == 1 and ignored.checked_obstacles == 0
+    assert ignored.goal_obstacle_clearance == np.inf
+    snapshot = PlanningController(MOVING, PlannerSettings(simplify_time=0.1, moving_snapshot=True))
+    seen, _ = run_first_step(snapshot, moving_state)
+    assert not seen.planned and seen.checked_obstacles == 1
+    assert seen.goal_obstacle_clearance < MOVING.collision_threshold
+    assert snapshot.summary()["moving_snapshot"] is True
+
+
+@needs_ompl
+def test_obstacles_of_another_layout_are_refused() -> None:
+    """Two slots for a one-slot config, or two episodes at once: a ``ValueError`` naming the counts."""
+    state = state_of(STATIC, START, GOAL, [(np.zeros(3), 0.04)])
+    two = EnvConfig(obstacles={"static_kinds": ["sphere", "sphere"]})
+    both = state_obstacles(state_of(two, START, GOAL, [(np.zeros(3), 0.04)] * 2), two)
+    controller = PlanningController(STATIC, SETTINGS)
+    with pytest.raises(ValueError, match="1 obstacle slot.*got 2"):
+        controller.checked_obstacles(both)
+    one = state_obstacles(state, STATIC)
+    pair = type(one)(one.kinds, one.starts.repeat(2, 1, 1), one.ends.repeat(2, 1, 1), one.radii.repeat(2, 1))
+    with pytest.raises(ValueError, match="one episode at a time"):
+        controller.checked_obstacles(pair)

@@ -23,7 +23,7 @@ def _reference(env: DualArmParallelEnv, episode, actions: np.ndarray) -> dict[st
     agents = env.possible_agents
     obs, _ = env.reset(options={"episode": episode})
     out = {"obs": [np.stack([obs[a] for a in agents])], "reward": [], "clearance": [], "done": [], "state": [],
-           "cost": [], "energy_j": [], "peak_torque_share": []}
+           "cost": [], "energy_j": [], "peak_torque_share": [], "obstacle_clearance": []}
     for a in actions:
         obs, rewards, terms, truncs, infos = env.step({agent: a[i] for i, agent in enumerate(agents)})
         out["obs"].append(np.stack([obs[agent] for agent in agents]))
@@ -32,7 +32,7 @@ def _reference(env: DualArmParallelEnv, episode, actions: np.ndarray) -> dict[st
         out["clearance"].append(infos["arm_0"]["clearance"])
         out["cost"].append(infos["arm_0"]["cost"])
         out["done"].append(truncs["arm_0"] or terms["arm_0"])
-        for key in ("energy_j", "peak_torque_share"):
+        for key in ("energy_j", "peak_torque_share", "obstacle_clearance"):
             out[key].append([infos[agent].get(key, 0.0) for agent in agents])
     return {k: np.array(v) for k, v in out.items()}
 
@@ -69,6 +69,17 @@ def test_equal_to_parallel_env_with_joint_motion(task: str, target: str, action_
 def test_equal_to_parallel_env_with_the_joint_limit_term(task: str, dtype: torch.dtype, tol: float) -> None:
     rewards = {**default_rewards(), "joint_pos_limits": {"weight": -1.0, "margin": 0.2}}
     _check_equal(task, "delta", dtype, tol, "torch", rewards=rewards)
+
+
+OBSTACLES = {"static_kinds": ["sphere", "sphere", "capsule"], "moving_kinds": ["sphere", "capsule"],
+             "moving_motions": ["pass", "periodic"]}
+"""Static and moving obstacles of both kinds."""
+
+
+@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
+@pytest.mark.parametrize("task, action_mode", [("reach", "delta"), ("cross", "task")])
+def test_equal_to_parallel_env_with_obstacles(task: str, action_mode: str, dtype: torch.dtype, tol: float) -> None:
+    _check_equal(task, action_mode, dtype, tol, "torch", obstacles=OBSTACLES)
 
 
 TORQUE_REWARDS = {**default_rewards(), "mechanical_energy": {"weight": -0.1}, "effort": {"weight": -0.001},
@@ -129,6 +140,8 @@ def _check_equal(task: str, action_mode: str, dtype: torch.dtype, tol: float, ba
             close(step.reward, "reward", k)
             close(step.info["clearance"], "clearance", k)
             close(step.info["cost"], "cost", k)
+            if config.obstacles is not None:
+                close(step.info["obstacle_clearance"], "obstacle_clearance", k)
             if config.dynamics_infos:
                 close(step.info["energy_j"], "energy_j", k)
                 close(step.info["peak_torque_share"], "peak_torque_share", k)

@@ -16,6 +16,8 @@ ALL_TERMS = {
     "wide_hinge": {"term": "clearance_hinge", "weight": -3.0, "margin": 0.2},
     "slow_barrier": {"term": "clearance_barrier", "weight": -40.0, "rate": 0.1},
     "joint_pos_limits": {"weight": -2.0, "margin": 0.3},
+    "obstacle_collision": {"weight": -10.0},
+    "obstacle_clearance_hinge": {"weight": -20.0, "margin": 0.05},
 }
 
 
@@ -31,9 +33,11 @@ def test_kernel_equals_reward_terms(seed):
         prev = clearance + float(rng.uniform(-0.05, 0.05))
         self_d = rng.uniform(-0.02, 0.2, 2)
         q = rng.uniform(JOINT_LOWER - 0.05, JOINT_UPPER + 0.05, (2, 7))  # near and past the limits too
-        quantities = StepQuantities(pos_error, dq, np.full(2, clearance), np.full(2, prev), self_d, 0.02, q=q)
+        obstacle = rng.uniform(-0.02, 0.1, 2)
+        quantities = StepQuantities(pos_error, dq, np.full(2, clearance), np.full(2, prev), self_d, 0.02, q=q,
+                                    obstacle_clearance=obstacle)
         expected_total, expected = terms(quantities)
-        total, values = compiled(pos_error, dq, clearance, prev, self_d, 0.02, q=q)
+        total, values = compiled(pos_error, dq, clearance, prev, self_d, 0.02, q=q, obstacle_clearance=obstacle)
         np.testing.assert_allclose(values, np.array(expected), rtol=0, atol=1e-14)
         np.testing.assert_allclose(total, expected_total, rtol=0, atol=1e-13)
 
