@@ -36,7 +36,9 @@ def slot_contacts(distance: Array, link_points: Array, obstacle_points: Array) -
         obstacle_points: Nearest points on the obstacles' surfaces (world). Shape: (..., 2, 3, n, 3).
 
     Returns:
-        ``(clearance (..., 2, n), vector link point -> obstacle point (..., 2, n, 3))``.
+        ``(clearance (..., 2, n), vector link point -> obstacle point (..., 2, n, 3))``; the vector is
+        ``distance · normal``, what :meth:`~marl_arms.robot.obstacle_distance.CoalObstacleChecker.slot_contacts`
+        gives on the ParallelEnv.
     """
     xp = namespace(distance)
     link = xp.argmin(distance, -2)[..., None, :]  # (..., 2, 1, n)
@@ -86,7 +88,8 @@ def obstacle_observations(base_rot: Array, base_pos: Array, starts: Array, ends:
         local(starts), local(ends), xp.broadcast_to(radii[..., None, :, None], clearance.shape + (1,)),
         turn(velocities[..., None, :, :]), turn(vector), clearance[..., None],
     ], -1)  # (..., 2, n, 14)
-    order = xp.argsort(clearance, -1)[..., None]  # nearest first
+    stable = np.argsort(clearance, -1, kind="stable") if xp is np else clearance.argsort(dim=-1, stable=True)
+    order = stable[..., None]
     features = _take(features, order, -2)
     return features.reshape(*features.shape[:-2], -1)
 

@@ -28,6 +28,7 @@ from marl_arms.envs.layout_spec import (  # noqa: F401 - the slots this module d
     NEAR_CONTACT_SCALE,
     OBS_DIM,
     OBSERVATION_INDEX,
+    OBSTACLE_OBS_SLOTS,
     POSE_SLOTS,
     POSITION_SLOTS,
     SEPARATION_SLOT,
@@ -50,7 +51,6 @@ from marl_arms.envs.layout_spec import (  # noqa: F401 - the slots this module d
 )
 from marl_arms.envs.obstacle_episode import ObstaclePath, ObstaclePaths
 from marl_arms.envs.obstacle_scenarios import sample_episode_obstacles
-from marl_arms.envs.obstacle_views import obstacle_observations, obstacle_state, slot_contacts
 from marl_arms.envs.rewards import RewardTerms, StepQuantities
 from marl_arms.envs.tasks import (
     mid_plane,
@@ -124,6 +124,36 @@ def _observe(matrix, offset, state, error_slot, radius, clearance_slot, threshol
         base = matrix.shape[1]
         out[i, base], out[i, base + 1], out[i, base + 2] = e0 / scale, e1 / scale, e2 / scale
         out[i, base + 3] = min(max((out[i, clearance_slot] - threshold) / contact_scale, -1.0), 1.0)
+
+
+@numba.njit(cache=True)
+def _obstacle_views(base_rot, base_pos, starts, ends, radii, velocities, clearance, vector, state,
+                    obs):  # pragma: no cover - compiled
+    """Compiled :func:`marl_arms.envs.obstacle_views.obstacle_state` into ``state`` (10 n + 2,) and
+    :func:`~marl_arms.envs.obstacle_views.obstacle_observations` into ``obs`` (2, 14 n), for one env."""
+    n = radii.shape[0]
+    for k in range(n):
+        for c in range(3):
+            state[10 * k + c] = starts[k, c]
+            state[10 * k + 3 + c] = ends[k, c]
+            state[10 * k + 7 + c] = velocities[k, c]
+        state[10 * k + 6] = radii[k]
+    for arm in range(2):
+        state[10 * n + arm] = clearance[arm].min()
+        order = np.argsort(clearance[arm], kind="mergesort")
+        for rank in range(n):
+            k, base = order[rank], 14 * rank
+            for j in range(3):  # R_iᵀ (p - t_i) and R_iᵀ v: column j of R_i
+                ps = pe = pv = pw = 0.0
+                for r in range(3):
+                    rot = base_rot[arm, r, j]
+                    ps += rot * (starts[k, r] - base_pos[arm, r])
+                    pe += rot * (ends[k, r] - base_pos[arm, r])
+                    pv += rot * velocities[k, r]
+                    pw += rot * vector[arm, k, r]
+                obs[arm, base + j], obs[arm, base + 3 + j] = ps, pe
+                obs[arm, base + 7 + j], obs[arm, base + 10 + j] = pv, pw
+            obs[arm, base + 6], obs[arm, base + 13] = radii[k], clearance[arm, k]
 
 
 @dataclass
@@ -203,6 +233,8 @@ class DualArmSim:
         """Geodesic angle of each hand to its target rotation (rad; zeros with position targets). Shape: (2,)."""
         self._mid_plane = mid_plane(self.base_poses)
         self._init_obstacles()
+        self._state_dim, self._obs_dim = state_dim(config), observation_dim(config)
+        self._obstacle_slots = obstacle_slots(config)
 
     def _init_obstacles(self) -> None:
         """The obstacle scenario, coal's link-obstacle checker and the per-step obstacle quantities."""
@@ -243,8 +275,8 @@ class DualArmSim:
         """coal's contacts of the links (placed) with the obstacles at step :attr:`t`."""
         if self.obstacles.moving.any():
             self.obstacle_checker.move_obstacles(self.obstacles.centres(self.t))
-        distance, _, link_points, obstacle_points = self.obstacle_checker.contacts(self.fk.frames)
-        self._obstacle_clearance, self._obstacle_vector = slot_contacts(distance, link_points, obstacle_points)
+        self.obstacle_checker.set_link_poses(self.fk.rotations, self.fk.centres)
+        self._obstacle_clearance, self._obstacle_vector = self.obstacle_checker.slot_contacts()
         self.obstacle_clearance = self._obstacle_clearance.min(-1)
 
     def configuration_is_free(self, q: np.ndarray) -> bool:
@@ -406,7 +438,7 @@ class DualArmSim:
     def _refresh(self) -> np.ndarray:
         """Recomputes end effectors, the global state and the errors to this step's target (returned, (2,))."""
         self.ee_pos, self.pos_error = np.empty((2, 3)), np.empty(2)
-        self._state = np.empty(state_dim(self.config))
+        self._state = np.empty(self._state_dim)
         _views(self.q, self.fk.frames, self.target_pos[self.t], self.current_target(), self.clearance,
                1.0 - self.t / self.config.max_steps, self.separation, self.ee_pos, self.pos_error, self._state)
         if self._pose:
@@ -421,8 +453,10 @@ class DualArmSim:
             self._state[start:start + JOINT_MOTION_SLOTS] = self.joint_velocity.reshape(-1)
         if self.obstacles is not None:
             p, t = self.obstacles, self.t
-            self._state[obstacle_slots(self.config)[1]:] = obstacle_state(p.starts[t], p.ends[t], p.radii,
-                                                                          p.velocities[t], self._obstacle_clearance)
+            self._obstacle_obs = np.empty((2, OBSTACLE_OBS_SLOTS * len(p.kinds)))
+            _obstacle_views(self._base_rot, self._base_pos, p.starts[t], p.ends[t], p.radii, p.velocities[t],
+                            self._obstacle_clearance, self._obstacle_vector, self._state[self._obstacle_slots[1]:],
+                            self._obstacle_obs)
         return self.pos_error
 
     # ------------------------------------------------------------------ views
@@ -438,7 +472,7 @@ class DualArmSim:
             Shape: (2, 38), plus the rotation errors (6) with ``target: pose``, plus the joint velocities (14) with
             ``observe_joint_motion``.
         """
-        out = np.empty((2, observation_dim(self.config)))
+        out = np.empty((2, self._obs_dim))
         _observe(self._obs_matrix, self._obs_offset, self._state, ERROR_SLOT, FINE_ERROR_RADIUS, CLEARANCE_SLOT,
                  self.config.collision_threshold, NEAR_CONTACT_SCALE, out)
         if self._pose:
@@ -450,10 +484,7 @@ class DualArmSim:
             velocity = self._state[state_start:state_start + JOINT_MOTION_SLOTS].reshape(2, NUM_JOINTS)
             out[:, obs_start:obs_start + JOINT_MOTION_SLOTS] = np.concatenate([velocity, velocity[::-1]], 1)
         if self.obstacles is not None:
-            p, t = self.obstacles, self.t
-            out[:, obstacle_slots(self.config)[0]:] = obstacle_observations(
-                self._base_rot, self._base_pos, p.starts[t], p.ends[t], p.radii, p.velocities[t],
-                self._obstacle_clearance, self._obstacle_vector)
+            out[:, self._obstacle_slots[0]:] = self._obstacle_obs
         return out
 
     def _to_base(self, world: np.ndarray) -> np.ndarray:

@@ -44,6 +44,40 @@ def naive_motion_collision_share(config: EnvConfig | None = None, episodes: int 
     return hits / episodes
 
 
+def straight_motion_contact_shares(config: EnvConfig, episodes: int = 1000, seed: int = 0) -> dict[str, float]:
+    """How often the straight joint-space motion from start to target, executed at the joint speed limit through the
+    env's own steps (the ParallelEnv, coal), touches the other arm, an obstacle, or either, in the seeded episodes
+    ``seed .. seed + episodes - 1`` of ``config`` (a static task; with or without obstacles, moving ones where the
+    env puts them at each step).
+
+    Both arms follow one composite straight line: at step t both are at ``q0 + α_t (q* - q0)`` with
+    ``α_t = min(1, t s / L)``, ``s = max_joint_speed · dt`` and ``L`` the largest joint distance of the two arms, so the
+    joint that has farthest to go moves at full speed.
+
+    Returns:
+        ``inter_arm``, ``obstacle`` and ``any`` (shares of episodes with such a contact at some step).
+    """
+    if config.task not in STATIC_TASKS:
+        raise ValueError(f"task must be one of {list(STATIC_TASKS)} (a static target), got {config.task!r}")
+    env = DualArmParallelEnv(config)
+    step = config.max_joint_speed * config.dt
+    hits = {"inter_arm": 0, "obstacle": 0, "any": 0}
+    for k in range(episodes):
+        env.reset(seed=seed + k)
+        q0, q1 = env.sim.q.copy(), env.sim.episode.target_q[0]
+        length = max(float(np.abs(q1 - q0).max()), 1e-12)
+        inter_arm = obstacle = False
+        for t in range(1, config.max_steps + 1):
+            before, after = (q0 + min(1.0, u * step / length) * (q1 - q0) for u in (t - 1, t))
+            infos = env.step({a: (after[i] - before[i]) / step for i, a in enumerate(env.possible_agents)})[4]
+            inter_arm |= infos["arm_0"]["collision"]
+            obstacle |= any(info.get("obstacle_collision", False) for info in infos.values())
+        hits["inter_arm"] += inter_arm
+        hits["obstacle"] += obstacle
+        hits["any"] += inter_arm or obstacle
+    return {key: value / episodes for key, value in hits.items()}
+
+
 def target_sides(config: EnvConfig | None = None, episodes: int = 2000, seed: int = 0) -> dict[str, dict[str, float]]:
     """Where each arm's targets lie, over ``episodes`` episodes of ``config``'s static task (collision-free pairs,
     as the env draws them).

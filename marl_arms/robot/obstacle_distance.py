@@ -368,6 +368,28 @@ class CoalObstacleChecker:
         self.set_link_poses(*capsule_poses(frames))
         return self.pose_distances()
 
+    def slot_contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per arm and obstacle slot at the last :meth:`set_link_poses`, the clearance of its nearest link and the
+        vector from that link's nearest surface point to the obstacle's: ``distance · normal`` (the two points lie
+        ``distance`` apart along coal's normal, reversed when they interpenetrate). Only the nearest pairs are asked
+        for their normal.
+
+        Returns:
+            ``(clearance (2, n), vector (2, n, 3))``.
+        """
+        distance = self.pose_distances()  # (2, 3, n)
+        n = distance.shape[-1]
+        link = distance.argmin(1)  # (2, n)
+        clearance, vector = np.empty((NUM_ARMS, n)), np.empty((NUM_ARMS, n, 3))
+        req, res = self._request, self._result
+        for arm in range(NUM_ARMS):
+            for k in range(n):
+                f, t_link, t_obstacle = self._calls[(arm * NUM_LINKS + link[arm, k]) * n + k]
+                d = f(t_link, t_obstacle, req, res)
+                clearance[arm, k] = d
+                vector[arm, k] = d * res.normal
+        return clearance, vector
+
     def contacts(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`distances` with coal's normal and nearest points.
 
