@@ -109,7 +109,8 @@ def report(figures: dict[str, float], args: argparse.Namespace) -> None:
               f"{figures[f'parallel_env_steps_per_s_none_beside_{name}']:>9,.0f} without "
               f"({figures[f'parallel_env_ratio_{name}']:.2f}x)")
     for name in ("none", *args.scenarios):
-        print(f"  batched {args.num_envs} {name:>18}: {figures[f'batched_{args.num_envs}_env_steps_per_s_{name}']:>12,.0f}")
+        rate = figures[f"batched_{args.num_envs}_env_steps_per_s_{name}"]
+        print(f"  batched {args.num_envs} {name:>18}: {rate:>12,.0f}")
 
 
 def main() -> None:

@@ -11,6 +11,15 @@ which the batched env also uses for shielded training. The filter's distances ar
 :class:`marl_arms.robot.geometry.DualArmGeometry` (the batched env's), equal to coal's far inside the margin
 (``tests/robot/test_geometry.py``).
 
+With obstacles (``config.obstacles``), the filter reads each env's obstacles from the global state
+(:func:`marl_arms.envs.layout_spec.obstacles_from_state`, world frame), grows every moving one by what it can move in
+one step (``max_speed · dt``, :func:`marl_arms.safety.obstacle_margin.inflate_moving`: the agents do not know its
+motion, only that it is at most that fast) and keeps every arm ``D + margin`` from them as well, with the exact
+capsule distances of :mod:`marl_arms.robot.obstacle_distance`. Against a moving obstacle standing still need not be
+safe: where no candidate keeps every limit, the filter takes the one farthest from the obstacles that keeps the arms
+apart (see :func:`marl_arms.safety.safe_motion.safe_step`). A state whose moving obstacle is faster than the covered
+speed is refused (``ValueError``).
+
 This is a shield in its simplest form: a verified layer between a learned policy and the robot. The evaluation
 reports how often it stepped in (``safety_filter_interventions``: the share of env-steps it changed). It does not
 make the policy better: where no candidate gets past the other arm, the arms stop there, and the error stays.
@@ -26,9 +35,12 @@ import torch
 from marl_arms.config import EnvConfig
 from marl_arms.control.controllers import actions_towards
 from marl_arms.control.task_space import TaskSpaceMap, task_actions
+from marl_arms.envs.layout_spec import obstacles_from_state, state_dim
 from marl_arms.evaluation.episodes import Controller, evaluate
 from marl_arms.robot.geometry import DualArmGeometry
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
+from marl_arms.robot.obstacles import ObstacleBatch
+from marl_arms.safety.obstacle_margin import ObstacleClearance, check_obstacle_speed, inflate_moving
 from marl_arms.safety.safe_motion import (
     DEFAULT_LEVELS,
     DEFAULT_MARGIN,
@@ -47,12 +59,22 @@ class SafetyFilter:
         margin: Clearance kept above D where the arms are not already closer (m).
         levels: Speed factors per arm in [-1, 1]; must include 1 (no change) and 0 (stand still); negative ones back
             an arm off (see :func:`marl_arms.safety.safe_motion.speed_pairs`).
+        obstacle_speed: The moving obstacles' speed the filter covers (m/s): each grows by ``obstacle_speed · dt``
+            per step. None: the scenario's ``max_speed``; below it, ``ValueError``.
     """
 
     def __init__(self, config: EnvConfig, margin: float = DEFAULT_MARGIN,
-                 levels: tuple[float, ...] = DEFAULT_LEVELS) -> None:
+                 levels: tuple[float, ...] = DEFAULT_LEVELS, obstacle_speed: float | None = None) -> None:
         check_safety_filter(margin, tuple(levels))
         self.config, self.margin = config, float(margin)
+        scenario = config.scenario()
+        self._obstacle_kinds = () if scenario is None else scenario.static_kinds + scenario.moving_kinds
+        self._moving = torch.tensor([False] * len(self._obstacle_kinds))
+        self.obstacle_speed = None
+        """The moving obstacles' speed covered (m/s); None without obstacles."""
+        if scenario is not None:
+            self._moving[len(scenario.static_kinds):] = True
+            self.obstacle_speed = _covered_speed(scenario.max_speed, obstacle_speed, bool(scenario.moving_kinds))
         self._geometry = DualArmGeometry.from_config(config, torch.float64)
         self._pairs = speed_pairs(levels)  # (C, 2): (1, 1) first, (0, 0) last
         self._lo, self._hi = np.asarray(JOINT_LOWER), np.asarray(JOINT_UPPER)
@@ -81,12 +103,39 @@ class SafetyFilter:
         fits = (task.abs() <= 1.0 + 1e-9).flatten(1).all(1)
         return torch.where(fits[:, None, None], task.clamp(-1.0, 1.0), 0.0).numpy()
 
-    def __call__(self, q: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def obstacles(self, state: np.ndarray) -> ObstacleBatch | None:
+        """The obstacles the global states describe, each moving one grown by ``obstacle_speed · dt``.
+
+        Args:
+            state: Global states (:func:`marl_arms.envs.layout_spec.state_dim` slots). Shape: (E, S).
+
+        Returns:
+            ``E`` episodes' obstacle slots (world frame, float64; static, then moving); None without obstacles.
+
+        Raises:
+            ValueError: a state of the wrong length, a bad obstacle, or a moving obstacle faster than covered.
+        """
+        if not self._obstacle_kinds:
+            return None
+        state = np.asarray(state, dtype=np.float64)
+        if state.ndim != 2 or state.shape[1] != state_dim(self.config):
+            raise ValueError(f"state must have shape (E, {state_dim(self.config)}) with this config's obstacles, got "
+                             f"{state.shape}")
+        starts, ends, radii, velocities = (torch.as_tensor(np.ascontiguousarray(v))
+                                           for v in obstacles_from_state(state, self.config))
+        check_obstacle_speed(velocities[:, self._moving], self.obstacle_speed, "moving obstacle speed")
+        return inflate_moving(ObstacleBatch(self._obstacle_kinds, starts, ends, radii), self._moving,
+                              self.obstacle_speed, self.config.dt)
+
+    def __call__(self, q: np.ndarray, actions: np.ndarray, obstacles: ObstacleBatch | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
         """Filters one step of actions.
 
         Args:
             q: Joint angles of both arms (rad). Shape: (E, 2, 7).
             actions: The controller's actions. Shape: (E, 2, 7).
+            obstacles: With ``config.obstacles``, each row's obstacles to keep clear (E episodes, float64; moving
+                ones already grown, as :meth:`obstacles` returns them); None (and required) without.
 
         Returns:
             ``(actions (E, 2, 7), intervened (E,) bool)``; rows it left alone hold the input actions unchanged.
@@ -101,17 +150,47 @@ class SafetyFilter:
         q_next, _, changed = safe_step(q_t, step, (clearance, self_d), lambda x: self._geometry(x)[1:], self._pairs,
                                        reachable_box(q_t, torch.as_tensor(self._lo), torch.as_tensor(self._hi),
                                                      self._joint_mode, self._scale),
-                                       self.config.collision_threshold, self.margin)
+                                       self.config.collision_threshold, self.margin, self._clearance(obstacles, len(q)))
         intervened = changed.numpy()
         slowed = self._as_actions(q_next.numpy(), q)
         return np.where(intervened[:, None, None], slowed, actions), intervened
+
+    def _clearance(self, obstacles: ObstacleBatch | None, rows: int) -> ObstacleClearance | None:
+        """The obstacle limits of :func:`safe_step` for ``rows`` envs; raises ``ValueError`` where the obstacles do not
+        match the config."""
+        if obstacles is None and self._obstacle_kinds:
+            raise ValueError(f"the env has obstacle slots {list(self._obstacle_kinds)}: pass each row's obstacles "
+                             "(SafetyFilter.obstacles(state)), got None")
+        if obstacles is None:
+            return None
+        if not self._obstacle_kinds:
+            raise ValueError(f"the env has no obstacles (config.obstacles is None), got obstacle slots "
+                             f"{list(obstacles.kinds)}")
+        if obstacles.kinds != self._obstacle_kinds or obstacles.num_episodes != rows:
+            raise ValueError(f"obstacles must have the slots {list(self._obstacle_kinds)} for each of the {rows} rows, "
+                             f"got {list(obstacles.kinds)} for {obstacles.num_episodes}")
+        return ObstacleClearance(self._geometry.fk, self.config.link_radii, obstacles)
+
+
+def _covered_speed(max_speed: float, obstacle_speed: float | None, moving: bool) -> float:
+    """The covered speed of a filter: ``obstacle_speed``, or the scenario's ``max_speed`` (m/s); raises ``ValueError``
+    where it is not a finite number >= 0, or, with moving obstacles, below ``max_speed``."""
+    if obstacle_speed is None:
+        return float(max_speed)
+    if isinstance(obstacle_speed, bool) or not isinstance(obstacle_speed, (int, float)) \
+            or not 0.0 <= obstacle_speed < float("inf"):
+        raise ValueError(f"obstacle_speed must be a finite number >= 0 (m/s), got {obstacle_speed!r}")
+    if moving:
+        check_obstacle_speed(max_speed, float(obstacle_speed), "obstacles.max_speed")
+    return float(obstacle_speed)
 
 
 class FilteredController:
     """A controller with a :class:`SafetyFilter` in front of the env; counts its interventions.
 
     Args:
-        controller: ``controller(obs (E, 2, 38), state (E, 37)) -> actions (E, 2, 7)``.
+        controller: ``controller(obs (E, 2, O), state (E, S)) -> actions (E, 2, 7)`` (the state also gives the
+            filter the obstacles, where the env has any).
         config: The env config (see :class:`SafetyFilter`).
         margin: See :class:`SafetyFilter`.
     """
@@ -122,7 +201,8 @@ class FilteredController:
 
     def __call__(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
         q = state[:, : 2 * NUM_JOINTS].reshape(-1, 2, NUM_JOINTS)
-        actions, intervened = self.filter(q, np.asarray(self.controller(obs, state), dtype=np.float64))
+        actions, intervened = self.filter(q, np.asarray(self.controller(obs, state), dtype=np.float64),
+                                          self.filter.obstacles(state))
         self.steps += len(q)
         self.interventions += int(intervened.sum())
         return actions
