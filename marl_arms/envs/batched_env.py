@@ -300,7 +300,8 @@ class BatchedDualArmEnv:
             return None
         c = self.config
         drawn = sample_episode_obstacles(self.sampler.generator, self.scenario, self.fk, c.link_radii,
-                                         c.collision_threshold, q0, target_q, c.max_steps * c.dt, c.max_joint_speed)
+                                         c.collision_threshold, q0, target_q, c.max_steps * c.dt, c.max_joint_speed,
+                                         c.max_steps)
         return ObstaclePaths.from_scenario(drawn, c.max_steps, c.dt)
 
     def reset_to(self, episodes: Sequence[Episode], env_ids: torch.Tensor | Sequence[int] | None = None) -> None:

@@ -400,11 +400,30 @@ def _motion_candidates(draw: _Draw, scenario: ObstacleScenario, fraction: torch.
             "amplitude": torch.where(periodic, amplitude, 0.0), "omega": omega, "phase": -omega * t_meet[..., None]}
 
 
+def _shoulder_gap(shoulders: torch.Tensor, starts: torch.Tensor, ends: torch.Tensor) -> torch.Tensor:
+    """Smallest distance over time and both shoulders to each candidate obstacle's axis.
+
+    Args:
+        shoulders: Each pending pair's episode's shoulder points. Shape: (P, 2, 3).
+        starts: Candidate axis starts over time. Shape: (k, T, P, 3).
+        ends: Candidate axis ends over time. Shape: (k, T, P, 3).
+
+    Returns:
+        Shape: (k, P).
+    """
+    a, d = starts[..., None, :], (ends - starts)[..., None, :]  # (k, T, P, 1, 3)
+    p = shoulders[None, None]  # (1, 1, P, 2, 3)
+    t = (((p - a) * d).sum(-1) / (d * d).sum(-1).clamp_min(torch.finfo(d.dtype).tiny)).clamp(0.0, 1.0)
+    return (a + t[..., None] * d - p).norm(dim=-1).amin(-1).amin(1)
+
+
 def sample_moving_obstacles(generator: torch.Generator, scenario: ObstacleScenario, fk: TorchDualArmFK,
                             link_radii: Sequence[float], threshold: float, q0: torch.Tensor, q1: torch.Tensor,
-                            episode_s: float, joint_speed: float) -> MovingObstacles:
+                            episode_s: float, joint_speed: float, num_steps: int | None = None) -> MovingObstacles:
     """Moving obstacles that meet the straight motions near their paths, clear of the start at t = 0 and of the
-    target at t = ``episode_s`` by ``D + margin``.
+    target at t = ``episode_s`` by ``D + margin``, and (with ``num_steps``) of both shoulders by ``D + margin`` at
+    every step ``t · episode_s / num_steps``: a shoulder cannot move, so an obstacle through it could not be
+    avoided.
 
     Args:
         generator: The random source.
@@ -416,6 +435,7 @@ def sample_moving_obstacles(generator: torch.Generator, scenario: ObstacleScenar
         q1: Target joint angles (rad). Shape: (E, 2, 7).
         episode_s: Episode length ``max_steps * dt`` (s).
         joint_speed: The joint speed limit of the straight motion (rad/s).
+        num_steps: The env's steps per episode (``max_steps``), for the shoulder check; None skips it.
 
     Returns:
         ``len(scenario.moving_kinds)`` slots per episode.
@@ -428,6 +448,9 @@ def sample_moving_obstacles(generator: torch.Generator, scenario: ObstacleScenar
     periodic = torch.tensor([m == PERIODIC for m in scenario.moving_motions], device=q0.device)
     start, target = link_segments(fk, q0), link_segments(fk, q1)
     tau, ends_s = straight_motion_duration(q0, q1, joint_speed), q0.new_tensor([0.0, episode_s])
+    shoulders = start[0][:, :, 0]  # the upper arm's start: the shoulder point, the same in every configuration
+    steps_s = None if num_steps is None else torch.linspace(0.0, episode_s, num_steps + 1, dtype=q0.dtype,
+                                                            device=q0.device)
 
     def candidates(episodes: torch.Tensor, slots: torch.Tensor, k: int, offset: float) -> Candidates:
         centres, fraction = _anchored_centres(draw, fk, q0[episodes], q1[episodes], k, scenario, offset)
@@ -441,7 +464,12 @@ def sample_moving_obstacles(generator: torch.Generator, scenario: ObstacleScenar
 
         def clear_of(segments: tuple[torch.Tensor, torch.Tensor], x: torch.Tensor) -> torch.Tensor:
             return _clearance(segments, episodes, c["starts"] + x, c["ends"] + x, c["radii"], link_radii) >= clear
-        return clear_of(start, p[:, 0]) & clear_of(target, p[:, 1])
+        ok = clear_of(start, p[:, 0]) & clear_of(target, p[:, 1])
+        if steps_s is None:
+            return ok
+        x = ObstacleMotion(*(c[f] for f in MOTION_FIELDS)).positions(steps_s)  # (k, T + 1, P, 3)
+        gap = _shoulder_gap(shoulders[episodes], c["starts"][:, None] + x, c["ends"][:, None] + x)
+        return ok & (gap - c["radii"] - link_radii[0] >= clear)
 
     out = _rejection_sample(candidates, accept, e, len(kinds), scenario, "moving", q0.device)
     shapes = ObstacleBatch(kinds, out["starts"], out["ends"], out["radii"])
@@ -450,8 +478,9 @@ def sample_moving_obstacles(generator: torch.Generator, scenario: ObstacleScenar
 
 def sample_episode_obstacles(generator: torch.Generator, scenario: ObstacleScenario, fk: TorchDualArmFK,
                              link_radii: Sequence[float], threshold: float, q0: torch.Tensor, q1: torch.Tensor,
-                             episode_s: float, joint_speed: float) -> EpisodeObstacles:
+                             episode_s: float, joint_speed: float, num_steps: int | None = None) -> EpisodeObstacles:
     """Static, then moving obstacles of a batch of episodes (arguments as :func:`sample_moving_obstacles`)."""
     static = sample_static_obstacles(generator, scenario, fk, link_radii, threshold, q0, q1)
-    moving = sample_moving_obstacles(generator, scenario, fk, link_radii, threshold, q0, q1, episode_s, joint_speed)
+    moving = sample_moving_obstacles(generator, scenario, fk, link_radii, threshold, q0, q1, episode_s, joint_speed,
+                                     num_steps)
     return EpisodeObstacles(static, moving)

@@ -156,6 +156,35 @@ def _obstacle_views(base_rot, base_pos, starts, ends, radii, velocities, clearan
             obs[arm, base + 6], obs[arm, base + 13] = radii[k], clearance[arm, k]
 
 
+def check_clear_of_bases(path: ObstaclePath, shoulders: np.ndarray, link_radius: float) -> None:
+    """Raises ``ValueError`` naming the slot, the step and the values where an obstacle has a bad radius or overlaps
+    an arm's base (its shoulder, where every configuration's upper arm starts).
+
+    Args:
+        path: An episode's obstacles.
+        shoulders: Each arm's base origin (world). Shape: (2, 3).
+        link_radius: The upper arm's capsule radius (m).
+    """
+    radii = np.asarray(path.radii, dtype=np.float64)
+    bad = ~np.isfinite(radii) | (radii <= 0)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(f"obstacle slot {k} ({path.kinds[k]}) needs a finite radius > 0 m, got {float(radii[k])!r}")
+    for name in ("starts", "ends"):
+        if not np.isfinite(getattr(path, name)).all():
+            raise ValueError(f"obstacle {name} must be finite, got a NaN or inf entry")
+    a, b = path.starts[:, None], path.ends[:, None]  # (T + 1, 1, n, 3)
+    p = shoulders[None, :, None]  # (1, 2, 1, 3)
+    d = b - a
+    t = np.clip(((p - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-300), 0.0, 1.0)
+    gap = np.linalg.norm(a + t[..., None] * d - p, axis=-1) - radii - link_radius  # (T + 1, 2, n)
+    if (gap < 0).any():
+        step, arm, k = (int(i) for i in np.argwhere(gap < 0)[0])
+        raise ValueError(f"obstacle slot {k} ({path.kinds[k]}, radius {radii[k]:.3f} m) overlaps arm_{arm}'s base "
+                         f"at step {step}: {gap[step, arm, k]:.3f} m from its shoulder; obstacles must leave the "
+                         f"bases free")
+
+
 @dataclass
 class Episode:
     """Initial state and targets of one episode.
@@ -345,7 +374,8 @@ class DualArmSim:
         generator = torch.Generator().manual_seed(int(rng.integers(2**62)))
         q0, target = torch.as_tensor(q0)[None], torch.as_tensor(target)[None]
         drawn = sample_episode_obstacles(generator, self.scenario, self._sampling_fk, c.link_radii,
-                                         c.collision_threshold, q0, target, c.max_steps * c.dt, c.max_joint_speed)
+                                         c.collision_threshold, q0, target, c.max_steps * c.dt, c.max_joint_speed,
+                                         c.max_steps)
         return ObstaclePaths.from_scenario(drawn, c.max_steps, c.dt).episode(0)
 
     def check_episode_obstacles(self, episode: Episode) -> None:
@@ -363,6 +393,7 @@ class DualArmSim:
         if tuple(path.kinds) != kinds or path.num_steps != self.config.max_steps + 1:
             raise ValueError(f"episode obstacles must have the slot kinds {list(kinds)} over "
                              f"{self.config.max_steps + 1} steps, got {list(path.kinds)} over {path.num_steps}")
+        check_clear_of_bases(path, self.base_poses[:, :3, 3], self.config.link_radii[0])
 
     def reset(self, episode: Episode) -> None:
         """Starts ``episode``."""

@@ -122,3 +122,24 @@ def test_gym_id_takes_obstacles():
     e = gym.make(ENV_ID, obstacles=OBSTACLES, max_steps=5)
     obs, _ = e.reset(seed=0)
     assert obs.shape == e.observation_space.shape
+
+
+@pytest.mark.parametrize("change, message", [
+    ("base", "overlaps arm_0's base at step 0"),
+    ("radius", r"obstacle slot 0 \(sphere\) needs a finite radius > 0 m, got -0.05"),
+])
+def test_bad_episode_obstacles_are_refused(change, message):
+    e = parallel_env(max_steps=10, obstacles={"static_kinds": ["sphere"]})
+    e.reset(seed=1)
+    episode = e.sim.episode
+    path = episode.obstacles
+    starts, radii = path.starts.copy(), path.radii.copy()
+    if change == "base":
+        starts[:] = e.sim.base_poses[0, :3, 3]
+    else:
+        radii[0] = -0.05
+    bad = type(path)(path.kinds, starts, starts.copy(), radii, path.velocities, path.moving)
+    before = e.sim.q.copy()
+    with pytest.raises(ValueError, match=message):
+        e.reset(options={"episode": Episode(episode.q0, episode.target_q, bad)})
+    np.testing.assert_array_equal(e.sim.q, before)

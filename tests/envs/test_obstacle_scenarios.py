@@ -224,3 +224,27 @@ def test_obstacles_are_drawn_where_the_arms_move(drawn) -> None:
     reach = 0.65 + SCENARIO.offset_max * 2  # arm length plus the widest offset of the first rounds
     distance = (obstacles.static.centres[:, :, None] - shoulders).norm(dim=-1).amin(-1)
     assert distance.max() <= reach
+
+
+def test_with_the_env_steps_moving_obstacles_never_cross_a_shoulder() -> None:
+    """A shoulder cannot move out of the way: with ``num_steps`` no moving obstacle comes within D + margin of the
+    upper arm's capsule around either shoulder point at any step (without it, some do)."""
+    geometry, q0, q1 = _episodes(300, seed=5)
+    shoulders = link_segments(geometry.fk, q0)[0][:, :, 0]  # (E, 2, 3)
+
+    def closest(num_steps):
+        generator = torch.Generator().manual_seed(2)
+        moving = sample_episode_obstacles(generator, SCENARIO, geometry.fk, CONFIG.link_radii, D, q0, q1,
+                                          CONFIG.max_steps * CONFIG.dt, CONFIG.max_joint_speed, num_steps).moving
+        x = moving.motion.positions(TIMES)  # (E, T + 1, n, 3)
+        a, b = moving.shapes.starts[:, None] + x, moving.shapes.ends[:, None] + x
+        gaps = []
+        for arm in range(2):
+            p = shoulders[:, None, None, arm]
+            d = b - a
+            t = (((p - a) * d).sum(-1) / (d * d).sum(-1).clamp_min(1e-300)).clamp(0, 1)
+            gaps.append((a + t[..., None] * d - p).norm(dim=-1) - moving.shapes.radii[:, None] - CONFIG.link_radii[0])
+        return torch.stack(gaps).amin()
+
+    assert closest(CONFIG.max_steps) >= D + SCENARIO.margin - 1e-12
+    assert closest(None) < D  # the check is what keeps them off
