@@ -4,8 +4,10 @@
 Import             ``from marl_arms import parallel_env, env, raw_env``
 Agents             ``arm_0`` (right shoulder), ``arm_1`` (left shoulder)
 Action (each)      ``Box(-1, 1, (7,), float32)``
-Observation        ``Box((38,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``
-State              ``Box((37,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``
+Observation        ``Box((38,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``,
+                   +14 per obstacle
+State              ``Box((37,), float64)``; +6 with ``target="pose"``, +14 with ``observe_joint_motion=True``,
+                   +10 per obstacle +2
 =================  ==========================================================================================
 
 Two arms with Table 1's kinematics sit on a torso whose shoulders are 0.30 m apart and turned 70° inward, so their
@@ -68,13 +70,33 @@ next 14  (``observe_joint_motion``) own      rad/s  ±max_joint_speed
          joints' velocities over the last          (``absolute``:
          step ``(q_t - q_{t-1}) / dt``, then       ±range / dt)
          the other arm's (0 after a reset)
+next     (``obstacles``) per obstacle, the   m,     ±(2 + max_speed ·
+14 × n   nearest to the own arm first: axis  m/s    episode length)
+         start (3), axis end (3; a sphere's
+         centre twice), radius (1), velocity
+         (3; 0 when static), the vector from
+         the own arm's nearest link surface
+         point to the obstacle's (3) and that
+         signed clearance (1); base frame
 =======  ==================================  =====  ===================
 
 **State** (``state()``, for a centralised critic): ``q_0, q_1`` (0-13), targets of arm 0 and 1 (14-19), end
 effectors (20-25), errors target - end effector (26-31), clearance (32), share of the episode left (33), the
 separation direction from arm 0 to arm 1 (34-36; the axis of the closest capsule pair, coal's ``normal``); with
 ``target="pose"`` the rotation errors of arm 0 and arm 1 in the world frame (37-42); with
-``observe_joint_motion=True`` the joint velocities of arm 0 and arm 1 over the last step (the next 14, rad/s).
+``observe_joint_motion=True`` the joint velocities of arm 0 and arm 1 over the last step (the next 14, rad/s); with
+``obstacles`` per obstacle slot (static ones first) its axis start, axis end, radius and velocity in the world frame
+(10 each), then arm 0's and arm 1's clearance to the obstacles (2).
+
+**Obstacles** (``obstacles``: an :class:`~marl_arms.envs.obstacle_scenarios.ObstacleScenario` mapping; presets in
+``configs/obstacles/``; ``reach`` and ``cross``): each episode draws static spheres and capsules near the straight
+paths from start to target and moving ones that cross the workspace (passes at constant velocity or periodic paths,
+at most ``max_speed``), clear of the start, the target and the shoulders (:mod:`marl_arms.envs.obstacle_scenarios`).
+The episode carries them (``Episode.obstacles``, every step's place), so ``reset(options={"episode": ...})`` and the
+batched env replay them. An arm touches an obstacle when its clearance (coal, link capsules against the obstacles'
+shapes) is below D; each arm pays its own contacts (``obstacle_collision``, ``obstacle_clearance_hinge``: added to
+the reward terms when none is named), while the inter-arm penalty stays shared; the safety cost counts both.
+``infos[agent]`` gains ``obstacle_clearance`` and ``obstacle_collision``. Without obstacles nothing changes.
 
 **Reward of agent i**: the weighted terms of ``config.rewards`` (:mod:`marl_arms.envs.rewards`): its own position error
 (``position_error_l2``, ``position_error_tanh``), its own motion cost ``sum |Δq|`` (``motion_l1``), the *shared*
@@ -114,7 +136,10 @@ v0.4 — ``task_limit_gain`` and the team reward terms ``partner_position_error_
 v0.5 — ``observe_joint_motion`` (opt-in joint-velocity slots; default layouts unchanged);
 v1 (``dual_arm_v1``) — the options measured and not adopted retired: ``observe_target_motion``, ``task_limit_gain``,
 ``cost_shape``, ``local_ratio`` and the ``partner_position_error_*`` terms (a config may still name them at their
-off-value, :mod:`marl_arms.retired`); every default observation, state, reward and transition unchanged.
+off-value, :mod:`marl_arms.retired`); every default observation, state, reward and transition unchanged;
+v1.1 — ``obstacles`` (static and moving obstacles, their observation and state slots, rewards, cost and infos),
+``dynamics_infos`` and the reward terms ``mechanical_energy``, ``effort``, ``in_motion`` (all opt-in; defaults
+unchanged).
 """
 
 from __future__ import annotations
