@@ -80,6 +80,9 @@ def _eval_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--referee-episodes", action="store_true",
                    help="with --batched: play the coal evaluation's episodes of --seed.. (its figures, to float "
                         "rounding, in a fraction of its time) instead of the batched env's own draws")
+    p.add_argument("--obstacles", metavar="FILE",
+                   help="an obstacle scenario for a classical reference's env: a file of configs/obstacles/ (its "
+                        "env.obstacles); a trained run keeps its own")
     p.add_argument("--max-steps", type=int,
                    help="episode horizon of the evaluation (default: the env's own); a policy that observes its time "
                         "left sees it over this horizon")
@@ -141,10 +144,11 @@ def resolve_controller(args: argparse.Namespace) -> LoadedController:
         raise ValueError("--planner-time is for --kind planner")
     if args.kind in REFERENCES:
         options = {"time_budget": args.planner_time} if args.planner_time is not None else {}
-        return reference_controller(args.kind, args.task, args.action_mode, args.target, options)
-    if args.action_mode or args.target:
-        raise ValueError(f"--action-mode and --target are for the classical references {list(REFERENCES)}; a "
-                         "trained controller runs in the env it was trained for")
+        return reference_controller(args.kind, args.task, args.action_mode, args.target, options,
+                                    scenario_file(args.obstacles))
+    if args.action_mode or args.target or args.obstacles:
+        raise ValueError(f"--action-mode, --target and --obstacles are for the classical references "
+                         f"{list(REFERENCES)}; a trained controller runs in the env it was trained for")
     if args.onnx:
         loaded = load_controller(args.onnx, kind="onnx", task=args.task)
         _check_onnx_matches_run(args.path, loaded)
@@ -152,6 +156,21 @@ def resolve_controller(args: argparse.Namespace) -> LoadedController:
     if not args.path:
         raise ValueError("eval needs RUN_DIR_OR_CHECKPOINT (or --onnx FILE, or --kind ik)")
     return load_controller(args.path, kind=args.kind, task=args.task, device=args.device)
+
+
+def scenario_file(path: str | None) -> dict | None:
+    """The obstacle scenario of a file (its ``env.obstacles``, or a top-level ``obstacles``); None for no file.
+
+    Raises:
+        ValueError: naming a file without an obstacle scenario.
+    """
+    if path is None:
+        return None
+    values = yaml.safe_load(Path(path).read_text()) or {}
+    scenario = (values.get("env") or {}).get("obstacles", values.get("obstacles"))
+    if not isinstance(scenario, dict):
+        raise ValueError(f"--obstacles {path}: no obstacle scenario (env.obstacles) in the file")
+    return scenario
 
 
 def _check_onnx_matches_run(path: str | None, loaded: LoadedController) -> None:

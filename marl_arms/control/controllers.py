@@ -156,11 +156,15 @@ def tracker_reference(config: EnvConfig | None = None, task: str | None = None, 
 
 
 def reference_controller(kind: str, task: str | None = None, action_mode: str | None = None,
-                         target: str | None = None, options: dict | None = None) -> LoadedController:
+                         target: str | None = None, options: dict | None = None, obstacles: dict | None = None
+                         ) -> LoadedController:
     """A classical reference by name (:data:`REFERENCES`: ``ik``, ``ik_plain``, one of :data:`TRACKERS` or
-    ``planner``), on the default env with ``task``, ``action_mode`` and ``target`` (None: the defaults); ``options``
-    go to the planner (:func:`marl_arms.control.planner.planner_reference`, e.g. ``time_budget``)."""
-    given = {"action_mode": action_mode, "target": target}
+    ``planner``), on the default env with ``task``, ``action_mode``, ``target`` and ``obstacles`` (an obstacle
+    scenario mapping; None: the defaults); ``options`` go to the planner
+    (:func:`marl_arms.control.planner.planner_reference`, e.g. ``time_budget``)."""
+    given = {"action_mode": action_mode, "target": target, "obstacles": obstacles}
+    if obstacles is not None and task is not None:
+        given["task"] = task
     config = EnvConfig.from_dict({k: v for k, v in given.items() if v is not None})
     if kind in ("ik", "ik_plain"):
         return ik_reference(config, task, collision_aware=kind == "ik")

@@ -150,6 +150,20 @@ def test_ik_reference_reaches_targets() -> None:
     assert status == 0 and "final error mean" in out
 
 
+def test_obstacles_flag_puts_a_scenario_under_a_reference(tmp_path: Path) -> None:
+    out_json = tmp_path / "ik.json"
+    status, out, _ = run_cli("eval", "--kind", "ik", "--episodes", "3", "--max-steps", "20", "--obstacles",
+                             str(ROOT / "configs" / "obstacles" / "static.yaml"), "--json", str(out_json))
+    metrics = json.loads(out_json.read_text())
+    assert status == 0 and "obstacle collision rate" in out
+    assert {"obstacle_collision_rate", "min_obstacle_clearance_m", "any_contact_rate"} <= set(metrics)
+    assert metrics["any_contact_rate"] >= metrics["obstacle_collision_rate"]
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("env: {task: reach}\n")
+    status, _, err = run_cli("eval", "--kind", "ik", "--episodes", "2", "--obstacles", str(empty))
+    assert status == 2 and "no obstacle scenario (env.obstacles) in the file" in err
+
+
 def test_safety_filter_flag_removes_the_ik_references_collisions(tmp_path: Path) -> None:
     plain, filtered = tmp_path / "plain.json", tmp_path / "filtered.json"
     assert run_cli("eval", "--kind", "ik_plain", "--episodes", "40", "--json", str(plain))[0] == 0
