@@ -55,9 +55,11 @@ from marl_arms.robot.dynamics import step_costs, step_torques
 from marl_arms.robot.geometry import COLLISION_BACKENDS, DualArmGeometry, check_backend
 from marl_arms.robot.kinematics import NUM_JOINTS
 from marl_arms.robot.obstacle_distance import link_obstacle_contacts, link_segments
+from marl_arms.robot.obstacles import ObstacleBatch
 from marl_arms.robot.orientation import rotation_error
 from marl_arms.robot.torch_dynamics import TorchDualArmDynamics
 from marl_arms.robot.torch_fk import TorchDualArmFK
+from marl_arms.safety.obstacle_margin import inflate_moving
 
 __all__ = ["COLLISION_BACKENDS", "BatchedDualArmEnv", "BatchedStep", "TorchDualArmFK", "check_close_starts",
            "check_training_filter", "reuse_freed_memory"]
@@ -444,7 +446,8 @@ class BatchedDualArmEnv:
             ``(actions (N, 2, 7), slowdown (N, 2), changed (N,))``.
         """
         margin = self.safety_filter_margin if margin is None else margin
-        return self.shield.filter_actions(self._q, (self.clearance, self._self_d.T), actions, margin)
+        return self.shield.filter_actions(self._q, (self.clearance, self._self_d.T), actions, margin,
+                                          self.filter_obstacles())
 
     def shield_actions(self, actions: torch.Tensor, margin: float | None = None, fast_margin: float | None = None
                        ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -455,7 +458,17 @@ class BatchedDualArmEnv:
             ``(actions (N, 2, 7), changed (N,))``: rows the filter left alone hold the input actions.
         """
         margin = self.safety_filter_margin if margin is None else margin
-        return self.shield.shield_actions(self._q, (self.clearance, self._self_d.T), actions, margin, fast_margin)
+        return self.shield.shield_actions(self._q, (self.clearance, self._self_d.T), actions, margin, fast_margin,
+                                          self.filter_obstacles())
+
+    def filter_obstacles(self) -> ObstacleBatch | None:
+        """What the safety filter keeps clear of this step: the obstacles now, each moving one grown by
+        ``max_speed · dt`` (where it can be at the next step, :func:`~marl_arms.safety.obstacle_margin.inflate_moving`);
+        None without obstacles."""
+        if self.scenario is None:
+            return None
+        return inflate_moving(self.obstacle_paths.at(self.t), self.obstacle_paths.moving, self.scenario.max_speed,
+                              self.config.dt)
 
     def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
         """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""

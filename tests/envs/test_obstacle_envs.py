@@ -6,11 +6,13 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
 from marl_arms import env, parallel_env
 from marl_arms.config import EnvConfig
+from marl_arms.envs.batched_env import BatchedDualArmEnv
 from marl_arms.envs.gym_env import ENV_ID, DualArmJointEnv
 from marl_arms.envs.layout_spec import OBS_DIM, OBSTACLE_OBS_SLOTS, STATE_DIM, obstacles_from_state
 from marl_arms.envs.simulator import Episode
@@ -143,3 +145,19 @@ def test_bad_episode_obstacles_are_refused(change, message):
     with pytest.raises(ValueError, match=message):
         e.reset(options={"episode": Episode(episode.q0, episode.target_q, bad)})
     np.testing.assert_array_equal(e.sim.q, before)
+
+
+def test_the_in_loop_filter_keeps_the_arms_off_static_obstacles():
+    """Shielded training's filter: random full-speed actions touch a static obstacle in many envs, behind the filter
+    in none (the obstacles are limits of its projection)."""
+    config = EnvConfig(max_steps=30, obstacles={"static_kinds": ["sphere", "sphere", "capsule"]})
+    touched = {}
+    for margin in (None, 0.003):
+        e = BatchedDualArmEnv(config, 128, seed=3, safety_filter_margin=margin)
+        g = torch.Generator().manual_seed(0)
+        count = torch.zeros(128, dtype=torch.bool)
+        for _ in range(29):
+            step = e.step(torch.rand(128, 2, 7, generator=g) * 2 - 1)
+            count |= step.info["obstacle_collision"].any(-1)
+        touched[margin] = int(count.sum())
+    assert touched[None] > 20 and touched[0.003] == 0
