@@ -8,6 +8,8 @@
     python -m analysis.summarize_runs --success --eval-file eval_referee_10000_episodes.json RUN...  # reach targets
     python -m analysis.summarize_runs --arms results/policies/main_mappo_shield_reach     # one run, per arm
     python -m analysis.summarize_runs --contacts --eval-file eval_batched_100000_episodes.json RUN...  # contact rates
+    python -m analysis.summarize_runs --drive RUN...       # what the motion costs the drives (docs/dynamics.md)
+    python -m analysis.summarize_runs --obstacles RUN...   # runs with obstacles (docs/obstacles.md)
 
 Columns: iterations and env-steps; the policy alone (mean error of both arms and per arm, share within 10 mm, the
 share of episodes with an inter-arm collision and with a self-collision); the same behind the safety filter, and the
@@ -22,8 +24,11 @@ in the episode), the share of arms within 5 mm, the mean error per arm, the medi
 ``--arms`` (one run): the main job's table, one row per figure, both arms and each arm, alone and behind the
 filter. With ``--contacts`` (a batched evaluation, ``marl-arms eval RUN --batched``): the contact counts, the rate of
 episodes with any contact per 10,000 and its 95 % upper bound, and the chance that 10,000 episodes at that rate show
-none (issue 13's zero-contact target). ``--eval-file`` reads another file of the run folder than ``eval.json``
-(e.g. a 10,000-episode evaluation).
+none (issue 13's zero-contact target). With ``--drive``: the mean error, the episode success, and per episode the
+drives' energy, effort, peak torque share and the steps until both arms are at rest. With ``--obstacles``: the episode
+success (no contact of any kind), the mean error, the episodes touching an obstacle and with any contact, the
+smallest obstacle clearance, and the success and contacts behind the filter. ``--eval-file`` reads another file of
+the run folder than ``eval.json`` (e.g. a 10,000-episode evaluation).
 """
 
 from __future__ import annotations
@@ -132,6 +137,39 @@ def contacts_row(name: str, metrics: dict) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+DRIVE_HEADER = ("| run | episodes | alone: mean (arm_0 / arm_1) mm | episode success | J / episode | effort N²m²s | "
+                "peak torque / limit | steps to rest |")
+
+
+def drive_row(name: str, metrics: dict) -> str:
+    """The markdown row of what one evaluation's motion costs the drives (needs the dynamics keys)."""
+    if "energy_j_mean" not in metrics:
+        raise ValueError(f"{name}: no drive figures in this evaluation (evaluate it again: every evaluation since "
+                         "issue 47 has them)")
+    cells = [name, f"{metrics['episodes']:,}", _block(metrics)[0],
+             f"{100 * metrics['success_10mm_no_collision_rate']:.1f} %", f"{metrics['energy_j_mean']:.1f}",
+             f"{metrics['effort_mean']:.0f}", f"{100 * metrics['peak_torque_share_mean']:.1f} %",
+             f"{metrics['time_to_rest_steps_mean']:.1f}"]
+    return "| " + " | ".join(cells) + " |"
+
+
+OBSTACLES_HEADER = ("| run | episodes | episode success | alone: mean (arm_0 / arm_1) mm | obstacle contacts | "
+                    "any contact | min obstacle clearance mm | filter: episode success | any contact |")
+
+
+def obstacles_row(name: str, metrics: dict) -> str:
+    """The markdown row of one evaluation with obstacles, alone and (where measured) behind the filter."""
+    if "obstacle_collision_rate" not in metrics:
+        raise ValueError(f"{name}: no obstacle figures in this evaluation (an env without obstacles)")
+    cells = [name, f"{metrics['episodes']:,}", f"{100 * metrics['success_10mm_no_collision_rate']:.1f} %",
+             _block(metrics)[0], f"{100 * metrics['obstacle_collision_rate']:.1f} %",
+             f"{100 * metrics['any_contact_rate']:.1f} %", f"{1000 * metrics['min_obstacle_clearance_m']:.1f}"]
+    filtered = metrics.get("with_safety_filter")
+    cells += [f"{100 * filtered['success_10mm_no_collision_rate']:.1f} %",
+              f"{100 * filtered['any_contact_rate']:.1f} %"] if filtered else ["", ""]
+    return "| " + " | ".join(cells) + " |"
+
+
 ARMS_ROWS = (("final error mean (mm)", "pos_error_mm_mean", "{:.2f}"),
              ("final error median (mm)", "pos_error_mm_median", "{:.2f}"),
              ("final error p95 (mm)", "pos_error_mm_p95", "{:.2f}"),
@@ -193,6 +231,10 @@ def main(argv: list[str] | None = None) -> None:
     kind.add_argument("--arms", action="store_true", help="one run's per-arm table (the main job's)")
     kind.add_argument("--contacts", action="store_true",
                       help="contact counts, rates and their upper bounds (a batched evaluation's file)")
+    kind.add_argument("--drive", action="store_true",
+                      help="energy, effort, peak torque and steps to rest per episode (docs/dynamics.md)")
+    kind.add_argument("--obstacles", action="store_true",
+                      help="episode success, obstacle and any contacts, alone and behind the filter")
     p.add_argument("--eval-file", default="eval.json", help="the file of each run folder to read (default eval.json)")
     args = p.parse_args(argv)
     if args.arms:
@@ -206,7 +248,9 @@ def main(argv: list[str] | None = None) -> None:
     header, make_row = ((TRACK_HEADER, track_row) if args.track else (CROSS_HEADER, cross_row) if args.cross
                         else (ACCURACY_HEADER, accuracy_row) if args.accuracy
                         else (SUCCESS_HEADER, success_row) if args.success
-                        else (CONTACTS_HEADER, contacts_row) if args.contacts else (HEADER, row))
+                        else (CONTACTS_HEADER, contacts_row) if args.contacts
+                        else (DRIVE_HEADER, drive_row) if args.drive
+                        else (OBSTACLES_HEADER, obstacles_row) if args.obstacles else (HEADER, row))
     rows = []
     for name, run in zip(names, args.runs):
         try:
