@@ -48,13 +48,17 @@ from marl_arms.envs.batched_shield import BatchedShield, check_training_filter
 from marl_arms.envs.costs import near_collision
 from marl_arms.envs.obstacle_episode import ObstaclePaths
 from marl_arms.envs.obstacle_scenarios import sample_episode_obstacles
-from marl_arms.envs.obstacle_views import obstacle_observations, obstacle_state, slot_contacts
+from marl_arms.envs.obstacle_views import (
+    obstacle_observations_feature_first,
+    obstacle_state_feature_first,
+    slot_contacts_xyz_first,
+)
 from marl_arms.envs.rewards import RewardTerms, StepQuantities
 from marl_arms.envs.simulator import Episode
 from marl_arms.robot.dynamics import step_costs, step_torques
 from marl_arms.robot.geometry import COLLISION_BACKENDS, DualArmGeometry, check_backend
 from marl_arms.robot.kinematics import NUM_JOINTS
-from marl_arms.robot.obstacle_distance import link_obstacle_contacts, link_segments
+from marl_arms.robot.obstacle_distance import link_obstacle_gaps_xyz_first, link_segments_xyz_first
 from marl_arms.robot.obstacles import ObstacleBatch
 from marl_arms.robot.orientation import rotation_error
 from marl_arms.robot.torch_dynamics import TorchDualArmDynamics
@@ -215,37 +219,61 @@ class BatchedDualArmEnv:
         self._hand_rot = torch.zeros(n, 2, 3, 3, **kw) if self._pose else None
 
     def _allocate_obstacles(self) -> None:
-        """Every env's obstacle paths and the per-step obstacle contacts (nothing without obstacles)."""
-        self.obstacle_paths: ObstaclePaths | None = None
-        """The obstacles of each env's episode at every step (None without obstacles)."""
+        """Every env's obstacle paths, stored xyz first and step-major, (3, n, (T + 1) N), so that each env's
+        obstacles at its own step are one contiguous gather; and the per-step obstacle contacts (nothing without
+        obstacles)."""
         self.obstacle_clearance = torch.full((self.num_envs, 2), float("inf"), dtype=self.dtype, device=self.device)
         """Each arm's clearance to the obstacles at the current step (m; +inf without obstacles). Shape: (N, 2)."""
         if self.scenario is None:
             return
         s, n, kw = self.scenario, self.config.num_obstacles, {"dtype": self.dtype, "device": self.device}
-        steps, kinds = self.config.max_steps + 1, s.static_kinds + s.moving_kinds
-        moving = torch.tensor([False] * len(s.static_kinds) + [True] * len(s.moving_kinds), device=self.device)
-        self.obstacle_paths = ObstaclePaths(kinds, torch.zeros(self.num_envs, steps, n, 3, **kw),
-                                            torch.zeros(self.num_envs, steps, n, 3, **kw),
-                                            torch.ones(self.num_envs, n, **kw),
-                                            torch.zeros(self.num_envs, steps, n, 3, **kw), moving)
-        self._obstacle_slots = torch.zeros(self.num_envs, 2, n, **kw)  # per arm and slot clearance
-        self._obstacle_vector = torch.zeros(self.num_envs, 2, n, 3, **kw)
+        steps, self._obstacle_kinds = self.config.max_steps + 1, s.static_kinds + s.moving_kinds
+        self._moving = torch.tensor([False] * len(s.static_kinds) + [True] * len(s.moving_kinds), device=self.device)
+        self._paths = {name: torch.zeros(3, n, steps * self.num_envs, **kw) for name in ("starts", "ends",
+                                                                                            "velocities")}
+        self._radii = torch.ones(n, self.num_envs, **kw)
+        self._obstacle_slots = torch.zeros(2, n, self.num_envs, **kw)  # per arm and slot clearance
+        self._obstacle_vector = torch.zeros(3, 2, n, self.num_envs, **kw)
+
+    @property
+    def obstacle_paths(self) -> ObstaclePaths | None:
+        """The obstacles of each env's episode at every step (views; None without obstacles)."""
+        if self.scenario is None:
+            return None
+        n, steps = len(self._obstacle_kinds), self.config.max_steps + 1
+        view = lambda x: x.reshape(3, n, steps, self.num_envs).permute(3, 2, 1, 0)  # noqa: E731 - (N, T + 1, n, 3)
+        return ObstaclePaths(self._obstacle_kinds, view(self._paths["starts"]), view(self._paths["ends"]),
+                             self._radii.T, view(self._paths["velocities"]), self._moving)
+
+    def _obstacles_at(self, name: str, t: torch.Tensor) -> torch.Tensor:
+        """Each env's obstacle ``starts``, ``ends`` or ``velocities`` at its step ``t`` (N,). Shape: (3, n, N)."""
+        index = t.clamp(0, self.max_steps) * self.num_envs + self._rows
+        return torch.index_select(self._paths[name], 2, index)
+
+    def _obstacle_batch(self, t: torch.Tensor) -> ObstacleBatch:
+        """Each env's obstacles at its step ``t`` (N,) (views of the xyz-first gathers, unvalidated)."""
+        return ObstacleBatch.unchecked(self._obstacle_kinds, self._obstacles_at("starts", t).permute(2, 1, 0),
+                                       self._obstacles_at("ends", t).permute(2, 1, 0), self._radii.T)
 
     def _obstacle_contacts(self, q: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Per arm and slot, the clearance and nearest-point vector at joints ``q`` (7, 2, B) and steps ``t`` (B,)
-        of all envs (:func:`~marl_arms.envs.obstacle_views.slot_contacts`): (B, 2, n) and (B, 2, n, 3)."""
-        starts, ends = link_segments(self.fk, q.permute(2, 1, 0))
-        c = link_obstacle_contacts(starts, ends, self.config.link_radii, self.obstacle_paths.at(t))
-        return slot_contacts(c.distance, c.link_points, c.obstacle_points)
+        """Per arm and slot, the clearance and nearest-point vector at joints ``q`` (7, 2, N) and steps ``t`` (N,)
+        of all envs (:func:`~marl_arms.envs.obstacle_views.slot_contacts_xyz_first`): (2, n, N) and (3, 2, n, N)."""
+        starts, ends = link_segments_xyz_first(self.fk, q)
+        obstacles = self._obstacle_batch(t)
+        gap = link_obstacle_gaps_xyz_first(starts, ends, obstacles)  # (3, 2, 3, n, N)
+        radii = torch.tensor(list(self.config.link_radii), dtype=gap.dtype, device=gap.device)
+        distance = (gap * gap).sum(0).sqrt() - (radii[:, None, None] + self._radii[None])  # (2, 3, n, N)
+        return slot_contacts_xyz_first(gap, distance)
 
     def _write_obstacles(self, env_ids: torch.Tensor, paths: ObstaclePaths) -> None:
         """Writes new episodes' obstacle paths into rows ``env_ids``."""
-        p = self.obstacle_paths
-        fields = ("starts", "ends", "radii", "velocities")
-        for name in fields:
-            object.__setattr__(p, name, _writable(getattr(p, name)))
-            getattr(p, name)[env_ids] = getattr(paths, name).to(self.device, self.dtype)
+        n, steps = len(self._obstacle_kinds), self.config.max_steps + 1
+        for name in ("starts", "ends", "velocities"):
+            self._paths[name] = _writable(self._paths[name])
+            rows = getattr(paths, name).to(self.device, self.dtype).permute(3, 2, 1, 0)  # (3, n, T + 1, k)
+            self._paths[name].view(3, n, steps, self.num_envs)[..., env_ids] = rows
+        self._radii = _writable(self._radii)
+        self._radii[:, env_ids] = paths.radii.to(self.device, self.dtype).T
 
     @property
     def q(self) -> torch.Tensor:
@@ -326,7 +354,7 @@ class BatchedDualArmEnv:
             if any(e.obstacles is not None for e in episodes):
                 raise ValueError("episodes have obstacles but the env has none configured (env.obstacles is null)")
             return None
-        kinds, steps = self.obstacle_paths.kinds, self.config.max_steps + 1
+        kinds, steps = self._obstacle_kinds, self.config.max_steps + 1
         for k, e in enumerate(episodes):
             if e.obstacles is None or tuple(e.obstacles.kinds) != kinds or e.obstacles.num_steps != steps:
                 got = None if e.obstacles is None else f"{list(e.obstacles.kinds)} over {e.obstacles.num_steps}"
@@ -346,7 +374,7 @@ class BatchedDualArmEnv:
         """
         if (obstacles is None) != (self.scenario is None):
             raise ValueError("set_episodes needs the episodes' obstacles exactly when the env has obstacles "
-                             f"configured ({'none' if self.scenario is None else self.obstacle_paths.kinds})")
+                             f"configured ({'none' if self.scenario is None else self._obstacle_kinds})")
         k, steps = len(env_ids), self.config.max_steps + 1
         if tuple(q0.shape) != (k, 2, NUM_JOINTS) or tuple(target_q.shape) != (k, steps, 2, NUM_JOINTS):
             raise ValueError(f"need q0 of shape {(k, 2, NUM_JOINTS)} and target_q of shape "
@@ -384,9 +412,10 @@ class BatchedDualArmEnv:
             self._update_obstacles(*self._obstacle_contacts(self._q, self.t))
 
     def _update_obstacles(self, slots: torch.Tensor, vector: torch.Tensor) -> None:
-        """Stores the per-slot obstacle contacts of all envs and each arm's obstacle clearance."""
+        """Stores the per-slot obstacle contacts of all envs ((2, n, N), (3, 2, n, N)) and each arm's obstacle
+        clearance."""
         self._obstacle_slots, self._obstacle_vector = slots, vector
-        self.obstacle_clearance = slots.amin(-1)
+        self.obstacle_clearance = slots.amin(1).T
 
     # ------------------------------------------------------------------ transition
     def check_actions(self, actions: torch.Tensor | np.ndarray) -> torch.Tensor:
@@ -426,7 +455,7 @@ class BatchedDualArmEnv:
         contacts = None
         if self.scenario is not None:
             contacts = self._obstacle_contacts(q, t)
-            quantities.obstacle_clearance = contacts[0].amin(-1)
+            quantities.obstacle_clearance = contacts[0].amin(1).T
         hand_rot = orient = None
         if self._pose:
             hand_rot = self.fk.hand_rotation(q.permute(2, 1, 0))
@@ -467,8 +496,7 @@ class BatchedDualArmEnv:
         None without obstacles."""
         if self.scenario is None:
             return None
-        return inflate_moving(self.obstacle_paths.at(self.t), self.obstacle_paths.moving, self.scenario.max_speed,
-                              self.config.dt)
+        return inflate_moving(self._obstacle_batch(self.t), self._moving, self.scenario.max_speed, self.config.dt)
 
     def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
         """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""
@@ -521,10 +549,7 @@ class BatchedDualArmEnv:
             v.clone() for v in (self._ee, self.clearance, self._self_d, self._sep))
         if self._pose:
             self._hand_rot = self._hand_rot.clone()
-        if self.scenario is not None:
-            self._obstacle_slots, self._obstacle_vector = self._obstacle_slots.clone(), self._obstacle_vector.clone()
-            self.obstacle_clearance = self.obstacle_clearance.clone()
-        self.reset_envs(done_ids)
+        self.reset_envs(done_ids)  # the obstacle contacts are replaced, not written in place
 
     # ------------------------------------------------------------------ views
     def _target(self, t: torch.Tensor) -> torch.Tensor:
@@ -559,12 +584,11 @@ class BatchedDualArmEnv:
         obs, state = self.observer.observations(s), s.T
         if self.scenario is None:
             return obs, state
-        p, rows, t = self.obstacle_paths, self._rows, self.t
-        starts, ends, velocities = p.starts[rows, t], p.ends[rows, t], p.velocities[rows, t]
-        views = (obstacle_state(starts, ends, p.radii, velocities, self._obstacle_slots),
-                 obstacle_observations(self._base_rot, self._base_pos, starts, ends, p.radii, velocities,
-                                       self._obstacle_slots, self._obstacle_vector))
-        return torch.cat([obs, views[1]], -1), torch.cat([state, views[0]], -1)
+        starts, ends, velocities = (self._obstacles_at(name, self.t) for name in ("starts", "ends", "velocities"))
+        views = (obstacle_state_feature_first(starts, ends, self._radii, velocities, self._obstacle_slots),
+                 obstacle_observations_feature_first(self._base_rot, self._base_pos, starts, ends, self._radii,
+                                                     velocities, self._obstacle_slots, self._obstacle_vector))
+        return torch.cat([obs, views[1]], -1), torch.cat([state, views[0].T], -1)
 
     def observations(self) -> torch.Tensor:
         """Per-agent observations. Shape: (N, 2, 38)."""

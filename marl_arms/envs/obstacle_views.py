@@ -14,8 +14,10 @@ the two assemble the same slots (:mod:`marl_arms.envs.layout_spec`: :data:`OBSTA
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from marl_arms.backend import Array, namespace
+from marl_arms.robot.collision import AXIS_CONTACT
 
 
 def _take(x: Array, index: Array, axis: int) -> Array:
@@ -93,3 +95,65 @@ def obstacle_observations(base_rot: Array, base_pos: Array, starts: Array, ends:
     features = _take(features, order, -2)
     return features.reshape(*features.shape[:-2], -1)
 
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# the batched env's layout: xyz (or feature) first, batch last (contiguous reductions and gathers)
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def slot_contacts_xyz_first(gap: torch.Tensor, distance: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`slot_contacts` from the link-obstacle gaps, batch last.
+
+    Args:
+        gap: Vectors from each link axis's closest point to each obstacle axis's
+            (:func:`~marl_arms.robot.obstacle_distance.link_obstacle_gaps_xyz_first`). Shape: (3, 2, 3, n, B).
+        distance: The pairs' signed surface distances. Shape: (2, 3, n, B).
+
+    Returns:
+        ``(clearance (2, n, B), vector (3, 2, n, B))``: per arm and slot its nearest link's clearance and
+        ``distance · normal`` (zero where the axes meet, as the normal is then undefined).
+    """
+    axis = (gap * gap).sum(0).sqrt()
+    scale = torch.where(axis > AXIS_CONTACT, distance / axis.clamp_min(AXIS_CONTACT), 0.0)
+    clearance, link = distance.min(1)  # (2, n, B)
+    vector = (gap * scale).gather(2, link[None, :, None].expand(3, -1, 1, -1, -1))[:, :, 0]
+    return clearance, vector
+
+
+def obstacle_state_feature_first(starts: torch.Tensor, ends: torch.Tensor, radii: torch.Tensor,
+                                 velocities: torch.Tensor, clearance: torch.Tensor) -> torch.Tensor:
+    """:func:`obstacle_state`, feature first: starts, ends, velocities (3, n, B), radii (n, B), clearance (2, n, B)
+    -> (10 n + 2, B)."""
+    slots = torch.cat([starts, ends, radii[None], velocities], 0)  # (10, n, B)
+    return torch.cat([slots.transpose(0, 1).reshape(-1, slots.shape[-1]), clearance.amin(1)], 0)
+
+
+def obstacle_observations_feature_first(base_rot: torch.Tensor, base_pos: torch.Tensor, starts: torch.Tensor,
+                                        ends: torch.Tensor, radii: torch.Tensor, velocities: torch.Tensor,
+                                        clearance: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
+    """:func:`obstacle_observations` for the batched env.
+
+    Args:
+        base_rot: Each arm's base rotation. Shape: (2, 3, 3).
+        base_pos: Each arm's base origin. Shape: (2, 3).
+        starts: Axis starts (world). Shape: (3, n, B).
+        ends: Axis ends. Shape: (3, n, B).
+        radii: Radii. Shape: (n, B).
+        velocities: Velocities. Shape: (3, n, B).
+        clearance: Per arm and slot. Shape: (2, n, B).
+        vector: Per arm and slot, nearest link point -> nearest obstacle point. Shape: (3, 2, n, B).
+
+    Returns:
+        Shape: (B, 2, 14 n), the obstacles of each arm nearest first.
+    """
+    turn = base_rot.transpose(1, 2)  # R_iᵀ, (2, 3, 3)
+    offset = (turn @ base_pos[..., None])[..., 0].T[:, :, None, None]  # R_iᵀ t_i, (3, 2, 1, 1)
+    local = lambda p: torch.einsum("aij,jnb->ianb", turn, p) - offset  # noqa: E731 - R_iᵀ (p - t_i), (3, 2, n, B)
+    direction = lambda v: torch.einsum("aij,jnb->ianb", turn, v)  # noqa: E731
+    n, b = radii.shape
+    features = torch.cat([local(starts), local(ends), radii[None, None].expand(1, 2, n, b), direction(velocities),
+                          torch.einsum("aij,janb->ianb", turn, vector), clearance[None]], 0)  # (14, 2, n, B)
+    order = clearance.argsort(dim=1, stable=True)  # (2, n, B)
+    features = features.gather(2, order[None].expand(features.shape[0], -1, -1, -1))
+    return features.permute(3, 1, 2, 0).reshape(b, 2, -1)
