@@ -12,6 +12,8 @@
 ``tasks``               targets and starts of reach, cross and track (ρ0)
 ``rewards``             reward terms as small pure functions (numpy or torch); ``fast_rewards`` compiled
 ``costs``               the shared safety cost of constrained training
-``obstacle_scenarios``  static and moving obstacles drawn per episode (not in the envs yet)
+``obstacle_scenarios``  static and moving obstacles drawn per episode near the straight paths
+``obstacle_episode``    an episode's obstacles at every step (``Episode.obstacles``, the batched paths)
+``obstacle_views``      what the agents and the critic observe of the obstacles
 ======================  =============================================================================
 """

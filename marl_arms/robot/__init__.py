@@ -11,7 +11,7 @@ obstacles), and the arm's dynamics.
 ``segment_distance``   closed-form capsule distances in torch, proved equal to coal (the accelerator)
 ``geometry``           FK + distances of a batch of configurations, torch or coal backend (env, filter, IK)
 ``obstacles``          sphere and capsule obstacles (static and moving), validated, batched as tensors
-``obstacle_distance``  link-obstacle distances, coal and closed-form torch, proved equal (not in the envs yet)
+``obstacle_distance``  link-obstacle distances, coal and closed-form torch, proved equal
 ``dynamics``           the arm's dynamic model with Pinocchio (inertias, friction, torque limits), RNEA of steps
 ``torch_dynamics``     the same inverse dynamics batched in torch, proved equal to Pinocchio
 =====================  ==============================================================================

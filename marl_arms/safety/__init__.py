@@ -3,6 +3,7 @@
 ==================  ============================================================================
 ``safe_motion``     the projection itself (how far each arm may move this step), numpy or torch
 ``filter``          :class:`SafetyFilter`, the filter around any controller (the deployment layer)
+``obstacle_margin`` obstacles as limits: each arm's clearance, a moving obstacle's growth per step
 ==================  ============================================================================
 
 The same projection runs in the batched env's loop (``safety_filter.in_loop``) and gives shield distillation its
