@@ -121,6 +121,14 @@ HEADLINE_COLUMNS = {
     "filter: collisions": ("filter: collisions", "filter: collision_rate"),
     "filter: episode success": ("filter: episode success", "filter: success_10mm_no_collision_rate"),
     "filter: steps changed": ("filter: steps changed", "filter: safety_filter_interventions"),
+    "J / episode": ("J / episode",),
+    "effort N²m²s": ("effort N²m²s",),
+    "peak torque / limit": ("peak torque / limit",),
+    "steps to rest": ("steps to rest",),
+    "obstacle contacts": ("obstacle contacts",),
+    "any contact": ("any contact",),
+    "min obstacle clearance mm": ("min obstacle clearance mm",),
+    "filter: any contact": ("filter: any contact",),
 }
 
 
@@ -202,7 +210,8 @@ def readme_tables() -> list[tuple[str, list[str]]]:
 
 def test_readme_tables_are_found():
     tables = readme_tables()
-    assert [cells(table[0])[0] for _, table in tables] == ["reach", "cross", "track"], "one headline table per task"
+    assert [cells(table[0])[0] for _, table in tables] == ["reach", "drives", "obstacles", "cross", "track"], \
+        "one headline table per task, the reach task's drive costs and its obstacle scenarios"
     assert all(commands(block) for block, _ in tables), "each headline table quotes its commands above it"
 
 
