@@ -1,0 +1,95 @@
+"""The trade between final error, energy per episode and time of motion over runs: a plot and the Pareto front.
+
+    python -m analysis.drive_front results/run_records/main_1thread_seed0 ... --eval-file eval_referee_10000_episodes.json
+        [--out results/drive_front.png] [--markdown]
+
+Each run folder is one point: its mean final error (mm) against the drives' energy per episode (J), coloured by the
+steps until both arms rest (:mod:`marl_arms.evaluation.effort`). A run is on the front when no other run has both a
+smaller error and a smaller energy. ``--markdown`` prints the table (run, error, energy, effort, steps to rest, on the
+front) instead of only writing the plot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def read_points(runs: list[Path], eval_file: str) -> list[dict]:
+    """``name``, ``error_mm``, ``energy_j``, ``effort``, ``rest_steps`` of each run's evaluation."""
+    points = []
+    for run in runs:
+        path = run / eval_file
+        if not path.is_file():
+            raise ValueError(f"{path}: no {eval_file} (evaluate the run first)")
+        m = json.loads(path.read_text())
+        if "energy_j_mean" not in m:
+            raise ValueError(f"{path}: no drive figures (an evaluation older than issue 47)")
+        points.append({"name": run.name, "error_mm": m["pos_error_mm_mean"], "energy_j": m["energy_j_mean"],
+                       "effort": m["effort_mean"], "rest_steps": m["time_to_rest_steps_mean"]})
+    return points
+
+
+def on_front(points: list[dict]) -> list[bool]:
+    """Whether each point is Pareto-optimal in (error, energy): no other point is at most as large in both and
+    smaller in one."""
+    def dominated(p: dict) -> bool:
+        return any(q is not p and q["error_mm"] <= p["error_mm"] and q["energy_j"] <= p["energy_j"]
+                   and (q["error_mm"] < p["error_mm"] or q["energy_j"] < p["energy_j"]) for q in points)
+    return [not dominated(p) for p in points]
+
+
+def markdown(points: list[dict]) -> list[str]:
+    """The table's lines."""
+    lines = ["| run | mean mm | J / episode | effort N²m²s | steps to rest | on the front |", "|---|---|---|---|---|---|"]
+    for p, front in zip(points, on_front(points)):
+        lines.append(f"| {p['name']} | {p['error_mm']:.2f} | {p['energy_j']:.1f} | {p['effort']:.0f} | "
+                     f"{p['rest_steps']:.1f} | {'yes' if front else ''} |")
+    return lines
+
+
+def plot(points: list[dict], out: Path) -> None:
+    """Writes the scatter and the front to ``out`` (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
+    scatter = ax.scatter([p["energy_j"] for p in points], [p["error_mm"] for p in points],
+                         c=[p["rest_steps"] for p in points], cmap="viridis", s=36, zorder=3)
+    for p in points:
+        ax.annotate(p["name"], (p["energy_j"], p["error_mm"]), fontsize=6, xytext=(3, 3), textcoords="offset points")
+    front = sorted((p for p, f in zip(points, on_front(points)) if f), key=lambda p: p["energy_j"])
+    ax.plot([p["energy_j"] for p in front], [p["error_mm"] for p in front], "k--", lw=0.8, label="Pareto front")
+    ax.set_xlabel("drive energy per episode (J)")
+    ax.set_ylabel("mean final error (mm)")
+    fig.colorbar(scatter, ax=ax, label="steps until both arms rest")
+    ax.legend(loc="upper right", fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("runs", nargs="+", type=Path, help="run folders")
+    p.add_argument("--eval-file", default="eval.json", help="the evaluation file of each run folder")
+    p.add_argument("--out", type=Path, help="write the plot here (PNG)")
+    p.add_argument("--markdown", action="store_true", help="print the table")
+    args = p.parse_args(argv)
+    try:
+        points = read_points(args.runs, args.eval_file)
+    except ValueError as exc:
+        p.error(str(exc))
+    if args.out:
+        plot(points, args.out)
+        print(f"wrote {args.out}")
+    if args.markdown:
+        print("\n".join(markdown(points)))
+
+
+if __name__ == "__main__":
+    main()
