@@ -1,7 +1,7 @@
 """The trade between final error, energy per episode and time of motion over runs: a plot and the Pareto front.
 
-    python -m analysis.drive_front results/run_records/main_1thread_seed0 ... --eval-file eval_referee_10000_episodes.json
-        [--out results/drive_front.png] [--markdown]
+    python -m analysis.drive_front RUN... [--eval-file eval_referee_10000_episodes.json] [--out front.png]
+        [--markdown]
 
 Each run folder is one point: its mean final error (mm) against the drives' energy per episode (J), coloured by the
 steps until both arms rest (:mod:`marl_arms.evaluation.effort`). A run is on the front when no other run has both a
@@ -42,7 +42,8 @@ def on_front(points: list[dict]) -> list[bool]:
 
 def markdown(points: list[dict]) -> list[str]:
     """The table's lines."""
-    lines = ["| run | mean mm | J / episode | effort N²m²s | steps to rest | on the front |", "|---|---|---|---|---|---|"]
+    lines = ["| run | mean mm | J / episode | effort N²m²s | steps to rest | on the front |",
+             "|---|---|---|---|---|---|"]
     for p, front in zip(points, on_front(points)):
         lines.append(f"| {p['name']} | {p['error_mm']:.2f} | {p['energy_j']:.1f} | {p['effort']:.0f} | "
                      f"{p['rest_steps']:.1f} | {'yes' if front else ''} |")
