@@ -41,9 +41,10 @@ SIZES = (1024, 4096, 16384)
 BACKENDS = ("torch", "coal")
 
 
-def parallel_env_rate(seconds: float, seed: int = 0) -> float:
-    """env-steps/s of the ParallelEnv under uniform random actions, auto-reset included."""
-    env = parallel_env()
+def parallel_env_rate(seconds: float, seed: int = 0, config: EnvConfig | None = None) -> float:
+    """env-steps/s of the ParallelEnv (of ``config``; the defaults when None) under uniform random actions, resets
+    included."""
+    env = parallel_env(config)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     actions = [{a: rng.uniform(-1, 1, 7).astype(np.float32) for a in env.possible_agents} for _ in range(256)]

@@ -20,11 +20,10 @@ import statistics
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 import yaml
 
-from marl_arms import parallel_env
+from benchmarks.bench_env import parallel_env_rate
 from marl_arms.config import EnvConfig
 from marl_arms.envs.batched_env import BatchedDualArmEnv, reuse_freed_memory
 from marl_arms.evaluation.layout_stats import straight_motion_contact_shares
@@ -38,21 +37,6 @@ def scenario_config(name: str) -> EnvConfig:
     if name == "none":
         return EnvConfig()
     return EnvConfig.from_dict(yaml.safe_load((SCENARIOS / f"{name}.yaml").read_text())["env"])
-
-
-def parallel_rate(config: EnvConfig, seconds: float, seed: int = 0) -> float:
-    """env-steps/s of the ParallelEnv of ``config`` under uniform random actions, resets included."""
-    env = parallel_env(config)
-    env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    actions = [{a: rng.uniform(-1, 1, 7).astype(np.float32) for a in env.possible_agents} for _ in range(256)]
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        env.step(actions[steps % 256])
-        steps += 1
-        if not env.agents:
-            env.reset()
-    return steps / (time.perf_counter() - start)
 
 
 def batched_rate(config: EnvConfig, num_envs: int, seconds: float, repeats: int) -> float:
@@ -84,8 +68,8 @@ def measure(args: argparse.Namespace) -> dict[str, float]:
         config = scenario_config(name)
         without, with_obstacles = [], []
         for k in range(args.repeats):  # alternated, so that a slower moment of the machine hits both
-            without.append(parallel_rate(plain, args.seconds, seed=k))
-            with_obstacles.append(parallel_rate(config, args.seconds, seed=k))
+            without.append(parallel_env_rate(args.seconds, seed=k, config=plain))
+            with_obstacles.append(parallel_env_rate(args.seconds, seed=k, config=config))
         figures[f"parallel_env_steps_per_s_{name}"] = statistics.median(with_obstacles)
         figures[f"parallel_env_steps_per_s_none_beside_{name}"] = statistics.median(without)
         figures[f"parallel_env_ratio_{name}"] = statistics.median(with_obstacles) / statistics.median(without)
