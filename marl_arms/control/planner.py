@@ -34,8 +34,9 @@ a moving obstacle clear of the target only at the last step, not at t = 0, so th
 Leaving them out plans the path the planner would take without them and leaves the reaction where it belongs: the
 learned policy (and the safety filter) see where the obstacle is at every step. The goals' IK
 (:func:`marl_arms.control.ik.solve_ik_pair`) has no hook for extra constraints, so it does not look at the obstacles:
-a goal closer than ``D`` to an obstacle is not planned (the start is held) and the record says so
-(``EpisodePlan.goal_obstacle_clearance``).
+a goal within ``D + margin`` of a static obstacle is solved again with up to ``goal_retries`` other restart seeds,
+the first one clear of them kept; a goal still closer than ``D`` is not planned (the start is held) and the record
+says so (``EpisodePlan.goal_obstacle_clearance``).
 
 A start or goal closer than ``D + margin`` (but not below ``D``) lowers that episode's margin to its slack, since OMPL
 needs valid end states. Every episode leaves an :class:`EpisodePlan` in :attr:`PlanningController.plans`;
@@ -72,6 +73,7 @@ from marl_arms.control.controllers import (
     split_state,
     with_task,
 )
+from marl_arms.control.ik import solve_ik_pair
 from marl_arms.envs.layout_spec import obstacles_from_state
 from marl_arms.robot.geometry import DualArmGeometry
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER
@@ -80,6 +82,8 @@ from marl_arms.robot.obstacles import ObstacleBatch
 
 INSTALL_HINT = 'pip install -e ".[planner]"'
 OMPL_SEED = 45
+GOAL_RETRY_SEED = 46
+"""First seed of the IK's random restarts in :meth:`PlanningController.goal_clear_of` (the same for every episode)."""
 """OMPL's process-wide seed, set at the process's first :func:`import_ompl` (if OMPL has not drawn a number yet)."""
 REPORTED_BUDGETS = (1.0, 10.0)
 """Solve budgets (s) whose planned share the summary reports (those up to the run's ``time_budget``, and that)."""
@@ -133,6 +137,8 @@ class PlannerSettings:
         resolution: Edge validity checking resolution, a fraction of the joint space's extent, in (0, 1].
         simplify_time: The path simplifier's time per episode at most (s), > 0 (its last step may overrun).
         ik_restarts: Restarts of the collision-aware IK that picks the goals.
+        goal_retries: With obstacles, further IK solves from random starts when the goal lies within D + margin of a
+            checked obstacle (:meth:`PlanningController.goal_clear_of`).
         moving_snapshot: Put the moving obstacles' places at the episode's first step into the validity check (as
             if they stood still there). Off by default: the plan cannot react to them either way (see the module
             docstring).
@@ -143,6 +149,7 @@ class PlannerSettings:
     resolution: float = 0.005
     simplify_time: float = 1.0
     ik_restarts: int = 16
+    goal_retries: int = 8
     moving_snapshot: bool = False
 
     def __post_init__(self) -> None:
@@ -156,6 +163,8 @@ class PlannerSettings:
             raise ValueError(f"planner resolution must be in (0, 1], got {self.resolution!r}")
         if not (isinstance(self.ik_restarts, int) and self.ik_restarts >= 1):
             raise ValueError(f"planner ik_restarts must be an integer >= 1, got {self.ik_restarts!r}")
+        if not (isinstance(self.goal_retries, int) and self.goal_retries >= 0):
+            raise ValueError(f"planner goal_retries must be an integer >= 0, got {self.goal_retries!r}")
         if not isinstance(self.moving_snapshot, bool):
             raise ValueError(f"planner moving_snapshot must be true or false, got {self.moving_snapshot!r}")
 
@@ -350,7 +359,9 @@ class PlanningController:
             goals = self.solve_goals(targets[moved], q[moved])
             ik_ms = (time.perf_counter() - start) * 1e3 / int(moved.sum())
             for k, goal in zip(np.flatnonzero(moved), goals):
-                self._rows[k] = self.plan(q[k], goal, ik_ms, state_obstacles(state[k], self.config))
+                obstacles = state_obstacles(state[k], self.config)
+                goal = self.goal_clear_of(obstacles, targets[k], q[k], goal)
+                self._rows[k] = self.plan(q[k], goal, ik_ms, obstacles)
                 self._t[k] = 0
                 self.plans.append(self._rows[k])
         next_q = np.stack([self._next(k, q[k]) for k in range(len(q))])
@@ -363,6 +374,31 @@ class PlanningController:
         if not plan.planned or plan.steps == 0:
             return plan.waypoints[-1] if plan.planned else q
         return plan.waypoints[min(self._t[k], plan.steps - 1)]
+
+    def goal_clear_of(self, obstacles: ObstacleBatch | None, targets: np.ndarray, q: np.ndarray, goal: np.ndarray
+                      ) -> np.ndarray:
+        """``goal``, or where it lies within ``D + margin`` of a checked obstacle, the first of up to
+        ``settings.goal_retries`` IK solutions with other seeds of its random restarts that clears them (the IK itself
+        has no obstacle constraint); ``goal`` when none does.
+
+        Args:
+            obstacles: The episode's obstacles at its first step, or None.
+            targets: Both arms' target positions (world). Shape: (2, 3).
+            q: The episode's start. Shape: (2, 7).
+            goal: The IK's goal from the start. Shape: (2, 7).
+        """
+        self.check.obstacles = self.checked_obstacles(obstacles)
+        clear = self.config.collision_threshold + self.settings.margin
+        if self.check.obstacles is None or self.check.obstacle_clearance(goal) >= clear:
+            return goal
+        c = self.config
+        for r in range(self.settings.goal_retries):
+            candidate = solve_ik_pair(targets[None], c.resolved_base_poses(), link_radii=c.link_radii,
+                                      threshold=c.collision_threshold, collision_aware=True,
+                                      restarts=self.settings.ik_restarts, seed=GOAL_RETRY_SEED + r).q[0].numpy()
+            if self.check.obstacle_clearance(candidate) >= clear and self.check.slack(candidate) >= 0:
+                return candidate
+        return goal
 
     def plan(self, start: np.ndarray, goal: np.ndarray, ik_ms: float = 0.0, obstacles: ObstacleBatch | None = None
              ) -> EpisodePlan:

@@ -16,6 +16,7 @@ import torch
 
 from marl_arms.config import EnvConfig
 from marl_arms.control import planner as planner_module
+from marl_arms.control.controllers import split_state
 from marl_arms.control.planner import (
     OMPL_SEED,
     EpisodePlan,
@@ -297,3 +298,22 @@ def test_obstacles_of_another_layout_are_refused() -> None:
     pair = type(one)(one.kinds, one.starts.repeat(2, 1, 1), one.ends.repeat(2, 1, 1), one.radii.repeat(2, 1))
     with pytest.raises(ValueError, match="one episode at a time"):
         controller.checked_obstacles(pair)
+
+
+@needs_ompl
+def test_a_goal_whose_elbow_sits_in_an_obstacle_is_solved_again_clear_of_it() -> None:
+    """The IK ignores obstacles, so its goal may put a link into one; a sphere on arm 0's elbow at the goal is
+    avoided by a goal from other restart seeds, reaching the same targets."""
+    fk = PlanningController(STATIC).check.geometry.fk
+    starts, ends = link_segments(fk, torch.as_tensor(GOAL)[None])
+    elbow = ends[0, 0, 0].numpy()  # the end of arm 0's upper arm
+    controller = PlanningController(STATIC, SETTINGS)
+    state = state_of(STATIC, START, GOAL, [(elbow, 0.02)])
+    retried = controller.goal_clear_of(state_obstacles(state, STATIC), split_state(state[None])[0][0], START,
+                                       GOAL.copy())
+    assert not np.allclose(retried, GOAL)
+    controller.check.obstacles = controller.checked_obstacles(state_obstacles(state, STATIC))
+    assert controller.check.obstacle_clearance(retried) >= STATIC.collision_threshold + SETTINGS.margin
+    assert controller.check.obstacle_clearance(GOAL) < STATIC.collision_threshold
+    hands = lambda q: link_segments(fk, torch.as_tensor(q)[None])[1][0, :, 2].numpy()  # noqa: E731
+    np.testing.assert_allclose(hands(retried), hands(GOAL), atol=2e-3)  # the same targets reached
