@@ -24,6 +24,7 @@ STATIC_TASKS = ("reach", "cross")
 """Tasks with one static target per arm (the others follow a target trajectory)."""
 ACTION_MODES = ("delta", "absolute", "task")
 TARGETS = ("position", "pose")
+DYNAMICS = ("kinematic", "torque")
 
 
 def default_rewards() -> dict[str, dict[str, float]]:
@@ -99,6 +100,18 @@ class EnvConfig:
     (:mod:`marl_arms.robot.dynamics`, Pinocchio in the ParallelEnv, its torch twin in the batched env), the
     evaluation's scheme. Off by default: it adds ~15 µs to a ParallelEnv step. A reward term that reads torques
     (``mechanical_energy``, ``effort``) computes them either way."""
+    dynamics: str = "kinematic"
+    """``kinematic``: each action moves the joints to their next angles within the speed limit; ``torque``: the next
+    angles are the targets of the arms' drives, which follow them with joint torques within their limits, integrated
+    with the forward dynamics (:mod:`marl_arms.robot.drives`: Pinocchio's ABA in the ParallelEnv, a torch twin in the
+    batched env). The joint velocities are then state: it needs ``observe_joint_motion``, which observes the drives'
+    velocities; the safety filter (a one-step kinematic projection) refuses it."""
+    drive_frequency_hz: float = 4.0
+    """``torque``: the drives' natural frequency ω / 2π (Hz)."""
+    drive_damping_ratio: float = 1.0
+    """``torque``: the drives' damping ratio ζ."""
+    drive_substeps: int = 2
+    """``torque``: integration substeps per env step (2: 25 ms at the default ``dt``, stable at 4 Hz; 6 Hz is not)."""
     max_steps: int = 100
     """Episode length; the episode is truncated after this many steps."""
     dt: float = 0.05
@@ -191,8 +204,15 @@ class EnvConfig:
         _choice("task", self.task, TASKS)
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("target", self.target, TARGETS)
+        _choice("dynamics", self.dynamics, DYNAMICS)
+        _number("drive_frequency_hz", self.drive_frequency_hz, low=0.0, strict=True)
+        _number("drive_damping_ratio", self.drive_damping_ratio, low=0.0, strict=True)
+        _integer("drive_substeps", self.drive_substeps, 1)
         self.observe_joint_motion = _flag("observe_joint_motion", self.observe_joint_motion)
         self.dynamics_infos = _flag("dynamics_infos", self.dynamics_infos)
+        if self.dynamics == "torque" and not self.observe_joint_motion:
+            raise ValueError("dynamics 'torque' makes the joint velocities state: set observe_joint_motion: true "
+                             "(got false)")
         _integer("max_steps", self.max_steps, 1)
         _integer("max_sampling_tries", self.max_sampling_tries, 1)
         for name in ("dt", "max_joint_speed", "max_ee_speed", "max_ee_angular_speed", "task_damping",

@@ -213,11 +213,24 @@ class TrainConfig:
             raise ValueError(f"safety_filter.weight={self.safety_filter.weight!r} needs the safety filter in the loop: "
                              "set safety_filter.in_loop: true, or safety_filter.weight: 0")
         check_training_filter(self.in_loop_margin, self.safety_filter.weight)
+        self._check_dynamics()
         validate_runner(self.runner)
         if self.runner.get("obs_groups") != row.obs_groups:
             raise ValueError(f"runner.obs_groups of trainer {self.trainer!r} must be {row.obs_groups} (what the "
                              f"trainer is, trainers/registry.py), got {self.runner.get('obs_groups')!r}")
         self._check_shield_distillation()
+
+    def _check_dynamics(self) -> None:
+        """``env.dynamics: torque`` has no safety filter (a one-step kinematic projection), in the loop or in the
+        final evaluation (``configs/dynamics/torque.yaml`` turns both off)."""
+        if self.env.get("dynamics", "kinematic") == "kinematic":
+            return
+        for key, on in (("safety_filter.in_loop", self.safety_filter.in_loop),
+                        ("eval.safety_filter", self.eval.safety_filter)):
+            if on:
+                raise ValueError(f"env.dynamics={self.env['dynamics']!r} has no safety filter (it projects one "
+                                 f"kinematic step): set {key}: false (got true), e.g. --config "
+                                 "configs/dynamics/torque.yaml")
 
     def _check_shield_distillation(self) -> None:
         """An algorithm that learns from the in-the-loop filter (``needs_training_filter``) needs it in the loop."""

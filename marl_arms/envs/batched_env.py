@@ -55,6 +55,7 @@ from marl_arms.envs.obstacle_views import (
 )
 from marl_arms.envs.rewards import RewardTerms, StepQuantities
 from marl_arms.envs.simulator import Episode
+from marl_arms.robot.drives import TorchDrives
 from marl_arms.robot.dynamics import step_costs, step_torques
 from marl_arms.robot.geometry import COLLISION_BACKENDS, DualArmGeometry, check_backend
 from marl_arms.robot.kinematics import NUM_JOINTS
@@ -64,6 +65,7 @@ from marl_arms.robot.orientation import rotation_error
 from marl_arms.robot.torch_dynamics import TorchDualArmDynamics
 from marl_arms.robot.torch_fk import TorchDualArmFK
 from marl_arms.safety.obstacle_margin import inflate_moving
+from marl_arms.safety.safe_motion import check_kinematic
 
 __all__ = ["COLLISION_BACKENDS", "BatchedDualArmEnv", "BatchedStep", "TorchDualArmFK", "check_close_starts",
            "check_training_filter", "reuse_freed_memory"]
@@ -159,6 +161,8 @@ class BatchedDualArmEnv:
         self.config = config if isinstance(config, EnvConfig) else EnvConfig.from_dict(config)
         check_close_starts(self.config, close_start_share, close_start_clearance)
         check_training_filter(safety_filter_margin, safety_filter_weight)
+        if safety_filter_margin is not None:
+            check_kinematic(self.config)
         _check_batch(num_envs, dtype, collision_backend)
         self.safety_filter_margin = None if safety_filter_margin is None else float(safety_filter_margin)
         self.safety_filter_weight = float(safety_filter_weight)
@@ -189,9 +193,15 @@ class BatchedDualArmEnv:
                                       self.close_start_clearance)
         self.shield = BatchedShield(self.arm_geometry, self.action_map, c.collision_threshold)
         self.observer = BatchedObserver(c, self.base_poses, self.dtype, self.device)
+        torque_mode = c.dynamics == "torque"
         self.dynamics = TorchDualArmDynamics(self.base_poses, dtype=self.dtype, device=self.device) \
-            if c.dynamics_infos or self.rewards.needs_torques else None
-        """The torch twin of the inverse dynamics, when ``dynamics_infos`` or a torque reward term asks."""
+            if c.dynamics_infos or self.rewards.needs_torques or torque_mode else None
+        """The torch twin of the arms' dynamics, when ``dynamics_infos``, a torque reward term or ``dynamics: torque``
+        asks."""
+        self.drives = TorchDrives(self.dynamics, c.dt, c.drive_substeps, c.drive_frequency_hz,
+                                  c.drive_damping_ratio, c.max_joint_speed) if torque_mode else None
+        """With ``dynamics: torque``, the drives that move the arms to :meth:`next_q`'s targets (run eagerly: compiled,
+        their unrolled substeps take minutes to compile)."""
         self.scenario = c.scenario()
         """The obstacle scenario (None without obstacles)."""
         self._base_rot = torch.as_tensor(self.base_poses[:, :3, :3], dtype=self.dtype, device=self.device)
@@ -205,6 +215,8 @@ class BatchedDualArmEnv:
         self._q = torch.zeros(NUM_JOINTS, 2, n, **kw)
         tracked = c.observe_joint_motion or self.dynamics is not None
         self._joint_velocity = torch.zeros(NUM_JOINTS, 2, n, **kw) if tracked else None
+        self._drive_velocity = torch.zeros(NUM_JOINTS, 2, n, **kw) if self.drives is not None else None
+        """With ``dynamics: torque``, the drives' joint velocities (the observed ones), joint first."""
         self.t = torch.zeros(n, dtype=torch.long, device=self.device)
         """Steps taken in the current episode. Shape: (N,)."""
         self._targets = torch.zeros(3, 2, self._num_targets, n, **kw)
@@ -403,6 +415,9 @@ class BatchedDualArmEnv:
         if self._joint_velocity is not None:
             self._joint_velocity = _writable(self._joint_velocity)
             self._joint_velocity[:, :, env_ids] = 0.0
+        if self._drive_velocity is not None:
+            self._drive_velocity = _writable(self._drive_velocity)
+            self._drive_velocity[:, :, env_ids] = 0.0
         self._targets[..., env_ids] = targets
         ee, clearance, self_d, sep = self._geometry(q0)
         self._ee[:, :, env_ids], self.clearance[env_ids], self._self_d[:, env_ids] = ee, clearance, self_d
@@ -432,15 +447,16 @@ class BatchedDualArmEnv:
         """The ``delta`` actions of task-space ``actions`` at ``q`` (compiled when asked). Shapes: (N, 2, 7)."""
         return self.action_map.task_deltas(q, actions)
 
-    def _transition(self, actions: torch.Tensor) -> tuple:
-        """The pure part of a step (compiled when asked): next joints, geometry, errors and rewards.
+    def _transition(self, actions: torch.Tensor, driven: tuple[torch.Tensor, torch.Tensor] | None = None) -> tuple:
+        """The pure part of a step (compiled when asked): next joints, geometry, errors and rewards. ``driven``: the
+        next joints and clip counts that the drives reached (``dynamics: torque``, :meth:`_drive`), else None.
 
         Returns:
             ``(q (7, 2, N), t (N,), ee (3, 2, N), clearance (N,), self distance (2, N), separation (3, N),
             pos_error (N, 2), reward (N, 2), weighted terms [(N, 2)], clipped (2, N), hand rotations (N, 2, 3, 3),
             orientation error (N, 2))``; the last two are None with position targets.
         """
-        q, clipped = self.next_q(actions)
+        q, clipped = self.next_q(actions) if driven is None else driven
         t = self.t + 1
         ee, clearance, self_d, sep = self._geometry(q)
         diff = self._target(t) - ee
@@ -466,6 +482,14 @@ class BatchedDualArmEnv:
         return (q, t, ee, clearance, self_d, sep, pos_error, reward, terms, clipped, hand_rot, orient,
                 quantities.torque, contacts)
 
+    def _drive(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``dynamics: torque``: the drives' step towards :meth:`next_q`'s targets; stores their velocities and returns
+        the joints they reached and the targets' clip counts, joint first: shapes (7, 2, N) and (2, N)."""
+        target, clipped = self.next_q(actions)
+        q, qd, _ = self.drives.step(self.q, self._drive_velocity.permute(2, 1, 0), target.permute(2, 1, 0))
+        self._drive_velocity = qd.permute(2, 1, 0).contiguous()
+        return q.permute(2, 1, 0).contiguous(), clipped
+
     def filter_actions(self, actions: torch.Tensor, margin: float | torch.Tensor | None = None
                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The in-the-loop safety filter of validated joint-space actions (N, 2, 7) at the current state; nothing is
@@ -474,6 +498,7 @@ class BatchedDualArmEnv:
         Returns:
             ``(actions (N, 2, 7), slowdown (N, 2), changed (N,))``.
         """
+        check_kinematic(self.config)
         margin = self.safety_filter_margin if margin is None else margin
         return self.shield.filter_actions(self._q, (self.clearance, self._self_d.T), actions, margin,
                                           self.filter_obstacles())
@@ -486,6 +511,7 @@ class BatchedDualArmEnv:
         Returns:
             ``(actions (N, 2, 7), changed (N,))``: rows the filter left alone hold the input actions.
         """
+        check_kinematic(self.config)
         margin = self.safety_filter_margin if margin is None else margin
         return self.shield.shield_actions(self._q, (self.clearance, self._self_d.T), actions, margin, fast_margin,
                                           self.filter_obstacles())
@@ -507,8 +533,9 @@ class BatchedDualArmEnv:
         if self.safety_filter_margin is not None:
             actions, slowdown, _ = self.filter_actions(actions)
         previous_q = self._q
+        driven = None if self.drives is None else self._drive(actions)
         (self._q, self.t, self._ee, self.clearance, self._self_d, self._sep, pos_error, reward, terms, clipped,
-         hand_rot, orient, torque, contacts) = self._transition_fn(actions)
+         hand_rot, orient, torque, contacts) = self._transition_fn(actions, driven)
         obstacles = contacts is not None
         if obstacles:
             self._update_obstacles(*contacts)
@@ -569,7 +596,8 @@ class BatchedDualArmEnv:
         """The global state with the feature axis first (:meth:`BatchedObserver.state`). Shape: (S, N)."""
         target = self._target(self.t + 1)
         rotation = self._rotation_target(self.t + 1) if self._pose else None
-        velocity = self._joint_velocity if self.config.observe_joint_motion else None
+        velocity = (self._joint_velocity if self.drives is None else self._drive_velocity) \
+            if self.config.observe_joint_motion else None
         return self.observer.state(self._q, self.t, target, self._ee, self.clearance, self._sep, rotation,
                                    self._hand_rot, velocity)
 

@@ -381,7 +381,7 @@ class DualArmParallelEnv(ParallelEnv):
     def _dynamics_infos(self) -> list[dict]:
         """Each agent's ``joint_torque``, ``energy_j``, ``effort`` and ``peak_torque_share`` of the last step."""
         sim = self.sim
-        energy, effort, peak = step_costs(sim.torque, sim.joint_velocity, sim.dynamics.config.array("torque_limits"),
+        energy, effort, peak = step_costs(sim.torque, sim.step_velocity, sim.dynamics.config.array("torque_limits"),
                                           self.config.dt)
         return [{"joint_torque": sim.torque[i].copy(), "energy_j": float(energy[i]), "effort": float(effort[i]),
                  "peak_torque_share": float(peak[i])} for i in range(2)]

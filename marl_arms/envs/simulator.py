@@ -61,6 +61,7 @@ from marl_arms.envs.tasks import (
     uniform_configs,
 )
 from marl_arms.robot.collision import CoalCollisionChecker
+from marl_arms.robot.drives import PinocchioDrives
 from marl_arms.robot.dynamics import DualArmDynamics, step_torques
 from marl_arms.robot.fast_fk import DualArmFK
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS, euler_zyx, forward_kinematics
@@ -228,8 +229,11 @@ class DualArmSim:
         self.fk = DualArmFK(self.base_poses)
         self.checker = CoalCollisionChecker(config.link_radii)
         self.q = np.zeros((2, NUM_JOINTS))
-        self.joint_velocity = np.zeros((2, NUM_JOINTS))
+        self.step_velocity = np.zeros((2, NUM_JOINTS))
         """Joint velocities over the last step, ``(q_t - q_{t-1}) / dt`` (rad/s; 0 after a reset). Shape: (2, 7)."""
+        self.joint_velocity = self.step_velocity
+        """The observed joint velocities (rad/s): :attr:`step_velocity`, or with ``dynamics: torque`` the drives'
+        velocities at the end of the step. Shape: (2, 7)."""
         self.t = 0
         self.episode: Episode | None = None
         self.target_pos = np.zeros((config.max_steps + 1, 2, 3))
@@ -240,9 +244,14 @@ class DualArmSim:
         """Unit vector from arm 0's closest link point to arm 1's (world). Shape: (3,)."""
         self.self_distance = np.zeros(2)
         self.rewards = RewardTerms(config.rewards)
-        self.dynamics = DualArmDynamics(self.base_poses) if config.dynamics_infos or self.rewards.needs_torques \
-            else None
-        """Pinocchio's inverse dynamics of the executed steps, when ``dynamics_infos`` or a torque reward term asks."""
+        torque_mode = config.dynamics == "torque"
+        self.dynamics = DualArmDynamics(self.base_poses) \
+            if config.dynamics_infos or self.rewards.needs_torques or torque_mode else None
+        """Pinocchio's model of both arms, when ``dynamics_infos``, a torque reward term or ``dynamics: torque``
+        asks."""
+        self.drives = PinocchioDrives(self.dynamics, config.dt, config.drive_substeps, config.drive_frequency_hz,
+                                      config.drive_damping_ratio, config.max_joint_speed) if torque_mode else None
+        """With ``dynamics: torque``, the drives that move the arms to :meth:`next_q`'s targets."""
         self.torque = np.zeros((2, NUM_JOINTS))
         """The drive torques that gave the last step (N m; zeros after a reset or without :attr:`dynamics`).
         Shape: (2, 7)."""
@@ -404,7 +413,7 @@ class DualArmSim:
             self.obstacle_checker.set_obstacles(self.obstacles.at(0))
         self.t = 0
         self.q = np.array(episode.q0, dtype=np.float64)
-        self.joint_velocity = np.zeros((2, NUM_JOINTS))
+        self.step_velocity = self.joint_velocity = np.zeros((2, NUM_JOINTS))
         self.torque = np.zeros((2, NUM_JOINTS))
         unique = episode.target_q[:1] if self.config.task in STATIC_TASKS else episode.target_q
         tips = forward_kinematics(unique, self.base_poses)[..., -1, :, :]
@@ -417,7 +426,7 @@ class DualArmSim:
 
     # ------------------------------------------------------------------ transition
     def next_q(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The transition's joint update.
+        """The transition's joint update (with ``dynamics: torque``, the drives' targets).
 
         ``a`` is clipped to [-1, 1]; ``delta``: ``q + a · max_joint_speed · dt``, ``absolute``:
         ``mid + a · half_range``, ``task``: the ``delta`` action of :mod:`marl_arms.control.task_space`; then clipped to
@@ -439,10 +448,14 @@ class DualArmSim:
     def step(self, action: np.ndarray) -> StepResult:
         """Applies ``action`` (shape (2, 7)) and returns the transition's quantities."""
         q, dq, clipped = self.next_q(action)
-        previous_q, previous_velocity = self.q, self.joint_velocity
-        self.q, self.joint_velocity = q, dq / self.config.dt
-        if self.dynamics is not None:
-            self.torque = step_torques(self.dynamics, previous_q, previous_velocity, self.joint_velocity,
+        previous_q, previous_velocity = self.q, self.step_velocity
+        if self.drives is not None:
+            q, drive_velocity, _ = self.drives.step(self.q, self.joint_velocity, q)
+            dq = q - self.q
+        self.q, self.step_velocity = q, dq / self.config.dt
+        self.joint_velocity = self.step_velocity if self.drives is None else drive_velocity
+        if self.config.dynamics_infos or self.rewards.needs_torques:
+            self.torque = step_torques(self.dynamics, previous_q, previous_velocity, self.step_velocity,
                                        self.config.dt)
         self.t += 1
         prev_clearance = self.clearance
@@ -460,7 +473,7 @@ class DualArmSim:
                                           orient_error, self.q, self.obstacle_clearance)
         self._clearance2.fill(self.clearance)
         quantities = StepQuantities(pos_error, dq, self._clearance2, np.full(2, prev_clearance), self.self_distance, d,
-                                    orient_error, self.q, self.joint_velocity,
+                                    orient_error, self.q, self.step_velocity,
                                     self.torque if self.dynamics is not None else None, self.config.dt,
                                     self.obstacle_clearance if self.obstacles is not None else None)
         reward, terms = self.rewards(quantities)

@@ -141,11 +141,33 @@ class TorchRNEA:
         Returns:
             Joint torques (N m). Shape: (..., 7).
         """
-        theta = (q + torch.tensor(_THETA_OFFSET, dtype=q.dtype, device=q.device)).movedim(-1, 0).contiguous()
-        cos, sin = theta.cos(), theta.sin()  # (7, ...), each row contiguous
-        qd, qdd = qd.movedim(-1, 0).contiguous(), qdd.movedim(-1, 0).contiguous()
+        cos, sin = self.angles(q)
         gravity = gravity.to(q.dtype).movedim(-1, 0)
-        omega, alpha, accel = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (-gravity[0], -gravity[1], -gravity[2])
+        return self.rows(cos, sin, list(qd.movedim(-1, 0).contiguous()), list(qdd.movedim(-1, 0).contiguous()),
+                         (gravity[0], gravity[1], gravity[2]), q)
+
+    @staticmethod
+    def angles(q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``cos θ_k, sin θ_k`` of Table 1's joint angles ``θ = q + offset``, joint first: shapes (7, ...)."""
+        theta = (q + torch.tensor(_THETA_OFFSET, dtype=q.dtype, device=q.device)).movedim(-1, 0).contiguous()
+        return theta.cos(), theta.sin()  # each row contiguous
+
+    def rows(self, cos: torch.Tensor, sin: torch.Tensor, qd: list[Scalar], qdd: list[Scalar], gravity: Vector,
+             like: torch.Tensor) -> torch.Tensor:
+        """RNEA on joint-first rows, any of which may be a constant (``0.0`` drops out of the arithmetic: the mass
+        matrix's columns are RNEAs with constant unit accelerations, no velocity and no gravity).
+
+        Args:
+            cos, sin: :meth:`angles`. Shapes: (7, ...).
+            qd: Joint velocities per joint (rad/s): 7 tensors of shape (...) or floats.
+            qdd: Joint accelerations per joint (rad/s²): the same.
+            gravity: Gravity's acceleration in the base frame, per axis: tensors or floats.
+            like: Shapes the result: (..., 7).
+
+        Returns:
+            Joint torques (N m). Shape: (..., 7).
+        """
+        omega, alpha, accel = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), _scale(-1.0, gravity)
         forces, moments = [], []
         for k in range(NUM_JOINTS):  # outwards: velocities and accelerations of body k in frame k
             c, s, z = cos[k], sin[k], self.axis[k]
@@ -159,7 +181,16 @@ class TorchRNEA:
             inertia = self.inertia[k]
             forces.append(_scale(self.mass[k], accel_com))
             moments.append(_plus(_matvec(inertia, alpha), _cross(omega, _matvec(inertia, omega))))
-        return self._inwards(cos, sin, forces, moments, q)
+        return self._inwards(cos, sin, forces, moments, like)
+
+    def mass_matrix(self, q: torch.Tensor) -> torch.Tensor:
+        """The joint-space mass matrix ``M(q)``, column ``j`` the RNEA of a unit acceleration of joint ``j`` with no
+        velocity and no gravity (bodies before ``j`` drop out). Shapes: (..., 7) in, (..., 7, 7) out (kg m²)."""
+        cos, sin = self.angles(q)
+        zero = [0.0] * NUM_JOINTS
+        columns = [self.rows(cos, sin, zero, [float(i == j) for i in range(NUM_JOINTS)], (0.0, 0.0, 0.0), q)
+                   for j in range(NUM_JOINTS)]
+        return torch.stack(columns, -1)
 
     def _inwards(self, cos: torch.Tensor, sin: torch.Tensor, forces: list[Vector], moments: list[Vector],
                  like: torch.Tensor) -> torch.Tensor:
@@ -203,6 +234,17 @@ class TorchDualArmDynamics:
     def rnea(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor) -> torch.Tensor:
         """Rigid-body joint torques (gravity included, no friction). Shapes: (..., 2, 7) in and out (N m)."""
         return self._rnea(q, qd, qdd, self.gravity)
+
+    def mass_matrix(self, q: torch.Tensor) -> torch.Tensor:
+        """Each arm's mass matrix ``M(q)``. Shapes: (..., 2, 7) in, (..., 2, 7, 7) out (kg m²)."""
+        return self._rnea.mass_matrix(q)
+
+    def bias(self, q: torch.Tensor, qd: torch.Tensor) -> torch.Tensor:
+        """``h(q, q̇) = C(q, q̇) q̇ + g(q)``, the RNEA with no acceleration. Shapes: (..., 2, 7) in and out (N m)."""
+        cos, sin = self._rnea.angles(q)
+        gravity = self.gravity.to(q.dtype)
+        return self._rnea.rows(cos, sin, list(qd.movedim(-1, 0).contiguous()), [0.0] * NUM_JOINTS,
+                               (gravity[:, 0], gravity[:, 1], gravity[:, 2]), q)
 
     def joint_torques(self, q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor,
                       qd_friction: torch.Tensor | None = None) -> torch.Tensor:

@@ -44,6 +44,7 @@ from marl_arms.safety.obstacle_margin import ObstacleClearance, check_obstacle_s
 from marl_arms.safety.safe_motion import (
     DEFAULT_LEVELS,
     DEFAULT_MARGIN,
+    check_kinematic,
     check_safety_filter,
     reachable_box,
     safe_step,
@@ -66,6 +67,7 @@ class SafetyFilter:
     def __init__(self, config: EnvConfig, margin: float = DEFAULT_MARGIN,
                  levels: tuple[float, ...] = DEFAULT_LEVELS, obstacle_speed: float | None = None) -> None:
         check_safety_filter(margin, tuple(levels))
+        check_kinematic(config)
         self.config, self.margin = config, float(margin)
         scenario = config.scenario()
         self._obstacle_kinds = () if scenario is None else scenario.static_kinds + scenario.moving_kinds

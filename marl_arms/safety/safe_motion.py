@@ -37,6 +37,8 @@ from collections.abc import Callable, Sequence
 
 import torch
 
+from marl_arms.config import EnvConfig
+
 DEFAULT_LEVELS = (1.0, 0.5, 0.25, 0.0, -0.25)
 """Speed factors tried per arm (see :func:`speed_pairs` for the order; a negative one backs the arm off)."""
 DEFAULT_MARGIN = 0.003
@@ -55,6 +57,15 @@ Distances = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
 ObstacleDistances = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 """``(q (K, R, 2, 7), rows (R,)) -> each arm's obstacle clearance (K, R, 2)`` (m): ``K`` candidates of each of the env
 rows ``rows``, each against its own row's obstacles (:class:`marl_arms.safety.obstacle_margin.ObstacleClearance`)."""
+
+
+def check_kinematic(config: EnvConfig) -> None:
+    """Raises ``ValueError`` unless ``config`` moves its arms kinematically: the filter projects one kinematic step,
+    and a torque-driven arm cannot stop within a step, so its guarantee would not hold (``dynamics: torque``)."""
+    if config.dynamics != "kinematic":
+        raise ValueError(f"the safety filter projects one kinematic step and needs dynamics 'kinematic', got "
+                         f"{config.dynamics!r}: a torque-driven arm cannot stop within a step, so its guarantee "
+                         "would not hold")
 
 
 def check_safety_filter(margin: float, levels: Sequence[float] = DEFAULT_LEVELS) -> None:

@@ -93,6 +93,15 @@ def test_equal_to_parallel_env_with_the_torque_terms_and_infos(task: str, dtype:
     _check_equal(task, "delta", dtype, tol, "torch", rewards=TORQUE_REWARDS, dynamics_infos=True)
 
 
+@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
+@pytest.mark.parametrize("task, action_mode", [("reach", "delta"), ("cross", "task"), ("reach", "absolute")])
+def test_equal_to_parallel_env_with_torque_dynamics(task: str, action_mode: str, dtype: torch.dtype, tol: float
+                                                    ) -> None:
+    """``dynamics: torque``: Pinocchio's ABA in the ParallelEnv, the torch twin in the batched env, step by step."""
+    _check_equal(task, action_mode, dtype, tol, "torch", dynamics="torque", observe_joint_motion=True,
+                 dynamics_infos=True)
+
+
 @pytest.mark.slow
 def test_compiled_step_with_the_joint_limit_term_equals_eager() -> None:
     """``compile_env`` (the training default) traces the reward terms too, and rsl-rl steps the env under inference

@@ -277,6 +277,11 @@ def test_bad_action_is_rejected_and_changes_nothing(actions, message):
     ({"rewards": {"nope": {"weight": 1.0}}}, "unknown reward term 'nope'"),
     ({"rewards": {"position_error_tanh": {"weight": 1.0}}}, "position_error_tanh.*std"),
     ({"rewards": {"collision": {"weight": float("nan")}}}, "collision.weight.*finite"),
+    ({"dynamics": "dynamic"}, "dynamics must be one of.*kinematic.*torque.*dynamic"),
+    ({"dynamics": "torque"}, "dynamics 'torque' makes the joint velocities state: set observe_joint_motion: true"),
+    ({"dynamics": "torque", "observe_joint_motion": True, "drive_substeps": 0}, "drive_substeps.*>= 1"),
+    ({"dynamics": "torque", "observe_joint_motion": True, "drive_frequency_hz": 0.0}, "drive_frequency_hz.*> 0"),
+    ({"dynamics": "torque", "observe_joint_motion": True, "drive_damping_ratio": -1.0}, "drive_damping_ratio.*> 0"),
 ])
 def test_bad_config_is_rejected(overrides, message):
     with pytest.raises(ValueError, match=message):

@@ -89,3 +89,18 @@ def test_bad_settings_are_refused(kwargs, message: str) -> None:
 def test_bad_shapes_are_refused() -> None:
     with pytest.raises(ValueError, match=r"shape \(E, 2, 7\)"):
         SafetyFilter(EnvConfig())(np.zeros((3, 2, 7)), np.zeros((3, 14)))
+
+
+def test_torque_driven_arms_are_refused_by_every_filter() -> None:
+    """The filter projects one kinematic step: under ``dynamics: torque`` its guarantee would not hold."""
+    config = EnvConfig(dynamics="torque", observe_joint_motion=True)
+    message = "the safety filter projects one kinematic step and needs dynamics 'kinematic', got 'torque'"
+    with pytest.raises(ValueError, match=message):
+        SafetyFilter(config)
+    with pytest.raises(ValueError, match=message):
+        BatchedDualArmEnv(config, 2, safety_filter_margin=0.003)
+    env = BatchedDualArmEnv(config, 2)
+    q = env.q.clone()
+    with pytest.raises(ValueError, match=message):
+        env.shield_actions(torch.zeros(2, 2, 7))
+    assert torch.equal(env.q, q)

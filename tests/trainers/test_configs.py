@@ -121,6 +121,7 @@ def test_the_configuration_reference_is_generated_from_the_code():
 
 @pytest.mark.parametrize("override,message", [
     ("bogus=1", "unknown train config key.*bogus"),
+    ("env.dynamics=torque", "dynamics 'torque' makes the joint velocities state: set observe_joint_motion: true"),
     ("num_envs=many", "num_envs must be of type int.*many"),
     ("trainer=sac", "trainer must be one of.*sac"),
     ("env.bogus=1", "unknown env config key.*bogus"),
@@ -323,3 +324,22 @@ def test_a_missing_config_file_is_a_clear_error(tmp_path: Path):
     with pytest.raises(ValueError, match="no such config file"):
         resolve_file(tmp_path / "absent.yaml")
     assert cli_main(["config", "show", "mappo", "--config", str(tmp_path / "absent.yaml")]) == 2
+
+
+@pytest.mark.parametrize("trainer", ["mappo", "ippo", "joint"])
+def test_the_torque_preset_resolves_for_the_trainers_without_a_shield(trainer: str):
+    config = TrainConfig.from_dict(resolve_file(CONFIGS / "dynamics" / "torque.yaml", trainer=trainer))
+    env = config.env_config()
+    assert env.dynamics == "torque" and env.observe_joint_motion
+    assert not config.safety_filter.in_loop and not config.eval.safety_filter
+    with pytest.raises(ValueError, match="needs the safety filter in the training loop"):
+        TrainConfig.from_dict(resolve_file(CONFIGS / "dynamics" / "torque.yaml", trainer="mappo_shield"))
+
+
+def test_torque_dynamics_refuse_the_safety_filter_by_key():
+    torque = ["env.dynamics=torque", "env.observe_joint_motion=true"]
+    for extra, key in (([], "safety_filter.in_loop"),
+                       (["safety_filter.in_loop=false", "safety_filter.weight=0"], "eval.safety_filter")):
+        values = apply_overrides(default_config("mappo"), torque + extra)
+        with pytest.raises(ValueError, match=f"env.dynamics='torque' has no safety filter.*set {key}: false"):
+            TrainConfig.from_dict(values)
