@@ -29,6 +29,11 @@ into the Jacobian's null space, ``· max_joint_speed · dt``). Damped least squa
 exceed ``max_joint_speed`` the whole step is scaled down (direction kept); then the joint limits clip as in ``delta``
 mode. With position targets the angular part is free for the policy to use (the hand's orientation is not scored).
 
+``dynamics="torque"`` (default ``kinematic``): that next ``q`` is the target of each arm's drives, which follow it with
+torques within their limits (computed torque on a reference ramped at most at ``max_joint_speed``), integrated with
+Pinocchio's ABA over ``drive_substeps`` (:mod:`marl_arms.robot.drives`, docs/dynamics.md); the joint-motion slots then
+hold the drives' velocities. The safety filter refuses this mode (it projects one kinematic step).
+
 **Targets.** ``target="position"`` (default): each arm's target is a point. ``target="pose"``: a full pose
 ⟨p, φ⟩ (FK of the same collision-free target configurations), scored by the position error and the **geodesic
 angle** between the hand's rotation R and the target's R_t, ``θ = |log(R_t Rᵀ)|`` in [0, π] (through the unit
@@ -139,7 +144,9 @@ v1 (``dual_arm_v1``) — the options measured and not adopted retired: ``observe
 off-value, :mod:`marl_arms.retired`); every default observation, state, reward and transition unchanged;
 v1.1 — ``obstacles`` (static and moving obstacles, their observation and state slots, rewards, cost and infos),
 ``dynamics_infos`` and the reward terms ``mechanical_energy``, ``effort``, ``in_motion`` (all opt-in; defaults
-unchanged).
+unchanged); v1.2 — ``dynamics="torque"`` (``drive_frequency_hz``, ``drive_damping_ratio``, ``drive_substeps``): the
+actions' joint targets followed by torque-limited drives integrated with Pinocchio's ABA, the drives' velocities in
+the joint-motion slots (opt-in, needs ``observe_joint_motion``; the default transition unchanged).
 """
 
 from __future__ import annotations
