@@ -83,6 +83,9 @@ def _eval_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--obstacles", metavar="FILE",
                    help="an obstacle scenario for a classical reference's env: a file of configs/obstacles/ (its "
                         "env.obstacles); a trained run keeps its own")
+    p.add_argument("--dynamics", choices=("kinematic", "torque"),
+                   help="a classical reference's arms: kinematic (default) or torque-driven (docs/dynamics.md); a "
+                        "trained run keeps its own")
     p.add_argument("--max-steps", type=int,
                    help="episode horizon of the evaluation (default: the env's own); a policy that observes its time "
                         "left sees it over this horizon")
@@ -145,9 +148,9 @@ def resolve_controller(args: argparse.Namespace) -> LoadedController:
     if args.kind in REFERENCES:
         options = {"time_budget": args.planner_time} if args.planner_time is not None else {}
         return reference_controller(args.kind, args.task, args.action_mode, args.target, options,
-                                    scenario_file(args.obstacles))
-    if args.action_mode or args.target or args.obstacles:
-        raise ValueError(f"--action-mode, --target and --obstacles are for the classical references "
+                                    scenario_file(args.obstacles), args.dynamics)
+    if args.action_mode or args.target or args.obstacles or args.dynamics:
+        raise ValueError(f"--action-mode, --target, --obstacles and --dynamics are for the classical references "
                          f"{list(REFERENCES)}; a trained controller runs in the env it was trained for")
     if args.onnx:
         loaded = load_controller(args.onnx, kind="onnx", task=args.task)

@@ -156,13 +156,16 @@ def tracker_reference(config: EnvConfig | None = None, task: str | None = None, 
 
 
 def reference_controller(kind: str, task: str | None = None, action_mode: str | None = None,
-                         target: str | None = None, options: dict | None = None, obstacles: dict | None = None
-                         ) -> LoadedController:
+                         target: str | None = None, options: dict | None = None, obstacles: dict | None = None,
+                         dynamics: str | None = None) -> LoadedController:
     """A classical reference by name (:data:`REFERENCES`: ``ik``, ``ik_plain``, one of :data:`TRACKERS` or
-    ``planner``), on the default env with ``task``, ``action_mode``, ``target`` and ``obstacles`` (an obstacle
-    scenario mapping; None: the defaults); ``options`` go to the planner
-    (:func:`marl_arms.control.planner.planner_reference`, e.g. ``time_budget``)."""
-    given = {"action_mode": action_mode, "target": target, "obstacles": obstacles}
+    ``planner``), on the default env with ``task``, ``action_mode``, ``target``, ``obstacles`` (an obstacle
+    scenario mapping) and ``dynamics`` (``torque``: torque-driven arms, with the joint-motion slots they need; None:
+    the defaults); ``options`` go to the planner (:func:`marl_arms.control.planner.planner_reference`, e.g.
+    ``time_budget``)."""
+    given = {"action_mode": action_mode, "target": target, "obstacles": obstacles, "dynamics": dynamics}
+    if dynamics == "torque":
+        given["observe_joint_motion"] = True
     if obstacles is not None and task is not None:
         given["task"] = task
     config = EnvConfig.from_dict({k: v for k, v in given.items() if v is not None})

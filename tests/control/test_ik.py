@@ -69,3 +69,14 @@ def test_collision_aware_variant_keeps_accuracy_and_reduces_collisions() -> None
     assert _within_limits(aware.q)
     assert aware.error.median() < 1e-4
     assert collision_share(aware.q, BASES, radii, d) <= collision_share(plain.q, BASES, radii, d)
+
+
+def test_the_ik_reference_drives_torque_driven_arms_to_its_goals() -> None:
+    """``dynamics="torque"``: the same controller's joint targets, followed by the drives (docs/dynamics.md)."""
+    from marl_arms.control.controllers import reference_controller
+    from marl_arms.evaluation.episodes import evaluate
+
+    loaded = reference_controller("ik", dynamics="torque")
+    assert loaded.env_config.dynamics == "torque" and loaded.env_config.observe_joint_motion
+    metrics = evaluate(loaded.controller, loaded.env_config, episodes=3)
+    assert metrics["pos_error_mm_mean"] < 1.0

@@ -60,7 +60,8 @@ def test_cli_evaluates_the_tracker_with_pose_targets(tmp_path) -> None:
 
 def test_cli_refuses_action_mode_for_a_trained_run(tmp_path, capsys) -> None:
     assert main(["eval", str(tmp_path), "--action-mode", "task"]) == 2
-    assert "--action-mode, --target and --obstacles are for the classical references" in capsys.readouterr().err
+    assert "--action-mode, --target, --obstacles and --dynamics are for the classical references" in \
+        capsys.readouterr().err
 
 
 def test_limit_weights_load_only_the_joints_heading_for_a_limit() -> None:
