@@ -40,6 +40,7 @@ from marl_arms.evaluation.episodes import Controller, evaluate
 from marl_arms.robot.geometry import DualArmGeometry
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
 from marl_arms.robot.obstacles import ObstacleBatch
+from marl_arms.safety.braking_filter import BrakingFilteredController
 from marl_arms.safety.obstacle_margin import ObstacleClearance, check_obstacle_speed, inflate_moving
 from marl_arms.safety.safe_motion import (
     DEFAULT_LEVELS,
@@ -218,13 +219,15 @@ class FilteredController:
 def evaluate_with_filter(controller: Controller, config: EnvConfig, episodes: int = 1000, seed: int = 10_000,
                          margin: float = DEFAULT_MARGIN, evaluator: Callable[..., dict] = evaluate) -> dict:
     """:func:`marl_arms.evaluation.episodes.evaluate` (or another ``evaluator`` of the same signature, e.g.
-    :func:`marl_arms.evaluation.batched.evaluate_batched`) of ``controller`` behind a :class:`SafetyFilter`.
+    :func:`marl_arms.evaluation.batched.evaluate_batched`) of ``controller`` behind a :class:`SafetyFilter` (with
+    ``dynamics: torque``, the :class:`~marl_arms.safety.braking_filter.BrakingFilter`).
 
     Returns:
         The evaluation metrics plus ``safety_filter_interventions`` (share of env-steps changed) and
         ``safety_filter_margin_m``.
     """
-    filtered = FilteredController(controller, config, margin)
+    filtered = BrakingFilteredController(controller, config, margin) if config.dynamics == "torque" \
+        else FilteredController(controller, config, margin)
     metrics = evaluator(filtered, config, episodes, seed)
     metrics.update(safety_filter_interventions=filtered.intervention_rate, safety_filter_margin_m=float(margin))
     return metrics

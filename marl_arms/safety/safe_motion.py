@@ -65,7 +65,8 @@ def check_kinematic(config: EnvConfig) -> None:
     if config.dynamics != "kinematic":
         raise ValueError(f"the safety filter projects one kinematic step and needs dynamics 'kinematic', got "
                          f"{config.dynamics!r}: a torque-driven arm cannot stop within a step, so its guarantee "
-                         "would not hold")
+                         "would not hold (the evaluation's filter of torque-driven arms is "
+                         "marl_arms.safety.braking_filter.BrakingFilter)")
 
 
 def check_safety_filter(margin: float, levels: Sequence[float] = DEFAULT_LEVELS) -> None:

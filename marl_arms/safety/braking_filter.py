@@ -1,0 +1,168 @@
+"""The safety filter of torque-driven arms (``dynamics: torque``): a step is taken only when the arms can still brake.
+
+A torque-driven arm carries its velocity and its torques are bounded, so the kinematic filter's one-step projection
+(:class:`marl_arms.safety.filter.SafetyFilter`, which assumes an arm can stop within a step) does not hold here.
+:class:`BrakingFilter` keeps the guarantee with a fallback that is always known to be safe, the standard argument of
+shielding with a backup controller:
+
+1. Each candidate step (the controller's joint targets scaled towards the joints now, per arm by the speed pairs of
+   :func:`~marl_arms.safety.safe_motion.speed_pairs`; the first that passes, full speed first) is simulated with the drives' twin
+   (:class:`marl_arms.robot.drives.TorchDrives`, equal to the env's Pinocchio drives to 1e-9), **and then
+   ``braking_steps`` more steps holding the joints where the candidate step ends** (the drives' braking within their
+   torque limits). The candidate is kept when, at every one of those step ends, the inter-arm clearance is at least
+   ``min(D + margin, clearance now)`` and both self distances at least ``D``.
+2. Where no candidate passes, the arms keep braking towards the hold target of the last kept step: that is the very
+   trajectory whose braking was checked when it was kept (the drives are deterministic), so it is safe by induction
+   from an episode's start, where the arms rest in a collision-free configuration (the hold target is then the
+   start).
+
+The checks are at the env's step ends, as the referee's contact count is. The braking is checked for
+``braking_steps`` steps (0.3 s by default, by when critically damped drives at 4 Hz have settled to a fraction of a
+millimetre); beyond that the arms converge on the checked hold target. Obstacles are not covered yet (refused by
+name), nor task-space actions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from marl_arms.config import EnvConfig
+from marl_arms.control.controllers import actions_towards
+from marl_arms.envs.layout_spec import STATE_TIME_LEFT, joint_motion_slots
+from marl_arms.robot.drives import TorchDrives
+from marl_arms.robot.geometry import DualArmGeometry
+from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
+from marl_arms.robot.torch_dynamics import TorchDualArmDynamics
+from marl_arms.safety.safe_motion import DEFAULT_MARGIN, check_safety_filter, speed_pairs
+
+BRAKING_LEVELS = (1.0, 0.5, 0.0)
+"""Speed factors tried per arm (no back-off: braking is the fallback)."""
+BRAKING_STEPS = 6
+"""Steps of braking checked after each candidate step."""
+
+
+def check_braking_config(config: EnvConfig) -> None:
+    """Raises ``ValueError`` naming what :class:`BrakingFilter` does not cover."""
+    if config.dynamics != "torque":
+        raise ValueError(f"the braking filter is for dynamics 'torque' (the kinematic arms have SafetyFilter), got "
+                         f"{config.dynamics!r}")
+    if config.obstacles is not None:
+        raise ValueError("the braking filter does not cover obstacles yet: set obstacles: null, or dynamics "
+                         "'kinematic' (whose SafetyFilter does)")
+    if config.action_mode == "task":
+        raise ValueError("the braking filter takes joint actions: action_mode 'delta' or 'absolute', got 'task'")
+
+
+class BrakingFilter:
+    """The safety filter of torque-driven arms (the module's docstring says how and why it holds).
+
+    Args:
+        config: The env (``dynamics: torque``, no obstacles, joint actions).
+        margin: Clearance kept above D where the arms are not already closer (m).
+        braking_steps: Steps of braking checked after each candidate step.
+    """
+
+    def __init__(self, config: EnvConfig, margin: float = DEFAULT_MARGIN, braking_steps: int = BRAKING_STEPS) -> None:
+        check_braking_config(config)
+        check_safety_filter(margin, BRAKING_LEVELS)
+        if isinstance(braking_steps, bool) or not isinstance(braking_steps, int) or braking_steps < 1:
+            raise ValueError(f"braking_steps must be an integer >= 1, got {braking_steps!r}")
+        self.config, self.margin, self.braking_steps = config, float(margin), braking_steps
+        self._geometry = DualArmGeometry.from_config(config, torch.float64)
+        dynamics = TorchDualArmDynamics(config.resolved_base_poses())
+        self._drives = TorchDrives(dynamics, config.dt, config.drive_substeps, config.drive_frequency_hz,
+                                   config.drive_damping_ratio, config.max_joint_speed)
+        self._pairs = speed_pairs(BRAKING_LEVELS)[:-1]  # the forward pairs; (0, 0) is the fallback's
+        self._lo, self._hi = (torch.as_tensor(v) for v in (JOINT_LOWER, JOINT_UPPER))
+        self._hold: torch.Tensor | None = None
+        """Per row, the joints the last kept step brakes towards. Shape: (E, 2, 7)."""
+
+    def targets(self, q: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """The joint targets that ``actions`` name (the env's kinematic step, clipped to the limits). (E, 2, 7)."""
+        a = actions.clamp(-1.0, 1.0)
+        if self.config.action_mode == "absolute":
+            raw = 0.5 * (self._hi + self._lo) + a * 0.5 * (self._hi - self._lo)
+        else:
+            raw = q + a * (self.config.max_joint_speed * self.config.dt)
+        return torch.minimum(torch.maximum(raw, self._lo), self._hi)
+
+    def _brakes_safely(self, q: torch.Tensor, qd: torch.Tensor, target: torch.Tensor, floor: torch.Tensor
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Whether the step to ``target`` and ``braking_steps`` of holding where it ends keep every step end's
+        clearance ``>= floor`` (E,) and self distances ``>= D``; and where the step ends (the hold target)."""
+        d = self.config.collision_threshold
+        q, qd, _ = self._drives.step(q, qd, target)
+        hold, safe = q, torch.ones(len(q), dtype=torch.bool)
+        for k in range(self.braking_steps + 1):
+            if k:
+                q, qd, _ = self._drives.step(q, qd, hold)
+            _, clearance, self_d = self._geometry(q)
+            safe &= (clearance >= floor) & (self_d >= d).all(-1)
+        return safe, hold
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray, actions: np.ndarray, starting: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Filters one step of actions.
+
+        Args:
+            q: Joint angles of both arms (rad). Shape: (E, 2, 7).
+            qd: Their velocities (rad/s, the drives'). Shape: (E, 2, 7).
+            actions: The controller's actions. Shape: (E, 2, 7).
+            starting: Rows whose episode starts now (the arms at rest; their hold target becomes ``q``). Shape: (E,).
+
+        Returns:
+            ``(actions (E, 2, 7), intervened (E,) bool)``; rows it left alone hold the input actions unchanged.
+        """
+        q_t, qd_t, a_t = (torch.as_tensor(np.asarray(x, dtype=np.float64)) for x in (q, qd, actions))
+        if q_t.shape != a_t.shape or qd_t.shape != a_t.shape or q_t.shape[1:] != (2, NUM_JOINTS):
+            raise ValueError(f"q, qd and actions must all have shape (E, 2, {NUM_JOINTS}), got {tuple(q_t.shape)}, "
+                             f"{tuple(qd_t.shape)} and {tuple(a_t.shape)}")
+        starting = torch.as_tensor(np.asarray(starting, dtype=bool))
+        if self._hold is None or len(self._hold) != len(q_t):
+            self._hold, starting = q_t.clone(), torch.ones(len(q_t), dtype=torch.bool)
+        self._hold[starting] = q_t[starting]
+        _, clearance, _ = self._geometry(q_t)
+        floor = torch.clamp(clearance, max=self.config.collision_threshold + self.margin)
+        wanted = self.targets(q_t, a_t)
+        c, e = len(self._pairs), len(q_t)
+        # every candidate at once (C * E rows, candidate-major): the twin's cost is per call more than per row
+        target = (q_t + self._pairs.to(q_t.dtype)[:, None, :, None] * (wanted - q_t)).reshape(c * e, 2, NUM_JOINTS)
+        safe, hold = self._brakes_safely(q_t.repeat(c, 1, 1), qd_t.repeat(c, 1, 1), target, floor.repeat(c))
+        safe, target, hold = safe.reshape(c, e), target.reshape(c, e, 2, NUM_JOINTS), hold.reshape(c, e, 2, NUM_JOINTS)
+        found, kept = safe.any(0), torch.where(safe.any(0), safe.to(torch.uint8).argmax(0), -1)
+        rows = torch.arange(e)[found]
+        chosen = self._hold.clone()  # the fallback: keep braking towards the last kept step's hold target
+        chosen[rows], self._hold[rows] = target[kept[rows], rows], hold[kept[rows], rows]
+        intervened = (kept != 0).numpy()
+        slowed = actions_towards(chosen.numpy(), q_t.numpy(), self.config)
+        return np.where(intervened[:, None, None], slowed, actions), intervened
+
+
+class BrakingFilteredController:
+    """A controller with a :class:`BrakingFilter` in front of the torque-driven env; counts its interventions.
+
+    Args:
+        controller: ``controller(obs (E, 2, O), state (E, S)) -> actions (E, 2, 7)``.
+        config: The env config (see :class:`BrakingFilter`).
+        margin: See :class:`BrakingFilter`.
+    """
+
+    def __init__(self, controller, config: EnvConfig, margin: float = DEFAULT_MARGIN) -> None:
+        self.controller, self.filter = controller, BrakingFilter(config, margin)
+        self._velocity = joint_motion_slots(config)[1]
+        self.steps = self.interventions = 0
+
+    def __call__(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
+        q = state[:, : 2 * NUM_JOINTS].reshape(-1, 2, NUM_JOINTS)
+        qd = state[:, self._velocity:self._velocity + 2 * NUM_JOINTS].reshape(-1, 2, NUM_JOINTS)
+        starting = state[:, STATE_TIME_LEFT] >= 1.0  # the share of the episode left: 1 at its first step
+        actions, intervened = self.filter(q, qd, np.asarray(self.controller(obs, state), dtype=np.float64), starting)
+        self.steps += len(q)
+        self.interventions += int(intervened.sum())
+        return actions
+
+    @property
+    def intervention_rate(self) -> float:
+        """Share of env-steps whose actions the filter changed."""
+        return self.interventions / max(self.steps, 1)
