@@ -6,8 +6,8 @@ A torque-driven arm carries its velocity and its torques are bounded, so the kin
 shielding with a backup controller:
 
 1. Each candidate step (the controller's joint targets scaled towards the joints now, per arm by the speed pairs of
-   :func:`~marl_arms.safety.safe_motion.speed_pairs`; the first that passes, full speed first) is simulated with the drives' twin
-   (:class:`marl_arms.robot.drives.TorchDrives`, equal to the env's Pinocchio drives to 1e-9), **and then
+   :func:`~marl_arms.safety.safe_motion.speed_pairs`; the first that passes is taken, full speed first) is simulated
+   with the drives' twin (:class:`marl_arms.robot.drives.TorchDrives`, equal to the env's drives to 1e-9), **and then
    ``braking_steps`` more steps holding the joints where the candidate step ends** (the drives' braking within their
    torque limits). The candidate is kept when, at every one of those step ends, the inter-arm clearance is at least
    ``min(D + margin, clearance now)`` and both self distances at least ``D``.
