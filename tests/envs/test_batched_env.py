@@ -93,8 +93,12 @@ def test_equal_to_parallel_env_with_the_torque_terms_and_infos(task: str, dtype:
     _check_equal(task, "delta", dtype, tol, "torch", rewards=TORQUE_REWARDS, dynamics_infos=True)
 
 
-@pytest.mark.parametrize("dtype, tol", [(torch.float64, 1e-9), (torch.float32, 1e-4)])
-@pytest.mark.parametrize("task, action_mode", [("reach", "delta"), ("cross", "task"), ("reach", "absolute")])
+@pytest.mark.parametrize("task, action_mode, dtype, tol", [
+    ("reach", "delta", torch.float64, 1e-9), ("reach", "absolute", torch.float32, 1e-4),
+    pytest.param("cross", "task", torch.float64, 1e-9, marks=pytest.mark.slow),
+    pytest.param("cross", "task", torch.float32, 1e-4, marks=pytest.mark.slow),
+    pytest.param("reach", "delta", torch.float32, 1e-4, marks=pytest.mark.slow),
+    pytest.param("reach", "absolute", torch.float64, 1e-9, marks=pytest.mark.slow)])
 def test_equal_to_parallel_env_with_torque_dynamics(task: str, action_mode: str, dtype: torch.dtype, tol: float
                                                     ) -> None:
     """``dynamics: torque``: Pinocchio's ABA in the ParallelEnv, the torch twin in the batched env, step by step."""

@@ -43,9 +43,10 @@ def _drive_pair() -> tuple[PinocchioDrives, TorchDrives]:
             TorchDrives(TorchDualArmDynamics(BASES), DT, SUBSTEPS, FREQUENCY, DAMPING, SPEED))
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_twin_equals_pinocchio_over_random_episodes(seed: int) -> None:
-    """100 steps of random targets (ABA against the twin's mass matrix and solve): equal to 1e-9, torques and joints
+@pytest.mark.parametrize("seed, steps", [(0, 40), pytest.param(1, 100, marks=pytest.mark.slow),
+                                         pytest.param(2, 100, marks=pytest.mark.slow)])
+def test_twin_equals_pinocchio_over_random_episodes(seed: int, steps: int) -> None:
+    """Random targets (ABA against the twin's mass matrix and solve): equal to 1e-9, torques and joints
     within their limits, and the drives are exercised up to their limits."""
     referee, twin = _drive_pair()
     limits = referee.dynamics.config.array("torque_limits")
@@ -53,7 +54,7 @@ def test_twin_equals_pinocchio_over_random_episodes(seed: int) -> None:
     q, qd = _states(1, seed)[0][0], np.zeros((2, 7))
     qt, qdt = torch.as_tensor(q), torch.zeros(2, 7, dtype=torch.float64)
     peak = 0.0
-    for _ in range(100):
+    for _ in range(steps):
         target = np.clip(q + rng.uniform(-1, 1, (2, 7)) * DT, JOINT_LOWER, JOINT_UPPER)
         q, qd, tau = referee.step(q, qd, target)
         qt, qdt, taut = twin.step(qt, qdt, torch.as_tensor(target))

@@ -20,6 +20,7 @@ def bang_bang(seed: int):
     return lambda obs, state: np.sign(rng.normal(size=(len(obs), 2, 7)))
 
 
+@pytest.mark.slow
 def test_no_contact_behind_the_filter_where_the_reckless_controller_collides() -> None:
     alone = evaluate(bang_bang(0), TORQUE, episodes=12, seed=3)
     behind = evaluate_with_filter(bang_bang(0), TORQUE, episodes=12, seed=3)
