@@ -75,8 +75,16 @@ class BrakingFilter:
                                    config.drive_damping_ratio, config.max_joint_speed)
         self._pairs = speed_pairs(BRAKING_LEVELS)[:-1]  # the forward pairs; (0, 0) is the fallback's
         self._lo, self._hi = (torch.as_tensor(v) for v in (JOINT_LOWER, JOINT_UPPER))
+        self._velocity = joint_motion_slots(config)[1]
         self._hold: torch.Tensor | None = None
         """Per row, the joints the last kept step brakes towards. Shape: (E, 2, 7)."""
+
+    def step(self, state: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`__call__` on what the env's global states (E, S) hold: the joints, the drives' velocities and
+        whether the episode starts (the share of it left is 1)."""
+        q = state[:, : 2 * NUM_JOINTS].reshape(-1, 2, NUM_JOINTS)
+        qd = state[:, self._velocity:self._velocity + 2 * NUM_JOINTS].reshape(-1, 2, NUM_JOINTS)
+        return self(q, qd, actions, state[:, STATE_TIME_LEFT] >= 1.0)
 
     def targets(self, q: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """The joint targets that ``actions`` name (the env's kinematic step, clipped to the limits). (E, 2, 7)."""
@@ -137,32 +145,3 @@ class BrakingFilter:
         intervened = (kept != 0).numpy()
         slowed = actions_towards(chosen.numpy(), q_t.numpy(), self.config)
         return np.where(intervened[:, None, None], slowed, actions), intervened
-
-
-class BrakingFilteredController:
-    """A controller with a :class:`BrakingFilter` in front of the torque-driven env; counts its interventions.
-
-    Args:
-        controller: ``controller(obs (E, 2, O), state (E, S)) -> actions (E, 2, 7)``.
-        config: The env config (see :class:`BrakingFilter`).
-        margin: See :class:`BrakingFilter`.
-    """
-
-    def __init__(self, controller, config: EnvConfig, margin: float = DEFAULT_MARGIN) -> None:
-        self.controller, self.filter = controller, BrakingFilter(config, margin)
-        self._velocity = joint_motion_slots(config)[1]
-        self.steps = self.interventions = 0
-
-    def __call__(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
-        q = state[:, : 2 * NUM_JOINTS].reshape(-1, 2, NUM_JOINTS)
-        qd = state[:, self._velocity:self._velocity + 2 * NUM_JOINTS].reshape(-1, 2, NUM_JOINTS)
-        starting = state[:, STATE_TIME_LEFT] >= 1.0  # the share of the episode left: 1 at its first step
-        actions, intervened = self.filter(q, qd, np.asarray(self.controller(obs, state), dtype=np.float64), starting)
-        self.steps += len(q)
-        self.interventions += int(intervened.sum())
-        return actions
-
-    @property
-    def intervention_rate(self) -> float:
-        """Share of env-steps whose actions the filter changed."""
-        return self.interventions / max(self.steps, 1)

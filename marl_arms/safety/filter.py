@@ -40,7 +40,7 @@ from marl_arms.evaluation.episodes import Controller, evaluate
 from marl_arms.robot.geometry import DualArmGeometry
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
 from marl_arms.robot.obstacles import ObstacleBatch
-from marl_arms.safety.braking_filter import BrakingFilteredController
+from marl_arms.safety.braking_filter import BrakingFilter
 from marl_arms.safety.obstacle_margin import ObstacleClearance, check_obstacle_speed, inflate_moving
 from marl_arms.safety.safe_motion import (
     DEFAULT_LEVELS,
@@ -158,6 +158,10 @@ class SafetyFilter:
         slowed = self._as_actions(q_next.numpy(), q)
         return np.where(intervened[:, None, None], slowed, actions), intervened
 
+    def step(self, state: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`__call__` on what the env's global states (E, S) hold: the joints and the obstacles."""
+        return self(state[:, : 2 * NUM_JOINTS].reshape(-1, 2, NUM_JOINTS), actions, self.obstacles(state))
+
     def _clearance(self, obstacles: ObstacleBatch | None, rows: int) -> ObstacleClearance | None:
         """The obstacle limits of :func:`safe_step` for ``rows`` envs; raises ``ValueError`` where the obstacles do not
         match the config."""
@@ -189,7 +193,8 @@ def _covered_speed(max_speed: float, obstacle_speed: float | None, moving: bool)
 
 
 class FilteredController:
-    """A controller with a :class:`SafetyFilter` in front of the env; counts its interventions.
+    """A controller with a :class:`SafetyFilter` in front of the env (with ``dynamics: torque``, the
+    :class:`~marl_arms.safety.braking_filter.BrakingFilter`); counts its interventions.
 
     Args:
         controller: ``controller(obs (E, 2, O), state (E, S)) -> actions (E, 2, 7)`` (the state also gives the
@@ -199,14 +204,13 @@ class FilteredController:
     """
 
     def __init__(self, controller: Controller, config: EnvConfig, margin: float = DEFAULT_MARGIN) -> None:
-        self.controller, self.filter = controller, SafetyFilter(config, margin)
+        self.controller = controller
+        self.filter = BrakingFilter(config, margin) if config.dynamics == "torque" else SafetyFilter(config, margin)
         self.steps = self.interventions = 0
 
     def __call__(self, obs: np.ndarray, state: np.ndarray) -> np.ndarray:
-        q = state[:, : 2 * NUM_JOINTS].reshape(-1, 2, NUM_JOINTS)
-        actions, intervened = self.filter(q, np.asarray(self.controller(obs, state), dtype=np.float64),
-                                          self.filter.obstacles(state))
-        self.steps += len(q)
+        actions, intervened = self.filter.step(state, np.asarray(self.controller(obs, state), dtype=np.float64))
+        self.steps += len(state)
         self.interventions += int(intervened.sum())
         return actions
 
@@ -219,15 +223,13 @@ class FilteredController:
 def evaluate_with_filter(controller: Controller, config: EnvConfig, episodes: int = 1000, seed: int = 10_000,
                          margin: float = DEFAULT_MARGIN, evaluator: Callable[..., dict] = evaluate) -> dict:
     """:func:`marl_arms.evaluation.episodes.evaluate` (or another ``evaluator`` of the same signature, e.g.
-    :func:`marl_arms.evaluation.batched.evaluate_batched`) of ``controller`` behind a :class:`SafetyFilter` (with
-    ``dynamics: torque``, the :class:`~marl_arms.safety.braking_filter.BrakingFilter`).
+    :func:`marl_arms.evaluation.batched.evaluate_batched`) of ``controller`` behind a :class:`FilteredController`.
 
     Returns:
         The evaluation metrics plus ``safety_filter_interventions`` (share of env-steps changed) and
         ``safety_filter_margin_m``.
     """
-    filtered = BrakingFilteredController(controller, config, margin) if config.dynamics == "torque" \
-        else FilteredController(controller, config, margin)
+    filtered = FilteredController(controller, config, margin)
     metrics = evaluator(filtered, config, episodes, seed)
     metrics.update(safety_filter_interventions=filtered.intervention_rate, safety_filter_margin_m=float(margin))
     return metrics
