@@ -44,8 +44,10 @@ def without_retired(values: dict) -> dict:
     return out
 
 
-ADDED_ENV_OFF = {"dynamics_infos": False, "obstacles": None}
-"""Env keys added since the lock (issues 46 and 47), each at the value that keeps today's behaviour."""
+ADDED_ENV_OFF = {"dynamics_infos": False, "obstacles": None, "dynamics": "kinematic", "drive_frequency_hz": 4.0,
+                 "drive_damping_ratio": 1.0, "drive_substeps": 2}
+"""Env keys added since the lock (issues 46 and 47), each at its default: the drive settings act only with
+``dynamics: torque``, so at ``kinematic`` they keep today's behaviour."""
 
 
 def without_added(values: dict) -> dict:
