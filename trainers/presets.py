@@ -5,8 +5,8 @@ The base is :class:`trainers.config.TrainConfig`'s defaults (MAPPO on reach). A 
     base -> configs/<task>.yaml -> configs/<trainer>.yaml -> configs/<trainer>_<task>.yaml
 
 (each file where it exists), and the trainer's identity from :mod:`trainers.registry` (``runner.obs_groups`` and
-``runner.algorithm.class_name``). Mappings merge key by key, any other value replaces, and ``env.rewards`` replaces
-the reward terms as a whole when given (so a preset never gains a term it did not ask for).
+``runner.algorithm.class_name``). Mappings merge key by key and any other value replaces; so ``env.rewards`` merges
+term by term (a term's parameters one by one), and a term given as ``null`` is removed.
 """
 
 from __future__ import annotations
@@ -23,20 +23,22 @@ from trainers.registry import MAIN_JOB, TRAINERS, spec
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 """The presets' folder (the repository's ``configs/``)."""
-REPLACED = (("env", "rewards"),)
-"""Mapping paths an overlay replaces instead of merging."""
+REMOVABLE = (("env", "rewards"),)
+"""Mapping paths whose entries an overlay removes with ``null``."""
 
 __all__ = ["CONFIGS", "MAIN_JOB", "default_config", "layer", "load_overlay", "overlay_files", "preset_files",
 "resolve_file"]
 
 
 def layer(base: dict[str, Any], overlay: dict[str, Any], path: tuple[str, ...] = ()) -> dict[str, Any]:
-    """``base`` with ``overlay`` on top (neither changed): mappings merge, other values and :data:`REPLACED` paths
-    replace."""
+    """``base`` with ``overlay`` on top (neither changed): mappings merge, other values replace, and a ``null`` entry
+    of a :data:`REMOVABLE` mapping (a reward term) removes it."""
     out = copy.deepcopy(base)
     for key, value in overlay.items():
         here = (*path, key)
-        if isinstance(value, dict) and isinstance(out.get(key), dict) and here not in REPLACED:
+        if value is None and path in REMOVABLE:
+            out.pop(key, None)
+        elif isinstance(value, dict) and isinstance(out.get(key), dict):
             out[key] = layer(out[key], value, here)
         else:
             out[key] = copy.deepcopy(value)

@@ -6,6 +6,7 @@ not planned, moving obstacles are left out unless their snapshot is asked for.""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from importlib.util import find_spec
@@ -268,7 +269,8 @@ def test_a_goal_inside_an_obstacle_is_not_planned_and_moving_ones_are_left_out_u
     held, the goal's clearance recorded). The same sphere as a moving obstacle is left out of the check (the straight
     segment is the path); with ``moving_snapshot`` its place at the first step counts, and blocks the goal."""
     sphere = [(hand_centre(GOAL, STATIC), 0.04)]
-    static = PlanningController(STATIC, SETTINGS)
+    one_retry = dataclasses.replace(SETTINGS, goal_retries=1)  # every retry reaches the same target: one shows it
+    static = PlanningController(STATIC, one_retry)
     plan, action = run_first_step(static, state_of(STATIC, START, GOAL, sphere))
     assert not plan.planned and plan.steps == 0 and plan.validity_calls == 0 and not plan.obstacle_blocked
     assert plan.goal_obstacle_clearance < STATIC.collision_threshold and plan.margin < 0
@@ -278,7 +280,7 @@ def test_a_goal_inside_an_obstacle_is_not_planned_and_moving_ones_are_left_out_u
     ignored, _ = run_first_step(PlanningController(MOVING, SETTINGS), moving_state)
     assert ignored.planned and ignored.direct and ignored.obstacles == 1 and ignored.checked_obstacles == 0
     assert ignored.goal_obstacle_clearance == np.inf
-    snapshot = PlanningController(MOVING, PlannerSettings(simplify_time=0.1, moving_snapshot=True))
+    snapshot = PlanningController(MOVING, dataclasses.replace(one_retry, moving_snapshot=True))
     seen, _ = run_first_step(snapshot, moving_state)
     assert not seen.planned and seen.checked_obstacles == 1
     assert seen.goal_obstacle_clearance < MOVING.collision_threshold

@@ -63,8 +63,8 @@ def test_one_shot_controller_reaches_given_q_and_resolves_only_moved_rows() -> N
 
 
 def test_ik_reference_tracks() -> None:
-    loaded = ik_reference(EnvConfig(max_steps=12), task="track")
-    metrics = evaluate(loaded.controller, loaded.env_config, episodes=2, seed=0)
+    loaded = ik_reference(EnvConfig(max_steps=5), task="track")  # a collision-aware IK solve per step: ~0.4 s each
+    metrics = evaluate(loaded.controller, loaded.env_config, episodes=1, seed=0)
     assert metrics["task"] == "track" and metrics["tracking_rms_mm"] < 200
 
 

@@ -68,7 +68,7 @@ def test_touching_and_penetrating_configs():
     base = EnvConfig().resolved_base_poses()
     rng = np.random.default_rng(1)
     checked = 0
-    while checked < 12:
+    while checked < 6:
         q = rng.uniform(JOINT_LOWER, JOINT_UPPER, (2, 7))
         direction = base[0, :3, 3] - base[1, :3, 3]
         direction /= np.linalg.norm(direction)

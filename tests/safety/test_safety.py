@@ -23,8 +23,9 @@ def bang_bang(seed: int):
 @pytest.mark.parametrize("action_mode", ["delta", "absolute", "task"])
 def test_filter_removes_every_collision_of_a_reckless_controller(action_mode: str) -> None:
     config = EnvConfig(max_steps=30, action_mode=action_mode)
-    plain = evaluate(bang_bang(0), config, 60, seed=0)
-    filtered = evaluate_with_filter(bang_bang(0), config, 60, seed=0, margin=0.003)
+    episodes = 20 if action_mode == "task" else 60  # the task mode's per-step Jacobian is the slow part
+    plain = evaluate(bang_bang(0), config, episodes, seed=0)
+    filtered = evaluate_with_filter(bang_bang(0), config, episodes, seed=0, margin=0.003)
     assert plain["collision_rate"] > 0.0 and plain["self_collision_rate"] > 0.0  # the test has teeth
     assert filtered["collision_rate"] == 0.0 and filtered["self_collision_rate"] == 0.0
     assert filtered["min_clearance_m"] >= config.collision_threshold

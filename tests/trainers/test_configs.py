@@ -75,11 +75,26 @@ def test_every_preset_file_is_used():
     assert used == set(preset_files())
 
 
-def test_layering_merges_mappings_and_replaces_the_rest_and_the_reward_terms():
-    base = {"a": {"x": 1, "y": [1, 2]}, "env": {"rewards": {"t": {"weight": 1.0}}, "dt": 0.05}}
-    out = layer(base, {"a": {"y": [3]}, "env": {"rewards": {"u": {"weight": 2.0}}}})
-    assert out == {"a": {"x": 1, "y": [3]}, "env": {"rewards": {"u": {"weight": 2.0}}, "dt": 0.05}}
-    assert base["a"]["y"] == [1, 2]  # the base is left unchanged
+def test_layering_merges_mappings_and_the_reward_terms_and_replaces_the_rest():
+    base = {"a": {"x": 1, "y": [1, 2]}, "b": {"z": 1},
+            "env": {"rewards": {"t": {"weight": 1.0, "std": 0.1}, "v": {"weight": 3.0}}, "dt": 0.05}}
+    out = layer(base, {"a": {"y": [3]}, "b": None,
+                       "env": {"rewards": {"t": {"std": 0.2}, "u": {"weight": 2.0}, "v": None}}})
+    assert out == {"a": {"x": 1, "y": [3]}, "b": None,  # null removes only a reward term; elsewhere it replaces
+                   "env": {"rewards": {"t": {"weight": 1.0, "std": 0.2}, "u": {"weight": 2.0}}, "dt": 0.05}}
+    assert list(out["env"]["rewards"]) == ["t", "u"]  # the base's order, new terms last: the same sum order
+    assert base["a"]["y"] == [1, 2] and "v" in base["env"]["rewards"]  # the base is left unchanged
+
+
+def test_a_config_file_naming_one_reward_term_keeps_the_other_terms(tmp_path: Path):
+    """A file that prices energy keeps the position terms: the term merges into the preset's terms."""
+    own = tmp_path / "energy.yaml"
+    own.write_text("env:\n  rewards:\n    mechanical_energy: {weight: -0.3}\n    motion_l1: null\n")
+    rewards = resolve_file(own)["env"]["rewards"]
+    default = default_config("mappo_shield", "reach")["env"]["rewards"]
+    assert rewards["mechanical_energy"] == {"weight": -0.3} and "motion_l1" not in rewards
+    assert {k: v for k, v in rewards.items() if k != "mechanical_energy"} == {
+        k: v for k, v in default.items() if k != "motion_l1"}
 
 
 def test_a_partial_config_file_is_layered_over_the_preset_of_its_trainer_and_task(tmp_path: Path):
