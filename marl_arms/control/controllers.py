@@ -29,6 +29,7 @@ from marl_arms.config import EnvConfig
 from marl_arms.control.ik import solve_ik_pair
 from marl_arms.control.task_space import TaskSpaceMap
 from marl_arms.control.tracker import resolved_rate_tracker
+from marl_arms.envs.layout_spec import STATE_TIME_LEFT
 from marl_arms.evaluation.episodes import Controller
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER
 
@@ -75,13 +76,21 @@ def split_state(state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return state[:, 14:20].reshape(-1, 2, 3), state[:, 0:14].reshape(-1, 2, 7)
 
 
-def moved_rows(cache: dict, targets: np.ndarray, tolerance: float) -> tuple[np.ndarray, bool]:
-    """Rows whose target moved since the last call (a new episode in ``reach``); remembers ``targets`` in ``cache``.
+def starting_rows(state: np.ndarray) -> np.ndarray:
+    """Rows of a batch of states (E, S) whose episode starts now (the share of it left is 1). Shape: (E,)."""
+    return state[:, STATE_TIME_LEFT] >= 1.0
+
+
+def moved_rows(cache: dict, targets: np.ndarray, tolerance: float, starting: np.ndarray | None = None
+               ) -> tuple[np.ndarray, bool]:
+    """Rows whose target moved since the last call (a new episode in ``reach``) or whose episode starts (the same
+    episode played again, e.g. a GIF after its evaluation); remembers ``targets`` in ``cache``.
 
     Args:
         cache: The controller's memory (its ``targets`` entry is read and replaced).
         targets: This step's targets. Shape: (E, 2, 3).
         tolerance: Target change (m) that counts as a move.
+        starting: Rows whose episode starts now (:func:`starting_rows`), or None. Shape: (E,).
 
     Returns:
         ``(moved (E,) bool, fresh)``; ``fresh``: the batch is new (first call or another size), every row moved.
@@ -89,6 +98,8 @@ def moved_rows(cache: dict, targets: np.ndarray, tolerance: float) -> tuple[np.n
     last = cache.get("targets")
     fresh = last is None or last.shape != targets.shape
     moved = np.ones(len(targets), bool) if fresh else np.abs(targets - last).max(axis=(1, 2)) > tolerance
+    if starting is not None:
+        moved |= starting
     cache["targets"] = targets.copy()
     return moved, fresh
 
@@ -107,7 +118,7 @@ def one_shot_controller(solver: OneShotSolver, config: EnvConfig, tolerance: flo
 
     def controller(obs: np.ndarray, state: np.ndarray) -> np.ndarray:
         targets, q = split_state(state)
-        moved, fresh = moved_rows(cache, targets, tolerance)
+        moved, fresh = moved_rows(cache, targets, tolerance, starting_rows(state))
         if fresh:
             cache["q_target"] = np.zeros_like(q)
         if moved.any():

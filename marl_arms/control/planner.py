@@ -71,6 +71,7 @@ from marl_arms.control.controllers import (
     ik_solver,
     moved_rows,
     split_state,
+    starting_rows,
     with_task,
 )
 from marl_arms.control.ik import solve_ik_pair
@@ -351,7 +352,7 @@ class PlanningController:
         """Plans the rows whose episode began (around the obstacles of their first state, with
         ``config.obstacles``) and returns the next step of each row's path. Shape: (E, 2, 7)."""
         targets, q = split_state(state)
-        moved, fresh = moved_rows(self._cache, targets, 1e-9)
+        moved, fresh = moved_rows(self._cache, targets, 1e-9, starting_rows(state))
         if fresh:
             self._rows, self._t = [None] * len(q), np.zeros(len(q), int)
         if moved.any():

@@ -39,6 +39,7 @@ from marl_arms.envs.layout_spec import (
     state_dim,
 )
 from marl_arms.envs.parallel_env import AGENTS, DualArmParallelEnv
+from marl_arms.evaluation.episodes import run_episodes
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, forward_kinematics
 from marl_arms.robot.obstacle_distance import CoalObstacleChecker, link_segments
 from trainers.cli import main
@@ -57,6 +58,19 @@ def test_time_parameterisation_keeps_every_joint_within_the_step() -> None:
     np.testing.assert_allclose(waypoints[-1], path[-1])
     line = time_parameterise(np.array([[0.0, 0.0], [1.0, 0.5]]), 0.1)
     assert len(line) == 10 and np.allclose(np.abs(np.diff(line[:, 0])), 0.1)
+
+
+@needs_ompl
+def test_an_episode_played_again_is_planned_again() -> None:
+    """``marl-arms eval --render`` plays the evaluation's first episodes again with the same controller: the same
+    targets at a new start must plan again, not go on from the end of the last plan (which drove the arms straight
+    through each other in the GIF)."""
+    controller = PlanningController(CONFIG, PlannerSettings(time_budget=0.5, simplify_time=0.1))
+    first, again = (run_episodes(controller, CONFIG, 1, seed=10_000) for _ in range(2))
+    assert len(controller.plans) == 2
+    for field in ("final_error", "min_clearance", "collided", "self_collided", "motion"):
+        np.testing.assert_array_equal(getattr(again, field), getattr(first, field), err_msg=field)
+    assert first.final_error.max() < 1e-3 and not first.collided.any()
 
 
 @needs_ompl
