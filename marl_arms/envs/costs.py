@@ -10,6 +10,8 @@ measured and not adopted (docs/not-adopted.md).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from marl_arms.backend import Array
 
 
@@ -33,3 +35,21 @@ def near_collision(clearance: Array, self_distance: Array, threshold: float, mar
     if obstacle_clearance is not None:
         near = near | (obstacle_clearance < limit).any(-1)
     return near * 1.0
+
+
+def near_collision_of_step(clearance: float, self_distance: Sequence[float], threshold: float, margin: float,
+                           obstacle_clearance: Sequence[float] | None = None) -> float:
+    """:func:`near_collision` of one env-step on Python floats (the ParallelEnv's per-step call: ~10 µs less than on
+    0-d arrays; equal to it, ``tests/envs/test_costs.py``).
+
+    Args:
+        clearance: Signed inter-arm clearance (m).
+        self_distance: Signed self distance of each arm (m). Length: 2.
+        threshold: The collision threshold D (m).
+        margin: Distance above D that still costs (m).
+        obstacle_clearance: Each arm's clearance to the obstacles (m); None without obstacles. Length: 2.
+    """
+    limit = threshold + margin
+    near = clearance < limit or any(v < limit for v in self_distance) or (
+        obstacle_clearance is not None and any(v < limit for v in obstacle_clearance))
+    return 1.0 if near else 0.0

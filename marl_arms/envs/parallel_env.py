@@ -160,7 +160,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from marl_arms.config import EnvConfig
-from marl_arms.envs.costs import near_collision
+from marl_arms.envs.costs import near_collision_of_step
 from marl_arms.envs.simulator import (
     JOINT_MOTION_SLOTS,
     OBS_DIM,
@@ -362,28 +362,36 @@ class DualArmParallelEnv(ParallelEnv):
         target, euler = sim.target_pos[sim.t].copy(), sim.target_euler[sim.t].copy()
         q, ee = sim.q.copy(), sim.ee_pos.copy()
         error, self_d, clearance = sim.pos_error.tolist(), sim.self_distance.tolist(), float(sim.clearance)
-        names = sim.rewards.names
-        per_agent = terms.T.tolist() if terms is not None else [[0.0] * len(names)] * 2
+        keys = self._reward_keys()
+        per_agent = terms.T.tolist() if terms is not None else [[0.0] * len(keys)] * 2
         success = self.config.success_threshold
         obstacles = sim.obstacles is not None
-        cost = float(near_collision(np.float64(clearance), sim.self_distance, d, self.config.cost_margin,
-                                    sim.obstacle_clearance if obstacles else None))
+        cost = near_collision_of_step(clearance, self_d, d, self.config.cost_margin,
+                                      sim.obstacle_clearance.tolist() if obstacles else None)
         dynamics = self._dynamics_infos() if self.config.dynamics_infos else None
-        return {
-            agent: {
+        infos = {}
+        for i, agent in enumerate(self.possible_agents):
+            info = {
                 "q": q[i], "ee_pos": ee[i], "target_pos": target[i], "target_euler": euler[i],
                 "pos_error": error[i], "clearance": clearance, "collision": clearance < d,
                 "self_distance": self_d[i], "self_collision": self_d[i] < d, "joints_clipped": clipped[i],
                 "success": error[i] < success, "step": sim.t, "cost": cost,
-                **{f"{REWARD_PREFIX}{name}": value for name, value in zip(names, per_agent[i])},
-                **({"target_rot": sim.target_rot[sim.t][i].copy(), "orient_error": float(sim.orient_error[i])}
-                   if self.config.target == "pose" else {}),
-                **(dynamics[i] if dynamics else {}),
-                **({"obstacle_clearance": float(sim.obstacle_clearance[i]),
-                    "obstacle_collision": bool(sim.obstacle_clearance[i] < d)} if obstacles else {}),
             }
-            for i, agent in enumerate(self.possible_agents)
-        }
+            info.update(zip(keys, per_agent[i]))
+            if self.config.target == "pose":
+                info["target_rot"], info["orient_error"] = sim.target_rot[sim.t][i].copy(), float(sim.orient_error[i])
+            if dynamics:
+                info.update(dynamics[i])
+            if obstacles:
+                info["obstacle_clearance"] = float(sim.obstacle_clearance[i])
+                info["obstacle_collision"] = bool(sim.obstacle_clearance[i] < d)
+            infos[agent] = info
+        return infos
+
+    @functools.cache  # noqa: B019 - the terms are fixed for the env's life
+    def _reward_keys(self) -> tuple[str, ...]:
+        """The infos' keys of the reward terms (``reward/<name>``)."""
+        return tuple(f"{REWARD_PREFIX}{name}" for name in self.sim.rewards.names)
 
     def _dynamics_infos(self) -> list[dict]:
         """Each agent's ``joint_torque``, ``energy_j``, ``effort`` and ``peak_torque_share`` of the last step."""

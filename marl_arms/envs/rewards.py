@@ -234,11 +234,12 @@ class RewardTerms:
         for name, spec in terms.items():
             params = {k: v for k, v in spec.items() if k not in ("weight", "term")}
             self._resolved.append((TERMS[spec.get("term", name)], float(spec["weight"]), params))
+        self._needs_torques = any(func.__name__ in TORQUE_TERMS for func, _, _ in self._resolved)
 
     @property
     def needs_torques(self) -> bool:
         """True when a configured term reads the step's joint torques (:data:`TORQUE_TERMS`)."""
-        return any(func.__name__ in TORQUE_TERMS for func, _, _ in self._resolved)
+        return self._needs_torques
 
     @property
     def resolved(self) -> list[tuple[str, float, dict[str, float]]]:
