@@ -35,13 +35,13 @@ import torch
 
 from marl_arms.config import EnvConfig
 from marl_arms.control.controllers import actions_towards
-from marl_arms.envs.layout_spec import STATE_TIME_LEFT, joint_motion_slots, obstacles_from_state, state_dim
+from marl_arms.envs.layout_spec import STATE_TIME_LEFT, joint_motion_slots
 from marl_arms.robot.drives import TorchDrives
 from marl_arms.robot.geometry import DualArmGeometry
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
 from marl_arms.robot.obstacles import ObstacleBatch
 from marl_arms.robot.torch_dynamics import TorchDualArmDynamics
-from marl_arms.safety.obstacle_margin import ObstacleClearance
+from marl_arms.safety.obstacle_margin import ObstacleClearance, state_obstacles
 from marl_arms.safety.safe_motion import DEFAULT_MARGIN, check_safety_filter, speed_pairs
 
 BRAKING_LEVELS = (1.0, 0.5, 0.0)
@@ -102,13 +102,7 @@ class BrakingFilter:
         """The static obstacles the global states (E, S) describe (world frame, float64); None without obstacles."""
         if not self._obstacle_kinds:
             return None
-        state = np.asarray(state, dtype=np.float64)
-        if state.ndim != 2 or state.shape[1] != state_dim(self.config):
-            raise ValueError(f"state must have shape (E, {state_dim(self.config)}) with this config's obstacles, got "
-                             f"{state.shape}")
-        starts, ends, radii, _ = (torch.as_tensor(np.ascontiguousarray(v))
-                                  for v in obstacles_from_state(state, self.config))
-        return ObstacleBatch(self._obstacle_kinds, starts, ends, radii)
+        return state_obstacles(state, self.config, self._obstacle_kinds)[0]
 
     def targets(self, q: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """The joint targets that ``actions`` name (the env's kinematic step, clipped to the limits). (E, 2, 7)."""

@@ -35,13 +35,12 @@ import torch
 from marl_arms.config import EnvConfig
 from marl_arms.control.controllers import actions_towards
 from marl_arms.control.task_space import TaskSpaceMap, task_actions
-from marl_arms.envs.layout_spec import obstacles_from_state, state_dim
 from marl_arms.evaluation.episodes import Controller, evaluate
 from marl_arms.robot.geometry import DualArmGeometry
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
 from marl_arms.robot.obstacles import ObstacleBatch
 from marl_arms.safety.braking_filter import BrakingFilter
-from marl_arms.safety.obstacle_margin import ObstacleClearance, check_obstacle_speed, inflate_moving
+from marl_arms.safety.obstacle_margin import ObstacleClearance, check_obstacle_speed, inflate_moving, state_obstacles
 from marl_arms.safety.safe_motion import (
     DEFAULT_LEVELS,
     DEFAULT_MARGIN,
@@ -120,15 +119,9 @@ class SafetyFilter:
         """
         if not self._obstacle_kinds:
             return None
-        state = np.asarray(state, dtype=np.float64)
-        if state.ndim != 2 or state.shape[1] != state_dim(self.config):
-            raise ValueError(f"state must have shape (E, {state_dim(self.config)}) with this config's obstacles, got "
-                             f"{state.shape}")
-        starts, ends, radii, velocities = (torch.as_tensor(np.ascontiguousarray(v))
-                                           for v in obstacles_from_state(state, self.config))
+        obstacles, velocities = state_obstacles(state, self.config, self._obstacle_kinds)
         check_obstacle_speed(velocities[:, self._moving], self.obstacle_speed, "moving obstacle speed")
-        return inflate_moving(ObstacleBatch(self._obstacle_kinds, starts, ends, radii), self._moving,
-                              self.obstacle_speed, self.config.dt)
+        return inflate_moving(obstacles, self._moving, self.obstacle_speed, self.config.dt)
 
     def __call__(self, q: np.ndarray, actions: np.ndarray, obstacles: ObstacleBatch | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:

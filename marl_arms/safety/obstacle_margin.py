@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from marl_arms.config import EnvConfig
+from marl_arms.envs.layout_spec import obstacles_from_state, state_dim
 from marl_arms.robot.obstacle_distance import arm_obstacle_clearance, link_obstacle_distances, link_segments
 from marl_arms.robot.obstacles import ObstacleBatch
 from marl_arms.robot.torch_fk import TorchDualArmFK
@@ -98,3 +100,28 @@ class ObstacleClearance:
         tiled = ObstacleBatch.unchecked(o.kinds, o.starts[index], o.ends[index], o.radii[index])
         starts, ends = link_segments(self.fk, q.reshape(k * r, *q.shape[2:]))
         return arm_obstacle_clearance(link_obstacle_distances(starts, ends, self.link_radii, tiled)).reshape(k, r, 2)
+
+
+def state_obstacles(state: np.ndarray, config: EnvConfig, kinds: tuple[str, ...]
+                    ) -> tuple[ObstacleBatch, torch.Tensor]:
+    """The obstacles that global states describe, as a batch, and their velocities.
+
+    Args:
+        state: Global states (:func:`marl_arms.envs.layout_spec.state_dim` slots). Shape: (E, S).
+        config: The env config (with obstacles).
+        kinds: The kinds of the slots to take, the first ``len(kinds)`` of the config's (static first).
+
+    Returns:
+        ``(obstacles (E episodes, world frame, float64), velocities (E, n, 3))``.
+
+    Raises:
+        ValueError: a state of the wrong shape, or a bad obstacle.
+    """
+    state = np.asarray(state, dtype=np.float64)
+    if state.ndim != 2 or state.shape[1] != state_dim(config):
+        raise ValueError(f"state must have shape (E, {state_dim(config)}) with this config's obstacles, got "
+                         f"{state.shape}")
+    n = len(kinds)
+    starts, ends, radii, velocities = (torch.as_tensor(np.ascontiguousarray(v[:, :n]))
+                                       for v in obstacles_from_state(state, config))
+    return ObstacleBatch(kinds, starts, ends, radii), velocities
