@@ -33,3 +33,13 @@ def test_an_evaluation_without_drive_figures_is_refused(tmp_path: Path) -> None:
     (run / "eval.json").write_text(json.dumps({"pos_error_mm_mean": 3.0}))
     with pytest.raises(SystemExit):
         drive_front.main([str(run), "--markdown"])
+
+
+def test_references_are_drawn_beside_the_front_and_a_missing_one_is_refused(tmp_path: Path) -> None:
+    runs = [_run(tmp_path, "a", 3.0, 26.0), _run(tmp_path, "b", 3.5, 18.0)]
+    ik = _run(tmp_path, "ik", 0.3, 19.0) / "eval.json"
+    drive_front.main([*map(str, runs), "--reference", str(ik), "--out", str(tmp_path / "front.png")])
+    assert (tmp_path / "front.png").stat().st_size > 1000
+    assert drive_front.read_point(ik, "ik")["energy_j"] == 19.0
+    with pytest.raises(SystemExit):
+        drive_front.main([*map(str, runs), "--reference", str(tmp_path / "none.json"), "--markdown"])
