@@ -65,7 +65,7 @@ def test_an_episode_played_again_is_planned_again() -> None:
     """``marl-arms eval --render`` plays the evaluation's first episodes again with the same controller: the same
     targets at a new start must plan again, not go on from the end of the last plan (which drove the arms straight
     through each other in the GIF)."""
-    controller = PlanningController(CONFIG, PlannerSettings(time_budget=0.5, simplify_time=0.1))
+    controller = PlanningController(CONFIG, PlannerSettings(time_budget=5.0, simplify_time=0.1))  # a wall-clock bound
     first, again = (run_episodes(controller, CONFIG, 1, seed=10_000) for _ in range(2))
     assert len(controller.plans) == 2
     for field in ("final_error", "min_clearance", "collided", "self_collided", "motion"):
@@ -77,7 +77,7 @@ def test_an_episode_played_again_is_planned_again() -> None:
 def test_executed_paths_are_collision_free_within_limits_and_reach_the_goals() -> None:
     """Two episodes on the ParallelEnv: every step has clearance and self distances >= D (the env's own infos), stays
     inside the joint limits and the speed limit; the arms end at their IK goals."""
-    controller = PlanningController(CONFIG, PlannerSettings(time_budget=0.5, simplify_time=0.1))
+    controller = PlanningController(CONFIG, PlannerSettings(time_budget=5.0, simplify_time=0.1))  # a wall-clock bound
     max_step = CONFIG.max_joint_speed * CONFIG.dt
     d = CONFIG.collision_threshold
     for seed in (10_000, 10_001):
@@ -190,8 +190,10 @@ MOVING = EnvConfig(max_steps=80, obstacles={"static_kinds": [], "moving_kinds": 
 START = np.array([[-0.5, 0.3, 0.0, 0.8, 0.0, 0.0, 0.0], [0.0, 0.3, 0.0, 0.8, 0.0, 0.0, 0.0]])
 GOAL = START + np.array([[1.0, 0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0, 0]])
 """Arm 0 turns 1 rad about its first joint, arm 1 stays: well apart (slack 70 mm), so only an obstacle blocks."""
-SETTINGS = PlannerSettings(simplify_time=0.1, resolution=0.002)
-"""A finer edge check than the default 0.005, so that the waypoints between checked states keep the bound too."""
+SETTINGS = PlannerSettings(time_budget=10.0, simplify_time=0.1, resolution=0.002)
+"""A finer edge check than the default 0.005, so that the waypoints between checked states keep the bound too; a
+budget of 10 s, not the default 1 s: these searches take well under 1 s on a free core, but the budget is wall-clock
+and a loaded one (two pytest-xdist workers on one core beside other work) once ran out of it."""
 
 
 def frames_of(q: np.ndarray, config: EnvConfig) -> np.ndarray:
