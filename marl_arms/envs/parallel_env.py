@@ -290,6 +290,8 @@ class DualArmParallelEnv(ParallelEnv):
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
         self.sim = DualArmSim(self.config)
+        self._reward_keys = tuple(f"{REWARD_PREFIX}{name}" for name in self.sim.rewards.names)
+        """The infos' keys of the reward terms (``reward/<name>``), made once."""
         self.base_poses = {a: self.sim.base_poses[i].copy() for i, a in enumerate(AGENTS)}
         self._rng = np.random.default_rng()
         self._renderer = None
@@ -362,7 +364,7 @@ class DualArmParallelEnv(ParallelEnv):
         target, euler = sim.target_pos[sim.t].copy(), sim.target_euler[sim.t].copy()
         q, ee = sim.q.copy(), sim.ee_pos.copy()
         error, self_d, clearance = sim.pos_error.tolist(), sim.self_distance.tolist(), float(sim.clearance)
-        keys = self._reward_keys()
+        keys = self._reward_keys
         per_agent = terms.T.tolist() if terms is not None else [[0.0] * len(keys)] * 2
         success = self.config.success_threshold
         obstacles = sim.obstacles is not None
@@ -387,11 +389,6 @@ class DualArmParallelEnv(ParallelEnv):
                 info["obstacle_collision"] = bool(sim.obstacle_clearance[i] < d)
             infos[agent] = info
         return infos
-
-    @functools.cache  # noqa: B019 - the terms are fixed for the env's life
-    def _reward_keys(self) -> tuple[str, ...]:
-        """The infos' keys of the reward terms (``reward/<name>``)."""
-        return tuple(f"{REWARD_PREFIX}{name}" for name in self.sim.rewards.names)
 
     def _dynamics_infos(self) -> list[dict]:
         """Each agent's ``joint_torque``, ``energy_j``, ``effort`` and ``peak_torque_share`` of the last step."""
