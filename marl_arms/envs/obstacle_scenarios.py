@@ -294,8 +294,17 @@ def _clearance(segments: tuple[torch.Tensor, torch.Tensor], episodes: torch.Tens
     """
     k, p = radii.shape
     link_starts, link_ends = (v[episodes].repeat(k, 1, 1, 1) for v in segments)  # candidate-major, as reshape
-    batch = ObstacleBatch((CAPSULE,), starts.reshape(-1, 1, 3), ends.reshape(-1, 1, 3), radii.reshape(-1, 1))
+    batch = ObstacleBatch.unchecked((CAPSULE,), starts.reshape(-1, 1, 3), ends.reshape(-1, 1, 3), radii.reshape(-1, 1))
     return link_obstacle_distances(link_starts, link_ends, link_radii, batch).amin((1, 2, 3)).reshape(k, p)
+
+
+Segments = tuple[tuple[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
+"""The link segments (starts, ends), each (E, 2, 3, 3), of the start and of the target configurations."""
+
+
+def endpoint_segments(fk: TorchDualArmFK, q0: torch.Tensor, q1: torch.Tensor) -> Segments:
+    """The link segments of ``q0`` and ``q1`` (E, 2, 7), that every rejection round measures candidates against."""
+    return link_segments(fk, q0), link_segments(fk, q1)
 
 
 Candidates = dict[str, torch.Tensor]
@@ -345,8 +354,8 @@ def _kind_mask(kinds: tuple[str, ...], kind: str, like: torch.Tensor) -> torch.T
 
 
 def sample_static_obstacles(generator: torch.Generator, scenario: ObstacleScenario, fk: TorchDualArmFK,
-                            link_radii: Sequence[float], threshold: float, q0: torch.Tensor, q1: torch.Tensor
-                            ) -> ObstacleBatch:
+                            link_radii: Sequence[float], threshold: float, q0: torch.Tensor, q1: torch.Tensor,
+                            segments: Segments | None = None) -> ObstacleBatch:
     """Static obstacles near the straight paths, clear of the start and target configurations by ``D + margin``.
 
     Args:
@@ -357,6 +366,7 @@ def sample_static_obstacles(generator: torch.Generator, scenario: ObstacleScenar
         threshold: The collision threshold D (m).
         q0: Start joint angles (rad). Shape: (E, 2, 7).
         q1: Target joint angles (rad). Shape: (E, 2, 7).
+        segments: The link segments of ``q0`` and of ``q1`` (:func:`endpoint_segments`); None computes them.
 
     Returns:
         ``len(scenario.static_kinds)`` slots per episode.
@@ -365,7 +375,7 @@ def sample_static_obstacles(generator: torch.Generator, scenario: ObstacleScenar
     if not kinds:
         return ObstacleBatch((), q0.new_zeros(e, 0, 3), q0.new_zeros(e, 0, 3), q0.new_zeros(e, 0))
     capsule, clear = _kind_mask(kinds, CAPSULE, q0), threshold + scenario.margin
-    start, target = link_segments(fk, q0), link_segments(fk, q1)
+    start, target = endpoint_segments(fk, q0, q1) if segments is None else segments
 
     def candidates(episodes: torch.Tensor, slots: torch.Tensor, k: int, offset: float) -> Candidates:
         centres, _ = _anchored_centres(draw, fk, q0[episodes], q1[episodes], k, scenario, offset)
@@ -419,7 +429,8 @@ def _shoulder_gap(shoulders: torch.Tensor, starts: torch.Tensor, ends: torch.Ten
 
 def sample_moving_obstacles(generator: torch.Generator, scenario: ObstacleScenario, fk: TorchDualArmFK,
                             link_radii: Sequence[float], threshold: float, q0: torch.Tensor, q1: torch.Tensor,
-                            episode_s: float, joint_speed: float, num_steps: int | None = None) -> MovingObstacles:
+                            episode_s: float, joint_speed: float, num_steps: int | None = None,
+                            segments: Segments | None = None) -> MovingObstacles:
     """Moving obstacles that meet the straight motions near their paths, clear of the start at t = 0 and of the
     target at t = ``episode_s`` by ``D + margin``, and (with ``num_steps``) of both shoulders by ``D + margin`` at
     every step ``t · episode_s / num_steps``: a shoulder cannot move, so an obstacle through it could not be
@@ -436,6 +447,7 @@ def sample_moving_obstacles(generator: torch.Generator, scenario: ObstacleScenar
         episode_s: Episode length ``max_steps * dt`` (s).
         joint_speed: The joint speed limit of the straight motion (rad/s).
         num_steps: The env's steps per episode (``max_steps``), for the shoulder check; None skips it.
+        segments: The link segments of ``q0`` and of ``q1`` (:func:`endpoint_segments`); None computes them.
 
     Returns:
         ``len(scenario.moving_kinds)`` slots per episode.
@@ -446,7 +458,7 @@ def sample_moving_obstacles(generator: torch.Generator, scenario: ObstacleScenar
         return MovingObstacles(ObstacleBatch((), z3, z3, z), ObstacleMotion(z3, z3, z, z3, z3, z3))
     capsule, clear = _kind_mask(kinds, CAPSULE, q0), threshold + scenario.margin
     periodic = torch.tensor([m == PERIODIC for m in scenario.moving_motions], device=q0.device)
-    start, target = link_segments(fk, q0), link_segments(fk, q1)
+    start, target = endpoint_segments(fk, q0, q1) if segments is None else segments
     tau, ends_s = straight_motion_duration(q0, q1, joint_speed), q0.new_tensor([0.0, episode_s])
     shoulders = start[0][:, :, 0]  # the upper arm's start: the shoulder point, the same in every configuration
     steps_s = None if num_steps is None else torch.linspace(0.0, episode_s, num_steps + 1, dtype=q0.dtype,
@@ -479,8 +491,10 @@ def sample_moving_obstacles(generator: torch.Generator, scenario: ObstacleScenar
 def sample_episode_obstacles(generator: torch.Generator, scenario: ObstacleScenario, fk: TorchDualArmFK,
                              link_radii: Sequence[float], threshold: float, q0: torch.Tensor, q1: torch.Tensor,
                              episode_s: float, joint_speed: float, num_steps: int | None = None) -> EpisodeObstacles:
-    """Static, then moving obstacles of a batch of episodes (arguments as :func:`sample_moving_obstacles`)."""
-    static = sample_static_obstacles(generator, scenario, fk, link_radii, threshold, q0, q1)
+    """Static, then moving obstacles of a batch of episodes (arguments as :func:`sample_moving_obstacles`; the
+    link segments of the starts and targets are computed once for both)."""
+    segments = endpoint_segments(fk, q0, q1)
+    static = sample_static_obstacles(generator, scenario, fk, link_radii, threshold, q0, q1, segments)
     moving = sample_moving_obstacles(generator, scenario, fk, link_radii, threshold, q0, q1, episode_s, joint_speed,
-                                     num_steps)
+                                     num_steps, segments)
     return EpisodeObstacles(static, moving)

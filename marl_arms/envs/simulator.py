@@ -382,9 +382,10 @@ class DualArmSim:
         c = self.config
         generator = torch.Generator().manual_seed(int(rng.integers(2**62)))
         q0, target = torch.as_tensor(q0)[None], torch.as_tensor(target)[None]
-        drawn = sample_episode_obstacles(generator, self.scenario, self._sampling_fk, c.link_radii,
-                                         c.collision_threshold, q0, target, c.max_steps * c.dt, c.max_joint_speed,
-                                         c.max_steps)
+        with torch.inference_mode():  # a thousand small ops at batch 1: dispatch overhead is their cost
+            drawn = sample_episode_obstacles(generator, self.scenario, self._sampling_fk, c.link_radii,
+                                             c.collision_threshold, q0, target, c.max_steps * c.dt,
+                                             c.max_joint_speed, c.max_steps)
         return ObstaclePaths.from_scenario(drawn, c.max_steps, c.dt).episode(0)
 
     def check_episode_obstacles(self, episode: Episode) -> None:

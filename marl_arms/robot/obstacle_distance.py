@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from marl_arms.robot.collision import AXIS_CONTACT, LINK_LENGTHS, NUM_LINKS, capsule_poses
+from marl_arms.robot.fast_nearest_link import nearest_links
 from marl_arms.robot.obstacles import SPHERE, Obstacle, ObstacleBatch
 from marl_arms.robot.segment_distance import PARALLEL_EPS, segment_gap_xyz_first
 from marl_arms.robot.torch_fk import TorchDualArmFK
@@ -310,6 +311,9 @@ class CoalObstacleChecker:
         self.link_radii = tuple(float(r) for r in link_radii)
         self._links = [coal.Capsule(r, length) for r, length in zip(self.link_radii, LINK_LENGTHS)]
         self._link_transforms = [coal.Transform3s() for _ in range(NUM_ARMS * NUM_LINKS)]  # arm-major
+        self._link_rotations = np.zeros((NUM_ARMS, NUM_LINKS, 3, 3))
+        self._link_centres = np.zeros((NUM_ARMS, NUM_LINKS, 3))
+        self._half_lengths, self._radii = 0.5 * np.array(LINK_LENGTHS), np.array(self.link_radii)
         self._request, self._result = coal.DistanceRequest(), coal.DistanceResult()
         self.set_obstacles(obstacles)
 
@@ -331,11 +335,14 @@ class CoalObstacleChecker:
                        for k, t_link in enumerate(self._link_transforms)
                        for j, t_obstacle in enumerate(self._obstacle_transforms)]
         self._out = np.empty(len(self._calls))
+        segments = np.array([o.segment() for o in self.obstacles], dtype=np.float64).reshape(-1, 2, 3)
+        self._axes, self._centres = segments[:, 1] - segments[:, 0], segments.mean(1)
+        self._nearest = np.zeros((NUM_ARMS, len(self.obstacles)), dtype=np.int64)
 
     def move_obstacles(self, centres: np.ndarray) -> None:
         """Moves every obstacle's axis midpoint to ``centres`` (n, 3) without rotating it."""
-        for transform, rotation, centre in zip(self._obstacle_transforms, self._rotations,
-                                               np.asarray(centres, dtype=np.float64).reshape(-1, 3)):
+        self._centres = np.asarray(centres, dtype=np.float64).reshape(-1, 3).copy()
+        for transform, rotation, centre in zip(self._obstacle_transforms, self._rotations, self._centres):
             transform.setTransform(rotation, centre)
 
     def set_link_poses(self, rotations: np.ndarray, centres: np.ndarray) -> None:
@@ -345,6 +352,7 @@ class CoalObstacleChecker:
             rotations: Capsule rotations (arm, link), axis = third column. Shape: (2, 3, 3, 3).
             centres: Capsule centres (arm, link, xyz). Shape: (2, 3, 3).
         """
+        self._link_rotations[...], self._link_centres[...] = rotations, centres
         for transform, rotation, centre in zip(self._link_transforms, rotations.reshape(-1, 3, 3),
                                                centres.reshape(-1, 3)):
             transform.setTransform(rotation, centre)
@@ -371,24 +379,28 @@ class CoalObstacleChecker:
     def slot_contacts(self) -> tuple[np.ndarray, np.ndarray]:
         """Per arm and obstacle slot at the last :meth:`set_link_poses`, the clearance of its nearest link and the
         vector from that link's nearest surface point to the obstacle's: ``distance · normal`` (the two points lie
-        ``distance`` apart along coal's normal, reversed when they interpenetrate). Only the nearest pairs are asked
-        for their normal.
+        ``distance`` apart along coal's normal, reversed when they interpenetrate).
+
+        The nearest link comes from the compiled closed-form distance
+        (:func:`~marl_arms.robot.fast_nearest_link.nearest_links`); coal measures only those ``2 n`` pairs, so the
+        clearance is coal's own minimum over the links (up to a tie within rounding, where either link's distance
+        is the minimum).
 
         Returns:
             ``(clearance (2, n), vector (2, n, 3))``.
         """
-        distance = self.pose_distances()  # (2, 3, n)
-        n = distance.shape[-1]
-        link = distance.argmin(1)  # (2, n)
-        clearance, vector = np.empty((NUM_ARMS, n)), np.empty((NUM_ARMS, n, 3))
-        req, res = self._request, self._result
-        for arm in range(NUM_ARMS):
-            for k in range(n):
-                f, t_link, t_obstacle = self._calls[(arm * NUM_LINKS + link[arm, k]) * n + k]
+        n = len(self.obstacles)
+        nearest_links(self._link_rotations, self._link_centres, self._half_lengths, self._radii,
+                      self._centres - 0.5 * self._axes, self._axes, self._nearest)
+        req, res, calls, distances, vectors = self._request, self._result, self._calls, [], []
+        for arm, links in enumerate(self._nearest.tolist()):
+            for k, link in enumerate(links):
+                f, t_link, t_obstacle = calls[(arm * NUM_LINKS + link) * n + k]
                 d = f(t_link, t_obstacle, req, res)
-                clearance[arm, k] = d
-                vector[arm, k] = d * res.normal
-        return clearance, vector
+                x, y, z = res.normal.tolist()  # a view of the result: read before the next call
+                distances.append(d)
+                vectors += (d * x, d * y, d * z)
+        return np.array(distances).reshape(NUM_ARMS, n), np.array(vectors).reshape(NUM_ARMS, n, 3)
 
     def contacts(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`distances` with coal's normal and nearest points.

@@ -206,6 +206,24 @@ def test_contacts_match_coal_normals_and_nearest_points(scenes, case: str) -> No
     torch.testing.assert_close(along[unit > 0], contacts.distance[unit > 0], atol=1e-12, rtol=0)
 
 
+@pytest.mark.parametrize("case", CASES)
+def test_slot_contacts_measure_the_nearest_link_with_coal(scenes, case: str) -> None:
+    """The compiled prefilter picks the link coal finds nearest, so the 2 n pairs coal then measures give its own
+    minimum over the links and that pair's ``distance · normal`` (also after the obstacles move)."""
+    frames, obstacles, _ = scenes[case]
+    checker, shift = CoalObstacleChecker(RADII), np.array([0.03, -0.02, 0.01])
+    for k in range(200):
+        checker.set_obstacles(batch_episode := obstacles.episode(k))
+        if k % 2:  # moved: the prefilter must follow the obstacles' new centres
+            checker.move_obstacles(np.array([np.add(*o.segment()) / 2 for o in batch_episode]) + shift)
+        distance, normal, _, _ = checker.contacts(frames[k])
+        clearance, vector = checker.slot_contacts()
+        nearest = distance.argmin(1)  # (2, n)
+        np.testing.assert_array_equal(clearance, distance.min(1))
+        picked = np.take_along_axis(normal, nearest[:, None, :, None], 1)[:, 0]
+        np.testing.assert_array_equal(vector, clearance[..., None] * picked)
+
+
 def test_contacts_of_parallel_capsules_give_the_distance_and_the_normal(scenes) -> None:
     """Parallel capsules have no unique closest points; the points must still be a closest pair on both surfaces."""
     frames, obstacles, reference = scenes["parallel"]
