@@ -155,6 +155,7 @@ import functools
 import math
 from typing import Any
 
+import numba
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
@@ -244,12 +245,26 @@ def _bound_joint_motion(config: EnvConfig, start: int, low: np.ndarray, high: np
     low[start:start + JOINT_MOTION_SLOTS] = -high[start:start + JOINT_MOTION_SLOTS]
 
 
+_COMPILED_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+"""Action dtypes the compiled stacking takes as they are (float16 and longer floats are converted first)."""
+
+
+@numba.njit(cache=True)
+def _stack_actions(first, second, out):  # pragma: no cover - compiled
+    """Writes both arms' actions (7,) into ``out`` (2, 7) as float64; True when every entry is finite."""
+    finite = True
+    for j in range(out.shape[1]):
+        out[0, j], out[1, j] = first[j], second[j]
+        finite &= math.isfinite(out[0, j]) and math.isfinite(out[1, j])
+    return finite
+
+
 def validate_actions(actions: Any, agents: list[str]) -> np.ndarray:
     """Checks an action dict and stacks it.
 
     Args:
         actions: ``{agent: array of shape (7,)}`` for exactly the live agents.
-        agents: The live agents.
+        agents: The live agents (both arms).
 
     Returns:
         The actions in agent order, float64. Shape: (2, 7).
@@ -268,8 +283,8 @@ def validate_actions(actions: Any, agents: list[str]) -> np.ndarray:
             raise ValueError(f"action of {agent!r} must be a float array, got dtype {a.dtype} ({actions[agent]!r})")
         if a.shape != (NUM_JOINTS,):
             raise ValueError(f"action of {agent!r} must have shape ({NUM_JOINTS},), got shape {a.shape}")
-    out = np.array(arrays, dtype=np.float64)
-    if not np.isfinite(out).all():
+    out = np.empty((len(agents), NUM_JOINTS))
+    if not _stack_actions(*(a if a.dtype in _COMPILED_DTYPES else a.astype(np.float64) for a in arrays), out):
         agent = agents[int(np.argmin(np.isfinite(out).all(-1)))]
         values = out[agents.index(agent)].tolist()
         raise ValueError(f"action of {agent!r} must be finite (allowed range [-1, 1]), got {values}")
