@@ -64,7 +64,7 @@ from marl_arms.robot.obstacles import ObstacleBatch
 from marl_arms.robot.orientation import rotation_error
 from marl_arms.robot.torch_dynamics import TorchDualArmDynamics
 from marl_arms.robot.torch_fk import TorchDualArmFK
-from marl_arms.safety.obstacle_margin import inflate_moving
+from marl_arms.safety.obstacle_margin import DEFAULT_LOOKAHEAD_S, inflate_moving
 from marl_arms.safety.safe_motion import check_kinematic
 
 __all__ = ["COLLISION_BACKENDS", "BatchedDualArmEnv", "BatchedStep", "TorchDualArmFK", "check_close_starts",
@@ -241,6 +241,7 @@ class BatchedDualArmEnv:
         s, n, kw = self.scenario, self.config.num_obstacles, {"dtype": self.dtype, "device": self.device}
         steps, self._obstacle_kinds = self.config.max_steps + 1, s.static_kinds + s.moving_kinds
         self._moving = torch.tensor([False] * len(s.static_kinds) + [True] * len(s.moving_kinds), device=self.device)
+        self._moving_host = self._moving.cpu()  # the filter's slot kinds, read without a device sync
         self._paths = {name: torch.zeros(3, n, steps * self.num_envs, **kw) for name in ("starts", "ends",
                                                                                             "velocities")}
         self._radii = torch.ones(n, self.num_envs, **kw)
@@ -518,11 +519,14 @@ class BatchedDualArmEnv:
 
     def filter_obstacles(self) -> ObstacleBatch | None:
         """What the safety filter keeps clear of this step: the obstacles now, each moving one grown by
-        ``max_speed · dt`` (where it can be at the next step, :func:`~marl_arms.safety.obstacle_margin.inflate_moving`);
-        None without obstacles."""
+        ``max_speed · dt`` (where it can be at the next step) and swept ahead along its velocity
+        (:func:`~marl_arms.safety.obstacle_margin.inflate_moving`, :data:`~marl_arms.safety.obstacle_margin.
+        DEFAULT_LOOKAHEAD_S`, as the evaluation's filter); None without obstacles."""
         if self.scenario is None:
             return None
-        return inflate_moving(self._obstacle_batch(self.t), self._moving, self.scenario.max_speed, self.config.dt)
+        velocities = self._obstacles_at("velocities", self.t).permute(2, 1, 0)  # (N, n, 3)
+        return inflate_moving(self._obstacle_batch(self.t), self._moving_host, self.scenario.max_speed,
+                              self.config.dt, velocities, DEFAULT_LOOKAHEAD_S)
 
     def step(self, actions: torch.Tensor | np.ndarray) -> BatchedStep:
         """Steps all envs; finished ones are reset and report their reset observations (see :class:`BatchedStep`)."""

@@ -14,11 +14,12 @@ which the batched env also uses for shielded training. The filter's distances ar
 With obstacles (``config.obstacles``), the filter reads each env's obstacles from the global state
 (:func:`marl_arms.envs.layout_spec.obstacles_from_state`, world frame), grows every moving one by what it can move in
 one step (``max_speed · dt``, :func:`marl_arms.safety.obstacle_margin.inflate_moving`: the agents do not know its
-motion, only that it is at most that fast) and keeps every arm ``D + margin`` from them as well, with the exact
-capsule distances of :mod:`marl_arms.robot.obstacle_distance`. Against a moving obstacle standing still need not be
-safe: where no candidate keeps every limit, the filter takes the one farthest from the obstacles that keeps the arms
-apart (see :func:`marl_arms.safety.safe_motion.safe_step`). A state whose moving obstacle is faster than the covered
-speed is refused (``ValueError``).
+motion, only that it is at most that fast), sweeps it ``lookahead_s`` ahead along its velocity now (a pass keeps it,
+so the arms start to give way a second before it arrives) and keeps every arm ``D + margin`` from them as well, with
+the exact capsule distances of :mod:`marl_arms.robot.obstacle_distance`. Against a moving obstacle standing still
+need not be safe: where no candidate keeps every limit, the filter takes the one farthest from the obstacles that
+keeps the arms apart (see :func:`marl_arms.safety.safe_motion.safe_step`). A state whose moving obstacle is faster
+than the covered speed is refused (``ValueError``).
 
 This is a shield in its simplest form: a verified layer between a learned policy and the robot. The evaluation
 reports how often it stepped in (``safety_filter_interventions``: the share of env-steps it changed). It does not
@@ -40,7 +41,15 @@ from marl_arms.robot.geometry import DualArmGeometry
 from marl_arms.robot.kinematics import JOINT_LOWER, JOINT_UPPER, NUM_JOINTS
 from marl_arms.robot.obstacles import ObstacleBatch
 from marl_arms.safety.braking_filter import BrakingFilter
-from marl_arms.safety.obstacle_margin import ObstacleClearance, check_obstacle_speed, inflate_moving, state_obstacles
+from marl_arms.safety.obstacle_margin import (
+    DEFAULT_LOOKAHEAD_S,
+    ObstacleClearance,
+    check_lookahead,
+    check_obstacle_speed,
+    inflate_moving,
+    state_obstacles,
+    swept_kinds,
+)
 from marl_arms.safety.safe_motion import (
     DEFAULT_LEVELS,
     DEFAULT_MARGIN,
@@ -62,13 +71,17 @@ class SafetyFilter:
             an arm off (see :func:`marl_arms.safety.safe_motion.speed_pairs`).
         obstacle_speed: The moving obstacles' speed the filter covers (m/s): each grows by ``obstacle_speed · dt``
             per step. None: the scenario's ``max_speed``; below it, ``ValueError``.
+        lookahead_s: How far ahead each moving obstacle is swept along its velocity now (s;
+            :func:`~marl_arms.safety.obstacle_margin.inflate_moving`); 0 keeps only the one-step bound.
     """
 
     def __init__(self, config: EnvConfig, margin: float = DEFAULT_MARGIN,
-                 levels: tuple[float, ...] = DEFAULT_LEVELS, obstacle_speed: float | None = None) -> None:
+                 levels: tuple[float, ...] = DEFAULT_LEVELS, obstacle_speed: float | None = None,
+                 lookahead_s: float = DEFAULT_LOOKAHEAD_S) -> None:
         check_safety_filter(margin, tuple(levels))
         check_kinematic(config)
-        self.config, self.margin = config, float(margin)
+        check_lookahead(lookahead_s)
+        self.config, self.margin, self.lookahead_s = config, float(margin), float(lookahead_s)
         scenario = config.scenario()
         self._obstacle_kinds = () if scenario is None else scenario.static_kinds + scenario.moving_kinds
         self._moving = torch.tensor([False] * len(self._obstacle_kinds))
@@ -77,6 +90,7 @@ class SafetyFilter:
         if scenario is not None:
             self._moving[len(scenario.static_kinds):] = True
             self.obstacle_speed = _covered_speed(scenario.max_speed, obstacle_speed, bool(scenario.moving_kinds))
+        self._filter_kinds = swept_kinds(self._obstacle_kinds, self._moving, self.lookahead_s)
         self._geometry = DualArmGeometry.from_config(config, torch.float64)
         self._pairs = speed_pairs(levels)  # (C, 2): (1, 1) first, (0, 0) last
         self._lo, self._hi = np.asarray(JOINT_LOWER), np.asarray(JOINT_UPPER)
@@ -106,7 +120,8 @@ class SafetyFilter:
         return torch.where(fits[:, None, None], task.clamp(-1.0, 1.0), 0.0).numpy()
 
     def obstacles(self, state: np.ndarray) -> ObstacleBatch | None:
-        """The obstacles the global states describe, each moving one grown by ``obstacle_speed · dt``.
+        """The obstacles the global states describe, each moving one grown by ``obstacle_speed · dt`` and swept
+        ``lookahead_s`` ahead along its velocity.
 
         Args:
             state: Global states (:func:`marl_arms.envs.layout_spec.state_dim` slots). Shape: (E, S).
@@ -121,7 +136,8 @@ class SafetyFilter:
             return None
         obstacles, velocities = state_obstacles(state, self.config, self._obstacle_kinds)
         check_obstacle_speed(velocities[:, self._moving], self.obstacle_speed, "moving obstacle speed")
-        return inflate_moving(obstacles, self._moving, self.obstacle_speed, self.config.dt)
+        return inflate_moving(obstacles, self._moving, self.obstacle_speed, self.config.dt, velocities,
+                              self.lookahead_s)
 
     def __call__(self, q: np.ndarray, actions: np.ndarray, obstacles: ObstacleBatch | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:
@@ -166,9 +182,10 @@ class SafetyFilter:
         if not self._obstacle_kinds:
             raise ValueError(f"the env has no obstacles (config.obstacles is None), got obstacle slots "
                              f"{list(obstacles.kinds)}")
-        if obstacles.kinds != self._obstacle_kinds or obstacles.num_episodes != rows:
-            raise ValueError(f"obstacles must have the slots {list(self._obstacle_kinds)} for each of the {rows} rows, "
-                             f"got {list(obstacles.kinds)} for {obstacles.num_episodes}")
+        if obstacles.kinds != self._filter_kinds or obstacles.num_episodes != rows:
+            raise ValueError(f"obstacles must have the slots {list(self._filter_kinds)} for each of the {rows} rows "
+                             f"(as SafetyFilter.obstacles(state) returns them: moving ones swept into capsules when "
+                             f"lookahead_s > 0), got {list(obstacles.kinds)} for {obstacles.num_episodes}")
         return ObstacleClearance(self._geometry.fk, self.config.link_radii, obstacles)
 
 

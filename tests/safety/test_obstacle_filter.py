@@ -22,7 +22,12 @@ from marl_arms.robot.obstacle_distance import (
 )
 from marl_arms.robot.obstacles import CAPSULE, SPHERE, ObstacleBatch
 from marl_arms.safety.filter import FilteredController, SafetyFilter
-from marl_arms.safety.obstacle_margin import ObstacleClearance, check_obstacle_speed, inflate_moving
+from marl_arms.safety.obstacle_margin import (
+    DEFAULT_LOOKAHEAD_S,
+    ObstacleClearance,
+    check_obstacle_speed,
+    inflate_moving,
+)
 from marl_arms.safety.safe_motion import TOLERANCE, safe_step, speed_pairs
 
 MARGIN = 0.003
@@ -182,10 +187,13 @@ def test_the_evaluation_filter_reads_the_state_and_chooses_as_the_batched_shield
     now = ObstacleBatch(kinds, *(torch.as_tensor(v, dtype=torch.float32).double()
                                  for v in (now.starts, now.ends, now.radii)))  # the state's rounding
     q = torch.as_tensor(state[:, :14], dtype=torch.float64).reshape(-1, 2, 7)
-    expected = inflate_moving(now, moving, config.scenario().max_speed, config.dt)
+    velocities = torch.as_tensor(velocities, dtype=torch.float32).double()  # the state's rounding
+    expected = inflate_moving(now, moving, config.scenario().max_speed, config.dt, velocities, DEFAULT_LOOKAHEAD_S)
     evaluation = SafetyFilter(config, margin=MARGIN)
     read = evaluation.obstacles(state)
-    assert read.kinds == kinds and torch.equal(read.starts, expected.starts) and torch.equal(read.ends, expected.ends)
+    assert read.kinds == expected.kinds == STATIC + (CAPSULE,) * len(MOVING)  # the moving slots swept ahead
+    torch.testing.assert_close(read.starts, expected.starts, rtol=0.0, atol=1e-15)
+    torch.testing.assert_close(read.ends, expected.ends, rtol=0.0, atol=1e-15)
     torch.testing.assert_close(read.radii, expected.radii, rtol=0.0, atol=1e-15)
     actions = _bang_bang(len(q), 10)
     out, intervened = evaluation(q.numpy(), actions.numpy(), read)
@@ -269,6 +277,44 @@ def test_inflate_moving_grows_only_the_moving_slots() -> None:
     torch.testing.assert_close(clearance(q, rows)[1], _clearance(EnvConfig(), q[0], grown)[rows])
 
 
+def _point_segment(p: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Distance of points ``p`` to segments ``[a, b]`` (all (..., 3)). Shape: (...,)."""
+    d = b - a
+    t = (((p - a) * d).sum(-1) / (d * d).sum(-1).clamp_min(1e-300)).clamp(0.0, 1.0)
+    return (a + t[..., None] * d - p).norm(dim=-1)
+
+
+def test_a_swept_moving_obstacle_holds_its_pass_and_its_one_step_reach() -> None:
+    g = torch.Generator().manual_seed(21)
+    e, kinds, moving = 64, (SPHERE, SPHERE, CAPSULE), torch.tensor([False, True, True])
+    centres = 0.5 * torch.rand(e, 3, 3, generator=g, dtype=torch.float64)
+    half = 0.1 * _unit((e, 3), g) * torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)[:, None]
+    obstacles = ObstacleBatch(kinds, centres - half, centres + half, torch.full((e, 3), 0.04, dtype=torch.float64))
+    velocities = torch.where(moving[:, None], _unit((e, 3), g) * 0.3, 0.0)
+    max_speed, dt, lookahead = 0.3, 0.05, 1.0
+    swept = inflate_moving(obstacles, moving, max_speed, dt, velocities, lookahead)
+    assert swept.kinds == (SPHERE, CAPSULE, CAPSULE)  # the moving sphere is swept into a capsule
+    for name in ("starts", "ends", "radii"):  # the static slot as it was
+        assert torch.equal(getattr(swept, name)[:, 0], getattr(obstacles, name)[:, 0])
+    grown = obstacles.radii + max_speed * dt
+    for tau in torch.linspace(0.0, lookahead, 11):  # the pass: every place it takes over the lookahead is inside
+        for s in torch.linspace(0.0, 1.0, 5):  # points along the moved axis (a sphere's is its centre)
+            point = obstacles.starts + s * (obstacles.ends - obstacles.starts) + velocities * tau
+            gap = _point_segment(point, swept.starts, swept.ends)[:, 1:]
+            assert (gap + grown[:, 1:] <= swept.radii[:, 1:] + 1e-12).all()
+    for _ in range(8):  # any motion within one step stays inside too: the swept slot contains the grown one
+        move = _unit((e, 3), g) * max_speed * dt
+        ends = [obstacles.starts + move, obstacles.ends + move]
+        gap = torch.stack([_point_segment(p, swept.starts, swept.ends) for p in ends]).amax(0)[:, 1:]
+        assert (gap + obstacles.radii[:, 1:] <= swept.radii[:, 1:] + 1e-12).all()
+    unswept = inflate_moving(obstacles, moving, max_speed, dt, velocities, 0.0)
+    assert unswept.kinds == kinds and torch.equal(unswept.radii, inflate_moving(obstacles, moving, max_speed, dt).radii)
+    with pytest.raises(ValueError, match=r"lookahead_s=1.0 sweeps the moving obstacles along their velocities"):
+        inflate_moving(obstacles, moving, max_speed, dt, None, 1.0)
+    with pytest.raises(ValueError, match=r"lookahead_s must be a finite number >= 0 \(s\), got -0.5"):
+        SafetyFilter(_config(), lookahead_s=-0.5)
+
+
 def test_a_moving_obstacle_faster_than_the_filter_covers_is_refused() -> None:
     with pytest.raises(ValueError, match=r"max_speed=0.4 m/s: a moving obstacle with a speed above what the safety "
                                          r"filter's margin covers \(0.3 m/s"):
@@ -298,8 +344,9 @@ def test_an_obstacle_filter_needs_the_obstacles() -> None:
         SafetyFilter(config).obstacles(np.zeros((2, 37)))
     far = ObstacleBatch.spheres(torch.full((2, 1, 3), 100.0, dtype=torch.float64),
                                 torch.full((2, 1), 0.05, dtype=torch.float64))
-    with pytest.raises(ValueError, match=r"obstacles must have the slots \['sphere', 'sphere', 'capsule', 'sphere', "
-                                         r"'capsule'\] for each of the 2 rows, got \['sphere'\] for 2"):
+    with pytest.raises(ValueError, match=r"obstacles must have the slots \['sphere', 'sphere', 'capsule', 'capsule', "
+                                         r"'capsule'\] for each of the 2 rows \(as SafetyFilter.obstacles\(state\) "
+                                         r"returns them.*got \['sphere'\] for 2"):
         SafetyFilter(config)(q, q, far)
     with pytest.raises(ValueError, match=r"the env has no obstacles"):
         SafetyFilter(EnvConfig())(q, q, far)
