@@ -238,6 +238,21 @@ BAD_ACTIONS = [
 ]
 
 
+@pytest.mark.parametrize("make", [lambda v: v.astype(np.float16), lambda v: v.astype(np.float32),
+                                  lambda v: v.astype(np.longdouble), lambda v: np.repeat(v, 2)[::2]],
+                         ids=["float16", "float32", "longdouble", "strided"])
+def test_float_actions_of_any_width_or_layout_step_as_their_float64_values(make):
+    """The compiled stacking takes float32 and float64 as they are and converts other floats first."""
+    rng = np.random.default_rng(3)
+    values = {a: make(rng.uniform(-1, 1, 7)) for a in ("arm_0", "arm_1")}
+    reference, probe = parallel_env(), parallel_env()
+    reference.reset(seed=4)
+    probe.reset(seed=4)
+    probe.step(values)
+    reference.step({a: np.asarray(v, dtype=np.float64) for a, v in values.items()})
+    np.testing.assert_array_equal(probe.sim.q, reference.sim.q)
+
+
 @pytest.mark.parametrize("actions,message", BAD_ACTIONS)
 def test_bad_action_is_rejected_and_changes_nothing(actions, message):
     good = {a: np.full(7, 0.2, np.float32) for a in ("arm_0", "arm_1")}
